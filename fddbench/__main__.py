@@ -1,0 +1,5 @@
+"""``python -m fddbench``."""
+
+from .cli import main
+
+main()

@@ -1,0 +1,19 @@
+"""``fddbench list``: what scenarios, detectors and tunings exist."""
+
+from __future__ import annotations
+
+import typer
+
+from ..scenario import builtin_scenarios, load_scenario
+from .app import app
+
+list_app = typer.Typer(help="List scenarios, detectors or tunings.", no_args_is_help=True)
+app.add_typer(list_app, name="list")
+
+
+@list_app.command("scenarios")
+def list_scenarios() -> None:
+    """Built-in scenarios with their fault kind and description."""
+    for sid in sorted(builtin_scenarios()):
+        sc = load_scenario(sid)
+        typer.echo(f"{sid:<24} {sc.fault.kind:<14} {sc.duration_s:5.1f} s  {sc.description}")

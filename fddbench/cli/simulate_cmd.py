@@ -1,0 +1,75 @@
+"""``fddbench simulate``: write one trial as CSV plus a JSON file of its sampled parameters."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import typer
+
+from ..scenario import load_scenario
+from ..simulate import simulate
+from .app import app
+
+TRACE_COLUMNS = (
+    "t_s",
+    "x_cmd_m",
+    "u",
+    "y_m",
+    "qbar_pa",
+    "alpha_rad",
+    "p_rad_s",
+    "v_mps",
+    "x1_m",
+    "x2_mps",
+    "x3",
+    "x4",
+    "fault",
+)
+
+
+@app.command("simulate")
+def simulate_command(
+    scenario: str = typer.Option("addsafe-disconnection", help="Scenario id or TOML path."),
+    run: int = typer.Option(0, min=0, help="Run index within the Monte Carlo campaign."),
+    seed: int = typer.Option(0, min=0, help="Master seed."),
+    out: Path = typer.Option(Path("trace.csv"), help="CSV file to write; a .json goes beside it."),
+) -> None:
+    """Simulate one run and write its observations and truth."""
+    sc = load_scenario(scenario)
+    trial = simulate(sc, run=run, seed=seed)
+    o, x = trial.observations, trial.truth.x
+    frame = pd.DataFrame(
+        {
+            "t_s": o.t,
+            "x_cmd_m": o.x_cmd,
+            "u": o.u,
+            "y_m": o.y,
+            "qbar_pa": o.qbar,
+            "alpha_rad": o.alpha,
+            "p_rad_s": o.p,
+            "v_mps": o.V,
+            "x1_m": x[:, 0],
+            "x2_mps": x[:, 1],
+            "x3": x[:, 2],
+            "x4": x[:, 3],
+            "fault": trial.truth.fault.astype(np.int8),
+        },
+        columns=list(TRACE_COLUMNS),
+    )
+    out.parent.mkdir(parents=True, exist_ok=True)
+    frame.to_csv(out, index=False, float_format="%.10g")
+    meta = {
+        "scenario": sc.id,
+        "scenario_source": sc.source,
+        "scenario_sha256": sc.sha256,
+        "run": run,
+        "seed": seed,
+        "fault_kind": sc.fault.kind,
+        "fault_time_s": trial.fault_time,
+        "parameters": trial.parameters,
+    }
+    out.with_suffix(".json").write_text(json.dumps(meta, indent=2) + "\n")
+    typer.echo(f"wrote {out} ({len(frame)} samples) and {out.with_suffix('.json')}")

@@ -1,0 +1,1 @@
+"""The hydraulic actuator and its aerodynamic load (truth model and nominal model)."""

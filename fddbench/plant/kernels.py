@@ -1,0 +1,161 @@
+"""Compiled (numba) kernels of the actuator model.
+
+Written as explicit scalar code: whole-array numpy inside numba allocates temporaries and is
+several times slower on 4-element states. :mod:`fddbench.plant.actuator` holds the readable
+reference these kernels are tested against.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from .params import P_AP, P_B, P_CHD, P_E, P_L, P_PHIN, P_PS, P_R, P_VM
+
+
+@njit(cache=True, inline="always")
+def rhs(x1, x2, x3, x4, u, mass, gain, ch_const, p, jammed):  # noqa: PLR0913
+    """Derivative of eq. (14) as a tuple (dx1, dx2, dx3); dx4 is always zero."""
+    c = _constants(p, mass)
+    return _rhs_c(x1, x2, x3, x4, u, gain, ch_const, jammed, c)
+
+
+@njit(cache=True, inline="always")
+def _constants(p, mass):
+    # Hoisted out of the RK4 loop: these do not change within a sample interval.
+    ap = p[P_AP]
+    return (
+        ap * p[P_PS],
+        1.0 / mass,
+        p[P_B],
+        p[P_PHIN] / ap,
+        2.0 * p[P_E] * p[P_VM] * ap / p[P_PS],
+        p[P_VM] * p[P_VM],
+        ap * ap,
+        p[P_L],
+        1.0 / p[P_R],
+        p[P_CHD],
+    )
+
+
+@njit(cache=True, inline="always")
+def _rhs_c(x1, x2, x3, x4, u, gain, ch_const, jammed, c):
+    stall, inv_m, b, v_max, comp_num, vm2, ap2, leak, inv_r, chd = c
+    if jammed:
+        x2 = 0.0
+    s = x1 * inv_r
+    if s > 1.0:
+        s = 1.0
+    elif s < -1.0:
+        s = -1.0
+    delta = math.asin(s)
+    # cos(asin(s)) = sqrt(1 - s^2): one sqrt instead of a cos call in the innermost loop.
+    cosd = math.sqrt(1.0 - s * s)
+    force = x4 * gain * (ch_const + chd * delta) / cosd
+    accel = (stall * x3 - b * x2 + force) * inv_m
+    sgn = 1.0 if u > 0.0 else (-1.0 if u < 0.0 else 0.0)
+    arg = 1.0 - sgn * x3
+    if arg < 0.0:
+        arg = 0.0
+    flow = v_max * math.sqrt(arg) * u
+    dx3 = comp_num / (vm2 - ap2 * x1 * x1) * (flow - leak * x3 - x2)
+    if jammed:
+        return 0.0, 0.0, dx3
+    return x2, accel, dx3
+
+
+@njit(cache=True, inline="always")
+def rk4_steps(x1, x2, x3, x4, n, h, u, mass, gain, ch_const, p, jammed):  # noqa: PLR0913
+    """``n`` RK4 steps of size ``h`` with constant inputs; returns the new (x1, x2, x3)."""
+    c = _constants(p, mass)
+    hh = 0.5 * h
+    h6 = h / 6.0
+    for _ in range(n):
+        a1, a2, a3 = _rhs_c(x1, x2, x3, x4, u, gain, ch_const, jammed, c)
+        b1, b2, b3 = _rhs_c(x1 + hh * a1, x2 + hh * a2, x3 + hh * a3, x4, u, gain, ch_const, jammed, c)
+        c1, c2, c3 = _rhs_c(x1 + hh * b1, x2 + hh * b2, x3 + hh * b3, x4, u, gain, ch_const, jammed, c)
+        d1, d2, d3 = _rhs_c(x1 + h * c1, x2 + h * c2, x3 + h * c3, x4, u, gain, ch_const, jammed, c)
+        x1 = x1 + h6 * (a1 + 2.0 * b1 + 2.0 * c1 + d1)
+        x2 = x2 + h6 * (a2 + 2.0 * b2 + 2.0 * c2 + d2)
+        x3 = x3 + h6 * (a3 + 2.0 * b3 + 2.0 * c3 + d3)
+        if jammed:
+            x2 = 0.0
+    return x1, x2, x3
+
+
+@njit(cache=True)
+def simulate_closed_loop(
+    x0,
+    n_sub,
+    h,
+    x_cmd,
+    noise,
+    quant_step,
+    K,
+    connection,
+    mass,
+    u_offset,
+    u_override,
+    y_bias,
+    jammed,
+    gain,
+    ch_const,
+    p,
+):
+    """Truth simulation with the FCC position loop closed on the measured position.
+
+    See :func:`fddbench.plant.actuator.simulate_reference` for the definition; this is the same
+    computation in compiled scalar loops. Returns ``(X, y, u)``.
+    """
+    n = x_cmd.shape[0]
+    X = np.empty((n, 4))
+    y = np.empty(n)
+    u = np.empty(n)
+    x1 = x0[0]
+    x2 = x0[1]
+    x3 = x0[2]
+    for k in range(n):
+        x4 = connection[k]
+        X[k, 0] = x1
+        X[k, 1] = x2
+        X[k, 2] = x3
+        X[k, 3] = x4
+        v = x1 + noise[k] + y_bias[k]
+        if quant_step > 0.0:
+            v = quant_step * math.floor(v / quant_step + 0.5)
+        y[k] = v
+        if math.isnan(u_override[k]):
+            uk = K * (x_cmd[k] - v) + u_offset[k]
+        else:
+            uk = u_override[k]
+        if uk > 1.0:
+            uk = 1.0
+        elif uk < -1.0:
+            uk = -1.0
+        u[k] = uk
+        x1, x2, x3 = rk4_steps(x1, x2, x3, x4, n_sub, h, uk, mass[k], gain[k], ch_const[k], p, jammed[k])
+    return X, y, u
+
+
+@njit(cache=True)
+def open_loop(x0, n_sub, h, u, mass, gain, ch_const, p):
+    """Integrate eq. (14) under a given zero-order-hold command sequence (no feedback).
+
+    Used by the benchmarks and by detectors that predict over a window. Returns states at the
+    sample times, shape (n, 4), with x4 held at ``x0[3]``.
+    """
+    n = u.shape[0]
+    X = np.empty((n, 4))
+    x1 = x0[0]
+    x2 = x0[1]
+    x3 = x0[2]
+    x4 = x0[3]
+    for k in range(n):
+        X[k, 0] = x1
+        X[k, 1] = x2
+        X[k, 2] = x3
+        X[k, 3] = x4
+        x1, x2, x3 = rk4_steps(x1, x2, x3, x4, n_sub, h, u[k], mass, gain[k], ch_const[k], p, False)
+    return X

@@ -1,0 +1,193 @@
+"""Rod-position command profiles sent by the flight-control computer.
+
+Each profile is read from the ``[command]`` table of a scenario and turns a sample-time vector
+into a commanded rod position ``x_cmd`` [m]. Profiles may draw random phases from the run's
+command stream, so a Monte Carlo campaign does not replay a single manoeuvre.
+"""
+
+from __future__ import annotations
+
+import csv
+from abc import ABC, abstractmethod
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import ClassVar
+
+import numpy as np
+
+from .tables import Table
+
+
+class CommandProfile(ABC):
+    """A commanded rod position as a function of time."""
+
+    kind: ClassVar[str]
+
+    @classmethod
+    @abstractmethod
+    def from_table(cls, t: Table, base_dir: Path) -> CommandProfile:
+        """Read and validate the profile's keys."""
+
+    @abstractmethod
+    def generate(self, t: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        """Commanded rod position [m] at the sample times ``t`` [s]."""
+
+    @abstractmethod
+    def peak_m(self) -> float:
+        """An upper bound of ``|x_cmd|`` [m], used to check the stroke."""
+
+
+def _fade_in(t: np.ndarray, ramp_s: float) -> np.ndarray:
+    # A raised-cosine fade-in avoids a valve-saturating step at t = 0.
+    if ramp_s <= 0.0:
+        return np.ones_like(t)
+    s = np.clip(t / ramp_s, 0.0, 1.0)
+    return 0.5 - 0.5 * np.cos(np.pi * s)
+
+
+@dataclass(frozen=True)
+class Multisine(CommandProfile):
+    """Sum of sines, the default roll-manoeuvre command."""
+
+    kind: ClassVar[str] = "multisine"
+    amplitudes_m: tuple[float, ...] = (6e-3, 4e-3, 2.5e-3, 1.5e-3)
+    frequencies_hz: tuple[float, ...] = (0.15, 0.4, 0.9, 1.7)
+    offset_m: float = 0.0
+    random_phase: bool = True
+    ramp_s: float = 0.5
+
+    @classmethod
+    def from_table(cls, t: Table, base_dir: Path) -> Multisine:
+        d = cls()
+        amps = tuple(t.numbers("amplitudes_m", list(d.amplitudes_m)))
+        freqs = tuple(t.numbers("frequencies_hz", list(d.frequencies_hz)))
+        if len(amps) != len(freqs) or not amps:
+            raise t.fail("frequencies_hz", "must have as many entries as amplitudes_m (at least one)")
+        if any(a < 0 for a in amps):
+            raise t.fail("amplitudes_m", "amplitudes must be non-negative", ">= 0")
+        if any(f <= 0 for f in freqs):
+            raise t.fail("frequencies_hz", "frequencies must be positive", "> 0")
+        return cls(
+            amps,
+            freqs,
+            t.number("offset_m", d.offset_m),
+            t.boolean("random_phase", d.random_phase),
+            t.number("ramp_s", d.ramp_s, min=0.0),
+        )
+
+    def generate(self, t: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        n = len(self.amplitudes_m)
+        phases = rng.uniform(0.0, 2 * np.pi, n) if self.random_phase else np.zeros(n)
+        x = np.zeros_like(t)
+        for a, f, ph in zip(self.amplitudes_m, self.frequencies_hz, phases, strict=True):
+            x += a * np.sin(2 * np.pi * f * t + ph)
+        return self.offset_m + _fade_in(t, self.ramp_s) * x
+
+    def peak_m(self) -> float:
+        return abs(self.offset_m) + sum(self.amplitudes_m)
+
+
+@dataclass(frozen=True)
+class Doublet(CommandProfile):
+    """Repeated doublets: +amplitude for half a period, -amplitude for the other half."""
+
+    kind: ClassVar[str] = "doublet"
+    amplitude_m: float = 8e-3
+    period_s: float = 2.0
+    start_s: float = 1.0
+    repeat_s: float = 4.0
+    offset_m: float = 0.0
+
+    @classmethod
+    def from_table(cls, t: Table, base_dir: Path) -> Doublet:
+        d = cls()
+        return cls(
+            t.number("amplitude_m", d.amplitude_m),
+            t.number("period_s", d.period_s, min=0.0, strict_min=True),
+            t.number("start_s", d.start_s, min=0.0),
+            t.number("repeat_s", d.repeat_s, min=0.0),
+            t.number("offset_m", d.offset_m),
+        )
+
+    def generate(self, t: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        tau = t - self.start_s
+        if self.repeat_s > 0:
+            tau = np.where(tau >= 0, np.mod(tau, self.repeat_s), tau)
+        half = 0.5 * self.period_s
+        shape = np.where((tau >= 0) & (tau < half), 1.0, 0.0) - np.where(
+            (tau >= half) & (tau < self.period_s), 1.0, 0.0
+        )
+        return self.offset_m + self.amplitude_m * shape
+
+    def peak_m(self) -> float:
+        return abs(self.offset_m) + abs(self.amplitude_m)
+
+
+@dataclass(frozen=True)
+class Hold(CommandProfile):
+    """Hold a position, with an optional small dither: the quiet-rod case."""
+
+    kind: ClassVar[str] = "hold"
+    position_m: float = 0.0
+    dither_m: float = 0.0
+    dither_hz: float = 0.5
+
+    @classmethod
+    def from_table(cls, t: Table, base_dir: Path) -> Hold:
+        d = cls()
+        return cls(
+            t.number("position_m", d.position_m),
+            t.number("dither_m", d.dither_m, min=0.0),
+            t.number("dither_hz", d.dither_hz, min=0.0, strict_min=True),
+        )
+
+    def generate(self, t: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        phase = rng.uniform(0.0, 2 * np.pi)
+        return self.position_m + self.dither_m * np.sin(2 * np.pi * self.dither_hz * t + phase)
+
+    def peak_m(self) -> float:
+        return abs(self.position_m) + self.dither_m
+
+
+@dataclass(frozen=True)
+class CsvProfile(CommandProfile):
+    """A profile read from a CSV file with columns ``t_s`` and ``x_cmd_m``, linearly interpolated."""
+
+    kind: ClassVar[str] = "csv"
+    path: str = ""
+    t_s: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    x_m: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+    @classmethod
+    def from_table(cls, t: Table, base_dir: Path) -> CsvProfile:
+        rel = t.string("path")
+        path = (base_dir / rel).resolve()
+        if not path.is_file():
+            raise t.fail("path", f"file not found: {path}")
+        try:
+            with path.open(newline="") as fh:
+                rows = list(csv.DictReader(fh))
+            ts = np.array([float(r["t_s"]) for r in rows])
+            xs = np.array([float(r["x_cmd_m"]) for r in rows])
+        except (KeyError, ValueError, TypeError) as exc:
+            raise t.fail("path", f"{path.name} needs numeric columns t_s and x_cmd_m ({exc})") from None
+        if len(ts) < 2 or np.any(np.diff(ts) <= 0):
+            raise t.fail("path", f"{path.name}: t_s must be increasing with at least two rows")
+        return cls(str(path), ts, xs)
+
+    def generate(self, t: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        return np.interp(t, self.t_s, self.x_m)
+
+    def peak_m(self) -> float:
+        return float(np.max(np.abs(self.x_m)))
+
+
+PROFILES: dict[str, type[CommandProfile]] = {p.kind: p for p in (Multisine, Doublet, Hold, CsvProfile)}
+
+
+def parse_profile(t: Table, base_dir: Path) -> CommandProfile:
+    """Read the ``[command]`` table."""
+    kind = t.string("kind", "multisine", choices=PROFILES)
+    profile = PROFILES[kind].from_table(t, base_dir)
+    t.check_unknown()
+    return profile

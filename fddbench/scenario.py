@@ -1,0 +1,456 @@
+"""Scenario files: schema, loading, validation and Monte Carlo draws.
+
+A scenario is a TOML file (see ``scenarios/`` for the built-ins). Every key is validated; a bad
+file raises :class:`~fddbench.errors.ScenarioError` with one line naming file, key and the
+allowed values.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import tomllib
+from dataclasses import dataclass, field, replace
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from .distributions import Distribution, parse_distribution
+from .errors import ScenarioError
+from .faults import Fault, parse_fault
+from .plant.params import (
+    AeroParams,
+    FlightPoint,
+    PlantParams,
+    calibrate_ch0,
+)
+from .profiles import CommandProfile, parse_profile
+from .tables import Table
+
+#: Parameters a scenario may make uncertain; each draw is a multiplicative factor on the nominal.
+UNCERTAIN_PARAMETERS = (
+    "E",
+    "B",
+    "L",
+    "phi_n",
+    "M",
+    "m_rod",
+    "Vm",
+    "C_H0",
+    "C_Halpha",
+    "C_Hdelta",
+    "rho",
+    "V",
+    "alpha",
+    "position_noise",
+    "turbulence_sigma",
+)
+TURBULENCE_KINDS = ("none", "gauss-markov")
+# RK4's stability region reaches |lambda h| ~ 2.8 on the real and imaginary axes; keep a margin.
+RK4_STABLE_LAMBDA_H = 2.5
+
+
+@dataclass(frozen=True)
+class SensorSpec:
+    """Rod-position sensor and flight-data measurement noise."""
+
+    position_noise_m: float = 20e-6
+    quantisation_bits: int = 12
+    qbar_noise_pa: float = 50.0
+    alpha_noise_rad: float = math.radians(0.05)
+    p_noise_rad_s: float = math.radians(0.05)
+    v_noise_mps: float = 0.5
+
+
+@dataclass(frozen=True)
+class TurbulenceSpec:
+    """Turbulence on the true angle of attack: first-order Gauss-Markov process."""
+
+    kind: str = "none"
+    sigma_alpha_rad: float = 0.0
+    tau_s: float = 1.0
+
+
+@dataclass(frozen=True)
+class FccSpec:
+    """Flight-control-computer behaviour beyond the position loop."""
+
+    compensation_offset_m: float = 0.0
+    compensation_delay_s: float = 0.5
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A validated scenario. Construct with :func:`load_scenario`."""
+
+    id: str
+    description: str
+    source: str
+    duration_s: float
+    sample_rate_hz: float
+    integrator_dt_s: float
+    plant: PlantParams
+    flight: FlightPoint
+    command: CommandProfile
+    fcc: FccSpec
+    sensor: SensorSpec
+    turbulence: TurbulenceSpec
+    fault: Fault
+    uncertainty: dict[str, Distribution] = field(default_factory=dict)
+    text: str = ""
+
+    @property
+    def sample_period_s(self) -> float:
+        """Sample period of the computer [s]."""
+        return 1.0 / self.sample_rate_hz
+
+    @property
+    def n_samples(self) -> int:
+        """Samples per run."""
+        return round(self.duration_s * self.sample_rate_hz)
+
+    @property
+    def substeps(self) -> int:
+        """Integrator steps per sample."""
+        return round(self.sample_period_s / self.integrator_dt_s)
+
+    @property
+    def quantisation_step_m(self) -> float:
+        """Rod-sensor LSB [m] over the full stroke; 0 when quantisation is off."""
+        bits = self.sensor.quantisation_bits
+        return 0.0 if bits == 0 else 2.0 * self.plant.actuator.stroke_m / 2**bits
+
+    @property
+    def sha256(self) -> str:
+        """Hash of the file's text, for manifests."""
+        return hashlib.sha256(self.text.encode()).hexdigest()
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """What one Monte Carlo run draws: the true parameters, flight point, noise and fault time."""
+
+    scenario_id: str
+    run: int
+    seed: int
+    plant: PlantParams
+    flight: FlightPoint
+    position_noise_m: float
+    turbulence_sigma_rad: float
+    fault_time_s: float | None
+    factors: dict[str, float]
+    streams: tuple[np.random.SeedSequence, ...]
+
+    def rng(self, name: str) -> np.random.Generator:
+        """Independent generator for one part of the run (``command``, ``sensor``, ...)."""
+        return np.random.default_rng(self.streams[_STREAMS.index(name)])
+
+    def parameters(self) -> dict[str, float | None]:
+        """Flat record of the sampled values, for CSV rows and trace JSON files."""
+        a, h, f = self.plant.actuator, self.plant.aero, self.flight
+        return {
+            "E_pa": a.E,
+            "B_ns_m": a.B,
+            "L_m_s": a.L,
+            "phi_n_m3_s": a.phi_n,
+            "M_kg": a.M,
+            "m_rod_kg": a.m_rod,
+            "Vm_m3": a.Vm,
+            "C_H0": h.C_H0,
+            "C_Halpha_per_rad": h.C_Halpha,
+            "C_Hdelta_per_rad": h.C_Hdelta,
+            "rho_kg_m3": f.rho,
+            "v_mps": f.V,
+            "alpha_rad": f.alpha,
+            "qbar_pa": f.qbar,
+            "position_noise_m": self.position_noise_m,
+            "turbulence_sigma_rad": self.turbulence_sigma_rad,
+            "fault_time_s": self.fault_time_s,
+        }
+
+
+_STREAMS = ("parameters", "command", "sensor", "flight", "turbulence", "fault")
+
+
+def builtin_scenarios() -> dict[str, Path]:
+    """Ids and paths of the scenario files shipped in ``fddbench.scenarios``."""
+    root = resources.files("fddbench.scenarios")
+    return {Path(str(p)).stem: Path(str(p)) for p in root.iterdir() if str(p).endswith(".toml")}
+
+
+def resolve_scenario(id_or_path: str | Path) -> Path:
+    """Path of a scenario given by built-in id or file path."""
+    s = str(id_or_path)
+    known = builtin_scenarios()
+    if s in known:
+        return known[s]
+    p = Path(s)
+    if p.suffix == ".toml" or p.exists():
+        if not p.is_file():
+            raise ScenarioError(s, "", "scenario file not found")
+        return p
+    raise ScenarioError(
+        "--scenario", "", f"unknown scenario {s!r}", ", ".join(sorted(known)) + " or a .toml path"
+    )
+
+
+def load_scenario(id_or_path: str | Path) -> Scenario:
+    """Load and validate a scenario by built-in id or TOML path.
+
+    Parameters
+    ----------
+    id_or_path : str or Path
+        ``addsafe-disconnection`` etc. (see ``fddbench list scenarios``) or a file path.
+
+    Returns
+    -------
+    Scenario
+
+    Raises
+    ------
+    ScenarioError
+        One-line message naming file, key and allowed values.
+    """
+    path = resolve_scenario(id_or_path)
+    text = path.read_text()
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(str(path), "", f"invalid TOML: {exc}") from None
+    return parse_scenario(data, str(path), path.parent, text, default_id=path.stem)
+
+
+def parse_scenario(
+    data: dict, source: str, base_dir: Path, text: str = "", default_id: str = "scenario"
+) -> Scenario:
+    """Validate a parsed scenario table (see :func:`load_scenario`)."""
+    top = Table(data, source, error=ScenarioError)
+    sid = top.string("id", default_id)
+    description = top.string("description")
+    duration = top.number("duration_s", min=0.0, strict_min=True)
+    fs = top.number("sample_rate_hz", 100.0, min=0.0, strict_min=True)
+    dt = top.number("integrator_dt_s", 1e-4, min=0.0, strict_min=True)
+
+    ratio = (1.0 / fs) / dt
+    if abs(ratio - round(ratio)) > 1e-6 * ratio or round(ratio) < 1:
+        raise top.fail(
+            "sample_rate_hz",
+            f"sample period {1 / fs:g} s is not a whole multiple of integrator_dt_s {dt:g} s",
+            f"rates whose period is k * {dt:g} s, e.g. {1 / (dt * max(1, round(ratio))):g} Hz",
+        )
+
+    flight = _parse_flight(top.table("flight", {}))
+    plant = _parse_plant(top.table("plant", {}), flight)
+    lam = _fastest_mode(plant)
+    if lam * dt > RK4_STABLE_LAMBDA_H:
+        raise top.fail(
+            "integrator_dt_s",
+            f"{dt:g} s is beyond RK4's stability limit for the fastest plant mode ({lam:.0f} rad/s)",
+            f"<= {RK4_STABLE_LAMBDA_H / lam:.2e} s",
+        )
+
+    command = parse_profile(top.table("command", {}), base_dir)
+    if command.peak_m() > plant.actuator.stroke_m:
+        raise top.fail(
+            "command",
+            f"command reaches {command.peak_m() * 1e3:.1f} mm, beyond the rod stroke",
+            f"|x_cmd| <= {plant.actuator.stroke_m * 1e3:.1f} mm",
+        )
+    fcc = _parse_fcc(top.table("fcc", {}))
+    sensor = _parse_sensor(top.table("sensor", {}))
+    turbulence = _parse_turbulence(top.table("turbulence", {}))
+    fault = parse_fault(top.table("fault"))
+    support = fault.time_support()
+    if support is not None and not (support[0] >= 0.0 and support[1] < duration):
+        raise ScenarioError(
+            source,
+            "fault.time_s",
+            f"fault time range [{support[0]:g}, {support[1]:g}] s is outside the run",
+            f"within [0, {duration:g}) s",
+        )
+    unc_t = top.table("uncertainty", {})
+    uncertainty = {}
+    for name in list(unc_t.data):
+        if name not in UNCERTAIN_PARAMETERS:
+            raise unc_t.fail(name, "unknown uncertain parameter", ", ".join(UNCERTAIN_PARAMETERS))
+        uncertainty[name] = parse_distribution(unc_t, name, min=0.0)
+    top.check_unknown()
+    return Scenario(
+        id=sid,
+        description=description,
+        source=source,
+        duration_s=duration,
+        sample_rate_hz=fs,
+        integrator_dt_s=dt,
+        plant=plant,
+        flight=flight,
+        command=command,
+        fcc=fcc,
+        sensor=sensor,
+        turbulence=turbulence,
+        fault=fault,
+        uncertainty=uncertainty,
+        text=text,
+    )
+
+
+def _parse_flight(t: Table) -> FlightPoint:
+    d = FlightPoint()
+    fp = FlightPoint(
+        rho=t.number("rho_kg_m3", d.rho, min=0.0, strict_min=True),
+        V=t.number("v_mps", d.V, min=0.0, strict_min=True),
+        alpha=math.radians(t.number("alpha_deg", math.degrees(d.alpha), min=-30.0, max=30.0)),
+        p=math.radians(t.number("p_deg_s", math.degrees(d.p), min=-90.0, max=90.0)),
+    )
+    t.check_unknown()
+    return fp
+
+
+def _parse_plant(t: Table, flight: FlightPoint) -> PlantParams:
+    base = PlantParams.nominal(flight)
+    names = base.to_dict()
+    values: dict[str, float] = {}
+    for name in list(t.data):
+        if name not in names:
+            raise t.fail(name, "unknown plant parameter", ", ".join(sorted(names)))
+        values[name] = t.number(name, min=None if name.startswith("C_H") else 0.0)
+    plant = base.with_values(**values)
+    if "C_H0" not in values and any(k in values for k in ("C_Halpha", "C_Hdelta")):
+        plant = replace(plant, aero=replace(plant.aero, C_H0=calibrate_ch0(plant.aero, flight)))
+    if plant.actuator.m_rod > plant.actuator.M:
+        raise t.fail("m_rod", "rod mass exceeds the connected moving mass M", f"<= {plant.actuator.M:g}")
+    return plant
+
+
+def _parse_fcc(t: Table) -> FccSpec:
+    d = FccSpec()
+    spec = FccSpec(
+        t.number("compensation_offset_m", d.compensation_offset_m),
+        t.number("compensation_delay_s", d.compensation_delay_s, min=0.0),
+    )
+    t.check_unknown()
+    return spec
+
+
+def _parse_sensor(t: Table) -> SensorSpec:
+    d = SensorSpec()
+    spec = SensorSpec(
+        position_noise_m=t.number("position_noise_m", d.position_noise_m, min=0.0),
+        quantisation_bits=t.integer("quantisation_bits", d.quantisation_bits, min=0),
+        qbar_noise_pa=t.number("qbar_noise_pa", d.qbar_noise_pa, min=0.0),
+        alpha_noise_rad=math.radians(t.number("alpha_noise_deg", math.degrees(d.alpha_noise_rad), min=0.0)),
+        p_noise_rad_s=math.radians(t.number("p_noise_deg_s", math.degrees(d.p_noise_rad_s), min=0.0)),
+        v_noise_mps=t.number("v_noise_mps", d.v_noise_mps, min=0.0),
+    )
+    if spec.quantisation_bits > 32:
+        raise t.fail("quantisation_bits", f"{spec.quantisation_bits} bits", "0 (off) to 32")
+    t.check_unknown()
+    return spec
+
+
+def _parse_turbulence(t: Table) -> TurbulenceSpec:
+    kind = t.string("kind", "none", choices=TURBULENCE_KINDS)
+    spec = TurbulenceSpec(
+        kind,
+        math.radians(t.number("sigma_alpha_deg", 0.0, min=0.0)),
+        t.number("tau_s", 1.0, min=0.0, strict_min=True),
+    )
+    t.check_unknown()
+    return spec
+
+
+def _fastest_mode(plant: PlantParams) -> float:
+    """Largest |eigenvalue| [rad/s] of the linearised rod/pressure dynamics over the stroke.
+
+    Checked at the rod mass (after a disconnection the mode is fastest) and near full stroke
+    (where the chamber compressibility term grows).
+    """
+    a = plant.actuator
+    worst = 0.0
+    for mass in (a.M, a.m_rod):
+        for x1 in (0.0, 0.95 * a.stroke_m):
+            c = 2 * a.E * a.Vm / (a.Vm**2 - (a.Ap * x1) ** 2) * a.Ap / a.Ps
+            A = np.array(
+                [
+                    [0.0, 1.0, 0.0],
+                    [0.0, -a.B / mass, a.Ap * a.Ps / mass],
+                    [0.0, -c, -c * (a.L + a.phi_n / a.Ap * 0.5)],
+                ]
+            )
+            worst = max(worst, float(np.max(np.abs(np.linalg.eigvals(A)))))
+    return worst
+
+
+def run_seed_sequence(master_seed: int, run: int) -> np.random.SeedSequence:
+    """Seed of run ``run``: child ``run`` of ``SeedSequence(master_seed).spawn``.
+
+    Built directly from the spawn key, so run i is the same whichever runs are computed and in
+    whatever order or process.
+    """
+    return np.random.SeedSequence(master_seed, spawn_key=(run,))
+
+
+def draw(scenario: Scenario, run: int, seed: int) -> RunSpec:
+    """Monte Carlo draw of run ``run`` for master seed ``seed``.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    run : int
+        Run index (>= 0).
+    seed : int
+        Master seed of the campaign.
+
+    Returns
+    -------
+    RunSpec
+    """
+    if run < 0:
+        raise ValueError("run index must be >= 0")
+    streams = tuple(run_seed_sequence(seed, run).spawn(len(_STREAMS)))
+    rng = np.random.default_rng(streams[_STREAMS.index("parameters")])
+    # Draw every listed factor in a fixed order so adding a key changes only its own value.
+    factors = {
+        name: scenario.uncertainty[name].sample(rng) if name in scenario.uncertainty else 1.0
+        for name in UNCERTAIN_PARAMETERS
+    }
+    a, h = scenario.plant.actuator, scenario.plant.aero
+    actuator = replace(
+        a,
+        E=a.E * factors["E"],
+        B=a.B * factors["B"],
+        L=a.L * factors["L"],
+        phi_n=a.phi_n * factors["phi_n"],
+        M=a.M * factors["M"],
+        m_rod=a.m_rod * factors["m_rod"],
+        Vm=a.Vm * factors["Vm"],
+    )
+    aero: AeroParams = replace(
+        h,
+        C_H0=h.C_H0 * factors["C_H0"],
+        C_Halpha=h.C_Halpha * factors["C_Halpha"],
+        C_Hdelta=h.C_Hdelta * factors["C_Hdelta"],
+    )
+    f = scenario.flight
+    flight = FlightPoint(
+        rho=f.rho * factors["rho"], V=f.V * factors["V"], alpha=f.alpha * factors["alpha"], p=f.p
+    )
+    fault_rng = np.random.default_rng(streams[_STREAMS.index("fault")])
+    t_f = scenario.fault.draw_time(fault_rng)
+    if t_f is not None:
+        # Faults act from the first sample at or after the drawn time (zero-order hold grid).
+        k = math.ceil(t_f * scenario.sample_rate_hz - 1e-9)
+        t_f = min(k, scenario.n_samples - 1) / scenario.sample_rate_hz
+    return RunSpec(
+        scenario_id=scenario.id,
+        run=run,
+        seed=seed,
+        plant=PlantParams(actuator, aero),
+        flight=flight,
+        position_noise_m=scenario.sensor.position_noise_m * factors["position_noise"],
+        turbulence_sigma_rad=scenario.turbulence.sigma_alpha_rad * factors["turbulence_sigma"],
+        fault_time_s=t_f,
+        factors=factors,
+        streams=streams,
+    )

@@ -1,0 +1,131 @@
+"""Truth simulation of one run: command, FCC position loop, plant, sensor, fault injection."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .faults import Effects
+from .plant.aero import load_terms, rod_force
+from .plant.kernels import simulate_closed_loop
+from .scenario import RunSpec, Scenario, draw, load_scenario
+from .trial import Observations, Trial, Truth
+
+
+def gauss_markov(n: int, dt: float, sigma: float, tau: float, rng: np.random.Generator) -> np.ndarray:
+    """First-order Gauss-Markov sequence with stationary std ``sigma`` and correlation time ``tau``.
+
+    Exact discretisation ``a_k+1 = phi a_k + sqrt(1 - phi^2) sigma w_k``, ``phi = exp(-dt/tau)``,
+    started from the stationary distribution.
+    """
+    w = rng.standard_normal(n)
+    if sigma == 0.0:
+        return np.zeros(n)
+    phi = np.exp(-dt / tau)
+    out = np.empty(n)
+    out[0] = sigma * w[0]
+    c = np.sqrt(1.0 - phi * phi) * sigma
+    for k in range(1, n):
+        out[k] = phi * out[k - 1] + c * w[k]
+    return out
+
+
+def simulate(scenario: Scenario | str, run: int = 0, seed: int = 0, *, spec: RunSpec | None = None) -> Trial:
+    """Simulate run ``run`` of ``scenario`` for master seed ``seed``.
+
+    Parameters
+    ----------
+    scenario : Scenario or str
+        A loaded scenario, a built-in id or a TOML path.
+    run : int
+        Run index; its randomness comes from child ``run`` of ``SeedSequence(seed)``.
+    seed : int
+        Master seed.
+    spec : RunSpec, optional
+        A draw to use instead of ``draw(scenario, run, seed)`` (for controlled experiments).
+
+    Returns
+    -------
+    Trial
+    """
+    if not hasattr(scenario, "fault"):
+        scenario = load_scenario(scenario)
+    spec = spec or draw(scenario, run, seed)
+    n, Ts = scenario.n_samples, scenario.sample_period_s
+    t = np.arange(n) * Ts
+    act, aero = spec.plant.actuator, spec.plant.aero
+
+    x_cmd = scenario.command.generate(t, spec.rng("command"))
+    fault_on = np.zeros(n, dtype=bool)
+    if spec.fault_time_s is not None:
+        fault_on = t >= spec.fault_time_s - 1e-9
+        comp = scenario.fcc
+        if comp.compensation_offset_m != 0.0:
+            x_cmd = x_cmd + np.where(
+                t >= spec.fault_time_s + comp.compensation_delay_s, comp.compensation_offset_m, 0.0
+            )
+
+    turb_rng = spec.rng("turbulence")
+    turb = (
+        gauss_markov(n, Ts, spec.turbulence_sigma_rad, scenario.turbulence.tau_s, turb_rng)
+        if scenario.turbulence.kind == "gauss-markov"
+        else np.zeros(n)
+    )
+    fl = spec.flight
+    alpha_true = fl.alpha + turb
+    qbar_true = np.full(n, fl.qbar)
+    p_true = np.full(n, fl.p)
+    v_true = np.full(n, fl.V)
+    gain, ch_const = load_terms(qbar_true, alpha_true, p_true, v_true, aero, act.r)
+
+    effects = Effects.healthy(n, act)
+    scenario.fault.apply(effects, fault_on, act)
+
+    sensor_rng = spec.rng("sensor")
+    noise = spec.position_noise_m * sensor_rng.standard_normal(n)
+    pvec = spec.plant.vector()
+    # Start at rest on the first command with the chambers balancing the aero load.
+    x1_0 = float(x_cmd[0])
+    f0 = effects.connection[0] * float(rod_force(x1_0, gain[0], ch_const[0], aero.C_Hdelta, act.r))
+    x0 = np.array([x1_0, 0.0, -f0 / act.stall_force_n])
+    X, y, u = simulate_closed_loop(
+        x0,
+        scenario.substeps,
+        scenario.integrator_dt_s,
+        x_cmd,
+        noise,
+        scenario.quantisation_step_m,
+        act.K,
+        effects.connection,
+        effects.mass,
+        effects.u_offset,
+        effects.u_override,
+        effects.y_bias,
+        effects.jammed,
+        gain,
+        ch_const,
+        pvec,
+    )
+
+    s = scenario.sensor
+    frng = spec.rng("flight")
+    obs = Observations(
+        t=t,
+        x_cmd=x_cmd,
+        u=u,
+        y=y,
+        qbar=qbar_true + s.qbar_noise_pa * frng.standard_normal(n),
+        alpha=alpha_true + s.alpha_noise_rad * frng.standard_normal(n),
+        p=p_true + s.p_noise_rad_s * frng.standard_normal(n),
+        V=v_true + s.v_noise_mps * frng.standard_normal(n),
+    )
+    force = X[:, 3] * rod_force(X[:, 0], gain, ch_const, aero.C_Hdelta, act.r)
+    truth = Truth(x=X, fault=fault_on, alpha=alpha_true, aero_force=force)
+    return Trial(
+        scenario_id=scenario.id,
+        run=run,
+        seed=seed,
+        observations=obs,
+        truth=truth,
+        fault_time=spec.fault_time_s,
+        parameters=spec.parameters(),
+    )

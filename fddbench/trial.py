@@ -1,0 +1,106 @@
+"""What one simulated run produces: observations for detectors and truth for scoring."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Observations:
+    """What the flight-control computer sees, sample by sample; all a detector may use.
+
+    Attributes
+    ----------
+    t : ndarray, shape (n,)
+        Sample times [s].
+    x_cmd : ndarray, shape (n,)
+        Commanded rod position [m].
+    u : ndarray, shape (n,)
+        Normalised valve command sent at ``t_k`` and held until ``t_k+1`` [-].
+    y : ndarray, shape (n,)
+        Measured rod position [m] (noise and quantisation included).
+    qbar, alpha, p, V : ndarray, shape (n,)
+        Measured flight data: dynamic pressure [Pa], angle of attack [rad], roll rate [rad/s],
+        true airspeed [m/s].
+    """
+
+    t: np.ndarray
+    x_cmd: np.ndarray
+    u: np.ndarray
+    y: np.ndarray
+    qbar: np.ndarray
+    alpha: np.ndarray
+    p: np.ndarray
+    V: np.ndarray
+
+    @property
+    def n_samples(self) -> int:
+        """Number of samples."""
+        return int(self.t.shape[0])
+
+    @property
+    def sample_period(self) -> float:
+        """Sample period [s]."""
+        return float(self.t[1] - self.t[0]) if self.n_samples > 1 else 0.0
+
+    def head(self, n: int) -> Observations:
+        """The first ``n`` samples (used to check that detectors are causal)."""
+        return Observations(**{k: v[:n].copy() for k, v in vars(self).items()})
+
+    def replace_signals(self, **signals: np.ndarray) -> Observations:
+        """Copy with some signals replaced."""
+        data = {k: v.copy() for k, v in vars(self).items()}
+        data.update(signals)
+        return Observations(**data)
+
+
+@dataclass(frozen=True)
+class Truth:
+    """Simulation truth, never shown to detectors.
+
+    Attributes
+    ----------
+    x : ndarray, shape (n, 4)
+        Rod position [m], velocity [m/s], pressure difference / Ps [-], connection [-] at the
+        sample times.
+    fault : ndarray of bool, shape (n,)
+        Fault active over the interval starting at each sample.
+    alpha : ndarray, shape (n,)
+        True angle of attack including turbulence [rad].
+    aero_force : ndarray, shape (n,)
+        Aerodynamic force carried by the rod [N] (zero once disconnected).
+    """
+
+    x: np.ndarray
+    fault: np.ndarray
+    alpha: np.ndarray
+    aero_force: np.ndarray
+
+
+@dataclass(frozen=True)
+class Trial:
+    """One simulated run.
+
+    Attributes
+    ----------
+    scenario_id : str
+    run : int
+    seed : int
+        Master seed; the run's own seed is child ``run`` of ``SeedSequence(seed)``.
+    observations : Observations
+    truth : Truth
+    fault_time : float or None
+        Fault onset on the sample grid [s]; None for a fault-free run.
+    parameters : dict
+        The sampled (true) parameters of this run.
+    """
+
+    scenario_id: str
+    run: int
+    seed: int
+    observations: Observations
+    truth: Truth
+    fault_time: float | None
+    parameters: dict[str, float | None] = field(default_factory=dict)

@@ -1,0 +1,67 @@
+"""``fddbench simulate`` and ``fddbench list scenarios`` from a user's shell."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pandas as pd
+
+from fddbench.cli.simulate_cmd import TRACE_COLUMNS
+
+
+def fddbench(*args: str, cwd=None) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "fddbench", *args],
+        capture_output=True,
+        text=True,
+        cwd=cwd,
+        check=False,
+    )
+
+
+def test_simulate_writes_trace_and_parameters(tmp_path) -> None:
+    out = tmp_path / "trace.csv"
+    res = fddbench(
+        "simulate",
+        "--scenario",
+        "addsafe-disconnection",
+        "--run",
+        "2",
+        "--seed",
+        "9",
+        "--out",
+        str(out),
+    )
+    assert res.returncode == 0, res.stderr
+    frame = pd.read_csv(out)
+    assert tuple(frame.columns) == TRACE_COLUMNS
+    assert len(frame) == 2000
+    meta = json.loads(out.with_suffix(".json").read_text())
+    assert meta["fault_time_s"] == 10.0
+    assert meta["parameters"]["E_pa"] > 0
+    assert frame.loc[frame.t_s >= 10.0, "fault"].all() and not frame.loc[frame.t_s < 10.0, "fault"].any()
+    assert (frame.loc[frame.fault == 1, "x4"] == 0).all()
+
+
+def test_list_scenarios() -> None:
+    res = fddbench("list", "scenarios")
+    assert res.returncode == 0
+    for sid in ("addsafe-disconnection", "addsafe-nominal", "addsafe-quiet"):
+        assert sid in res.stdout
+
+
+def test_bad_scenario_file_is_one_line_exit_2(scenario_file, tmp_path) -> None:
+    path = scenario_file(changes={"sensor": {"position_noise_m": -1.0}})
+    res = fddbench("simulate", "--scenario", str(path), "--out", str(tmp_path / "t.csv"))
+    assert res.returncode == 2
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and "sensor.position_noise_m" in lines[0] and str(path) in lines[0]
+    assert "Traceback" not in res.stderr
+
+
+def test_scenario_path_works_like_an_id(scenario_file, tmp_path) -> None:
+    path = scenario_file(base="addsafe-quiet")
+    res = fddbench("simulate", "--scenario", str(path), "--out", str(tmp_path / "t.csv"))
+    assert res.returncode == 0, res.stderr
