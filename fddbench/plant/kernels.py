@@ -16,7 +16,7 @@ from .params import P_AP, P_B, P_CHD, P_E, P_L, P_PHIN, P_PS, P_R, P_VM
 
 
 @njit(cache=True, inline="always")
-def rhs(x1, x2, x3, x4, u, mass, gain, ch_const, p, jammed):  # noqa: PLR0913
+def rhs(x1, x2, x3, x4, u, mass, gain, ch_const, p, jammed):
     """Derivative of eq. (14) as a tuple (dx1, dx2, dx3); dx4 is always zero."""
     c = _constants(p, mass)
     return _rhs_c(x1, x2, x3, x4, u, gain, ch_const, jammed, c)
@@ -67,7 +67,7 @@ def _rhs_c(x1, x2, x3, x4, u, gain, ch_const, jammed, c):
 
 
 @njit(cache=True, inline="always")
-def rk4_steps(x1, x2, x3, x4, n, h, u, mass, gain, ch_const, p, jammed):  # noqa: PLR0913
+def rk4_steps(x1, x2, x3, x4, n, h, u, mass, gain, ch_const, p, jammed):
     """``n`` RK4 steps of size ``h`` with constant inputs; returns the new (x1, x2, x3)."""
     c = _constants(p, mass)
     hh = 0.5 * h

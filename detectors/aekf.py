@@ -1,0 +1,122 @@
+"""``aekf``: the adaptive EKF of the paper (after Boizot et al.), eq. (8)-(13) and (16)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from fddbench.detector import Detector, DetectorOutput, NominalModel
+from fddbench.estimation.filters import (
+    INNOVATION_KINDS,
+    NORMALISATIONS,
+    Q_SCALINGS,
+    AdaptiveSettings,
+    run_augmented_filter,
+)
+from fddbench.trial import Observations
+
+from .ekf import EKFTuning
+
+
+@dataclass(frozen=True)
+class AEKFTuning(EKFTuning):
+    """Tuning of the A-EKF: the EKF's fields plus the adaptation of eq. (8)-(13).
+
+    Attributes
+    ----------
+    window_s : float
+        Innovation window T of eq. (10) [s].
+    rise_s : float
+        Time constant T of F in eq. (12) [s] (the paper uses one T for both).
+    theta1 : float
+        theta_1 of eq. (12); theta rises towards 2 theta_1.
+    lam : float
+        lambda of eq. (11): rate of return of theta to 1 [1/s].
+    gamma0, gamma1 : float
+        Thresholds of mu (eq. 13) on the innovation statistic; in m^2 s when
+        ``normalisation = "none"``, dimensionless (a ratio) when ``"baseline"``.
+    innovation : str
+        ``residual``: squared filter residuals over the window (the paper's text);
+        ``prediction``: Boizot's open-loop prediction from the estimate at t - T.
+    normalisation : str
+        ``none``: compare I itself with gamma (the paper);
+        ``baseline``: compare I with its own mean over ``baseline_s`` ending one window earlier,
+        which makes gamma independent of the run's noise level and model mismatch.
+    baseline_s : float
+        Length of that baseline [s].
+    q_scaling : str
+        ``boizot``: Q_theta = theta Delta Q Delta, Delta = diag(1, 1, 1, theta), as eq. (8)/(16);
+        ``fault-only``: only the x4 entry adapts (theta^3 Q44), as the paper's text on eq. (16)
+        says ("only the covariance of the augmented state related to the fault").
+    """
+
+    q: tuple[float, float, float, float] = (1e-5, 1e-3, 1e-3, 1e-2)
+    persistence_s: float = 0.0
+    window_s: float = 0.3
+    rise_s: float = 0.3
+    theta1: float = 30.0
+    lam: float = 0.5
+    gamma0: float = 5.0
+    gamma1: float = 8.0
+    innovation: str = "prediction"
+    normalisation: str = "baseline"
+    baseline_s: float = 5.0
+    q_scaling: str = "fault-only"
+
+    def validate(self) -> tuple[str, str] | None:
+        """Return (key, problem) for the first invalid value, or None."""
+        problem = super().validate()
+        if problem:
+            return problem
+        if self.window_s <= 0 or self.rise_s <= 0 or self.baseline_s <= 0:
+            return "window_s", "window_s, rise_s and baseline_s must be > 0"
+        if self.theta1 <= 1:
+            return "theta1", "must be > 1"
+        if self.lam < 0:
+            return "lam", "must be >= 0"
+        if not self.gamma1 > self.gamma0:
+            return "gamma1", f"must be greater than gamma0 ({self.gamma0:g})"
+        for key, value, allowed in (
+            ("innovation", self.innovation, INNOVATION_KINDS),
+            ("normalisation", self.normalisation, NORMALISATIONS),
+            ("q_scaling", self.q_scaling, Q_SCALINGS),
+        ):
+            if value not in allowed:
+                return key, f"{value!r} is not one of {', '.join(allowed)}"
+        return None
+
+
+class AEKF(Detector):
+    """Adaptive EKF: x4's process noise grows with theta when the innovation rises."""
+
+    id = "aekf"
+    summary = "Adaptive EKF (Boizot et al.): Q adapted by the innovation; fault when x4_hat in [-eps, eps]"
+    Tuning = AEKFTuning
+
+    def run(self, observations: Observations, model: NominalModel) -> DetectorOutput:
+        """Filter the whole trial (causal: sample k uses samples 0..k only)."""
+        t = self.tuning
+        Ts = model.sample_period
+        adaptive = AdaptiveSettings(
+            enabled=True,
+            window_n=max(1, int(round(t.window_s / Ts))),
+            rise_s=t.rise_s,
+            theta1=t.theta1,
+            lam=t.lam,
+            gamma0=t.gamma0,
+            gamma1=t.gamma1,
+            innovation=t.innovation,
+            baseline_n=int(round(t.baseline_s / Ts)) if t.normalisation == "baseline" else 0,
+            fault_only=t.q_scaling == "fault-only",
+        )
+        return run_augmented_filter(
+            observations,
+            model,
+            q=t.q,
+            r_scale=t.r_scale,
+            p0=t.p0,
+            substeps=t.substeps,
+            epsilon=t.epsilon,
+            persistence_s=t.persistence_s,
+            adaptive=adaptive,
+            implementation=t.implementation,
+        )

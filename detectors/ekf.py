@@ -1,0 +1,81 @@
+"""``ekf``: the paper's extended Kalman filter on the augmented actuator model (eq. 5-7, 14)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from fddbench.detector import Detector, DetectorOutput, NominalModel
+from fddbench.estimation.filters import IMPLEMENTATIONS, AdaptiveSettings, run_augmented_filter
+from fddbench.trial import Observations
+
+
+@dataclass(frozen=True)
+class EKFTuning:
+    """Tuning of the EKF.
+
+    Attributes
+    ----------
+    q : tuple of 4 floats
+        Diagonal of Q in (state unit / s)^2; per sample ``Qd = Q Ts^2``. Default: calibrated on
+        ``addsafe-nominal`` / ``addsafe-disconnection`` (see ``detectors/README.md``).
+    r_scale : float
+        R as a multiple of the nominal sensor variance (noise^2 + LSB^2 / 12).
+    p0 : tuple of 4 floats
+        Diagonal of the initial covariance P(0) (m^2, (m/s)^2, -, -).
+    substeps : int
+        RK4 / Taylor-4 substeps per sample for the prediction (stable for >= 4 at 100 Hz).
+    epsilon : float
+        Fault band: alarm while |x4_hat| <= epsilon.
+    persistence_s : float
+        Time x4_hat must stay in the band before the alarm is raised [s].
+    implementation : str
+        ``compiled`` (numba kernel) or ``reference`` (numpy oracle, slow).
+    """
+
+    q: tuple[float, float, float, float] = (1e-5, 1e-3, 1e-3, 100.0)
+    r_scale: float = 1.0
+    p0: tuple[float, float, float, float] = (1e-9, 1e-4, 1e-3, 1e-2)
+    substeps: int = 10
+    epsilon: float = 0.02
+    persistence_s: float = 0.0
+    implementation: str = "compiled"
+
+    def validate(self) -> tuple[str, str] | None:
+        """Return (key, problem) for the first invalid value, or None."""
+        if len(self.q) != 4 or any(v < 0 for v in self.q):
+            return "q", "needs 4 non-negative entries"
+        if len(self.p0) != 4 or any(v <= 0 for v in self.p0):
+            return "p0", "needs 4 positive entries"
+        if self.r_scale <= 0:
+            return "r_scale", "must be > 0"
+        if self.substeps < 1:
+            return "substeps", "must be >= 1"
+        if self.epsilon < 0 or self.persistence_s < 0:
+            return "epsilon", "epsilon and persistence_s must be >= 0"
+        if self.implementation not in IMPLEMENTATIONS:
+            return "implementation", f"must be one of {', '.join(IMPLEMENTATIONS)}"
+        return None
+
+
+class EKF(Detector):
+    """EKF estimating x4; fault declared while x4_hat is inside [-epsilon, epsilon]."""
+
+    id = "ekf"
+    summary = "EKF on the augmented 4-state actuator model; fault when x4_hat in [-eps, eps]"
+    Tuning = EKFTuning
+
+    def run(self, observations: Observations, model: NominalModel) -> DetectorOutput:
+        """Filter the whole trial (causal: sample k uses samples 0..k only)."""
+        t = self.tuning
+        return run_augmented_filter(
+            observations,
+            model,
+            q=t.q,
+            r_scale=t.r_scale,
+            p0=t.p0,
+            substeps=t.substeps,
+            epsilon=t.epsilon,
+            persistence_s=t.persistence_s,
+            adaptive=AdaptiveSettings(enabled=False),
+            implementation=t.implementation,
+        )

@@ -1,0 +1,54 @@
+"""``fddbench list detectors|tunings`` and ``fddbench check-detector``."""
+
+from __future__ import annotations
+
+import typer
+
+from ..checks import run_checks
+from ..detector import read_tuning_file
+from ..registry import list_tunings, load_detector_class, make_detector, registered, tuning_files
+from .app import app
+from .list_cmd import list_app
+from .options import parse_sets
+
+
+@list_app.command("detectors")
+def list_detectors() -> None:
+    """Registered detectors (entry-point group ``fddbench.detectors``) with their tunings."""
+    for did, spec in registered().items():
+        cls = spec.load()
+        typer.echo(f"{did:<18} {cls.summary}")
+        typer.echo(f"{'':<18} tunings: {', '.join(list_tunings(did))}   [{spec.target}, {spec.distribution}]")
+
+
+@list_app.command("tunings")
+def list_tunings_command(detector: str | None = typer.Argument(None, help="Only this detector.")) -> None:
+    """Tunings shipped for each detector, with their descriptions."""
+    ids = [detector] if detector else list(registered())
+    for did in ids:
+        cls = load_detector_class(did)
+        typer.echo(f"{did}:")
+        typer.echo(f"  {'default':<12} the {cls.Tuning.__name__} defaults")
+        for name, path in sorted(tuning_files(did).items()):
+            _, desc, _ = read_tuning_file(path)
+            typer.echo(f"  {name:<12} {desc}")
+
+
+@app.command("check-detector")
+def check_detector(
+    detector: str = typer.Argument(..., help="Detector id or path/to/file.py:ClassName."),
+    tuning: str | None = typer.Option(None, help="Tuning name or TOML path."),
+    set_: list[str] | None = typer.Option(None, "--set", help="Tuning override key=value (repeatable)."),
+) -> None:
+    """Run the contract checks on a detector and report each; exit 1 if any fails."""
+    overrides = parse_sets(set_)
+    make_detector(detector, tuning, overrides)  # bad id / tuning / key: one-line error, exit 2
+    results = run_checks(lambda: make_detector(detector, tuning, overrides))
+    for r in results:
+        mark = "PASS" if r.passed else "FAIL"
+        typer.echo(f"{mark}  {r.name:<18} {r.message}")
+    failed = [r.name for r in results if not r.passed]
+    if failed:
+        typer.echo(f"{len(failed)} of {len(results)} checks failed: {', '.join(failed)}")
+        raise typer.Exit(1)
+    typer.echo(f"all {len(results)} checks passed")

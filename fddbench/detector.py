@@ -1,0 +1,304 @@
+"""The detector plugin interface: tunings, the nominal model, outputs, and two base classes.
+
+A detector is a class with
+
+- ``id`` and ``summary`` (strings) and ``Tuning`` (a frozen dataclass with defaults);
+- a constructor that only stores the tuning: ``Detector(tuning=None, **overrides)``;
+- ``params()`` returning exactly the tuning it runs with, as a dict;
+- ``run(observations, model) -> DetectorOutput`` over a whole trial, causal: the output at
+  sample k depends on samples 0..k only (``fddbench check-detector`` verifies it).
+
+:class:`StreamingDetector` derives ``run`` from ``reset`` and ``step`` for simple or real-time
+plugins.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+import typing
+from abc import ABC, abstractmethod
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, ClassVar
+
+import numpy as np
+
+from .errors import InputError
+from .plant.aero import load_terms
+from .plant.kernels import rhs as _rhs_kernel
+from .plant.params import FlightPoint, PlantParams
+from .trial import Observations
+
+
+@dataclass(frozen=True)
+class NominalModel:
+    """What a detector may know about the plant: nominal values and measured flight data.
+
+    Never the truth or the sampled parameters of the run.
+
+    Attributes
+    ----------
+    plant : PlantParams
+        Nominal parameters (C_H0 calibrated at the scenario's reference flight point).
+    flight : FlightPoint
+        The scenario's reference flight point (nominal, not the run's draw).
+    sample_period : float
+        Sample period [s].
+    position_noise_m : float
+        Nominal rod-sensor noise std [m] (from the sensor's datasheet, not the run's draw).
+    quantisation_step_m : float
+        Rod-sensor LSB [m]; 0 when the sensor is not quantised.
+    gain, ch_const : ndarray, shape (n,)
+        Aerodynamic load terms per sample computed from the *measured* flight data
+        (see :func:`fddbench.plant.aero.load_terms`).
+    """
+
+    plant: PlantParams
+    flight: FlightPoint
+    sample_period: float
+    position_noise_m: float
+    quantisation_step_m: float
+    gain: np.ndarray
+    ch_const: np.ndarray
+
+    @classmethod
+    def from_scenario(cls, scenario: Any, observations: Observations) -> NominalModel:
+        """Nominal model of ``scenario`` fed with the measured flight data of ``observations``."""
+        plant = scenario.plant
+        gain, ch = load_terms(
+            observations.qbar,
+            observations.alpha,
+            observations.p,
+            observations.V,
+            plant.aero,
+            plant.actuator.r,
+        )
+        return cls(
+            plant=plant,
+            flight=scenario.flight,
+            sample_period=scenario.sample_period_s,
+            position_noise_m=scenario.sensor.position_noise_m,
+            quantisation_step_m=scenario.quantisation_step_m,
+            gain=gain,
+            ch_const=ch,
+        )
+
+    @property
+    def vector(self) -> np.ndarray:
+        """Plant vector for the compiled kernels."""
+        return self.plant.vector()
+
+    @property
+    def measurement_variance(self) -> float:
+        """Nominal variance of the rod measurement [m^2]: noise plus uniform quantisation error."""
+        return self.position_noise_m**2 + self.quantisation_step_m**2 / 12.0
+
+    def head(self, n: int) -> NominalModel:
+        """The model restricted to the first ``n`` samples."""
+        return dataclasses.replace(self, gain=self.gain[:n].copy(), ch_const=self.ch_const[:n].copy())
+
+    def f(self, x: np.ndarray, u: float, k: int) -> np.ndarray:
+        """Nominal right-hand side of eq. (14) at sample ``k``'s flight data (x4 a constant)."""
+        d = _rhs_kernel(
+            x[0],
+            x[1],
+            x[2],
+            x[3],
+            u,
+            self.plant.actuator.M,
+            self.gain[k],
+            self.ch_const[k],
+            self.vector,
+            False,
+        )
+        return np.array([d[0], d[1], d[2], 0.0])
+
+    @staticmethod
+    def h(x: np.ndarray) -> float:
+        """Output map: the rod position."""
+        return float(x[0])
+
+
+@dataclass
+class DetectorOutput:
+    """What a detector returns for one trial.
+
+    Attributes
+    ----------
+    alarm : ndarray of bool, shape (n,)
+        Fault declared at each sample.
+    indicator : ndarray of float, shape (n,)
+        Larger = more faulty; thresholding it gives trade-off curves.
+    estimate : ndarray, shape (n,), optional
+        Estimate of the fault parameter (x4 for the built-in filters).
+    variance : ndarray, shape (n,), optional
+        Its variance.
+    states : ndarray, shape (n, m), optional
+        State estimates.
+    state_variances : ndarray, shape (n, m), optional
+        Their variances (diagonal of P).
+    traces : dict of str to ndarray, optional
+        Named extra per-sample signals for plots (``theta``, ``innovation``, ...).
+    """
+
+    alarm: np.ndarray
+    indicator: np.ndarray
+    estimate: np.ndarray | None = None
+    variance: np.ndarray | None = None
+    states: np.ndarray | None = None
+    state_variances: np.ndarray | None = None
+    traces: dict[str, np.ndarray] = field(default_factory=dict)
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """Every per-sample array by name (traces prefixed ``trace.``)."""
+        out = {"alarm": self.alarm, "indicator": self.indicator}
+        for name in ("estimate", "variance", "states", "state_variances"):
+            if getattr(self, name) is not None:
+                out[name] = getattr(self, name)
+        out.update({f"trace.{k}": v for k, v in self.traces.items()})
+        return out
+
+
+def persistent(condition: np.ndarray, samples: int) -> np.ndarray:
+    """Alarm once ``condition`` has held for ``samples`` consecutive samples (causal).
+
+    ``samples <= 1`` returns ``condition`` itself.
+    """
+    cond = np.asarray(condition, dtype=bool)
+    if samples <= 1:
+        return cond.copy()
+    run = np.zeros(len(cond), dtype=np.int64)
+    count = 0
+    for k, c in enumerate(cond):
+        count = count + 1 if c else 0
+        run[k] = count
+    return run >= samples
+
+
+# --------------------------------------------------------------------------------------------
+# Tunings
+
+
+def tuning_fields(tuning_cls: type) -> dict[str, Any]:
+    """Field name -> resolved type of a tuning dataclass."""
+    hints = typing.get_type_hints(tuning_cls)
+    return {f.name: hints[f.name] for f in dataclasses.fields(tuning_cls)}
+
+
+def _type_name(tp: Any) -> str:
+    return getattr(tp, "__name__", str(tp))
+
+
+def coerce_value(tuning_cls: type, key: str, value: Any, source: str) -> Any:
+    """Check/convert ``value`` for field ``key``; strings (from ``--set``) are parsed."""
+    fields_ = tuning_fields(tuning_cls)
+    if key not in fields_:
+        raise InputError(source, key, f"unknown tuning key for {tuning_cls.__qualname__}", ", ".join(fields_))
+    tp = fields_[key]
+    origin = typing.get_origin(tp)
+    try:
+        if isinstance(value, str) and tp is not str:
+            if tp is bool:
+                if value.lower() not in ("true", "false", "1", "0", "yes", "no"):
+                    raise ValueError(value)
+                return value.lower() in ("true", "1", "yes")
+            if origin is tuple:
+                parts = [p for p in value.strip("()[]").split(",") if p.strip()]
+                return tuple(float(p) for p in parts)
+            return tp(value)
+        if tp is float and isinstance(value, int | float) and not isinstance(value, bool):
+            return float(value)
+        if tp is int and isinstance(value, int) and not isinstance(value, bool):
+            return value
+        if tp is bool and isinstance(value, bool):
+            return value
+        if tp is str and isinstance(value, str):
+            return value
+        if origin is tuple and isinstance(value, list | tuple):
+            return tuple(float(v) for v in value)
+    except (TypeError, ValueError):
+        pass
+    raise InputError(source, key, f"expected {_type_name(tp)}, got {value!r}")
+
+
+def make_tuning(tuning_cls: type, values: dict[str, Any], source: str) -> Any:
+    """Build a tuning from defaults plus ``values`` (checked key by key)."""
+    coerced = {k: coerce_value(tuning_cls, k, v, source) for k, v in values.items()}
+    tuning = tuning_cls(**coerced)
+    validate = getattr(tuning, "validate", None)
+    if validate is not None:
+        problem = validate()
+        if problem:
+            key, msg = problem
+            raise InputError(source, key, msg)
+    return tuning
+
+
+def read_tuning_file(path: Path) -> tuple[str | None, str, dict[str, Any]]:
+    """Read a tuning TOML: ``(detector id or None, description, params)``."""
+    try:
+        data = tomllib.loads(path.read_text())
+    except (OSError, tomllib.TOMLDecodeError) as exc:
+        raise InputError(str(path), "", f"cannot read tuning file: {exc}") from None
+    unknown = set(data) - {"detector", "description", "params"}
+    if unknown:
+        raise InputError(str(path), sorted(unknown)[0], "unknown key", "detector, description, params")
+    params = data.get("params", {})
+    if not isinstance(params, dict):
+        raise InputError(str(path), "params", "expected a table")
+    return data.get("detector"), str(data.get("description", "")), params
+
+
+# --------------------------------------------------------------------------------------------
+# Base classes
+
+
+class Detector(ABC):
+    """Base class of detectors. Subclasses set ``id``, ``summary``, ``Tuning`` and ``run``."""
+
+    id: ClassVar[str] = ""
+    summary: ClassVar[str] = ""
+    Tuning: ClassVar[type] = type(None)
+
+    def __init__(self, tuning: Any = None, **overrides: Any) -> None:
+        base = tuning if tuning is not None else self.Tuning()
+        if overrides:
+            values = dataclasses.asdict(base)
+            values.update(overrides)
+            base = make_tuning(self.Tuning, values, f"{self.id} tuning")
+        self.tuning = base
+
+    def params(self) -> dict[str, Any]:
+        """The tuning this detector runs with."""
+        return dataclasses.asdict(self.tuning)
+
+    @abstractmethod
+    def run(self, observations: Observations, model: NominalModel) -> DetectorOutput:
+        """Process a whole trial; causal."""
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}({self.tuning!r})"
+
+
+class StreamingDetector(Detector):
+    """A detector written sample by sample; ``run`` is derived and causal by construction."""
+
+    @abstractmethod
+    def reset(self, model: NominalModel) -> None:
+        """Prepare for a new trial."""
+
+    @abstractmethod
+    def step(self, k: int, observations: Observations, model: NominalModel) -> tuple[bool, float]:
+        """Process sample ``k`` (read only index ``k`` of the observations); return (alarm, indicator)."""
+
+    def run(self, observations: Observations, model: NominalModel) -> DetectorOutput:
+        """Call :meth:`reset` then :meth:`step` for every sample."""
+        self.reset(model)
+        n = observations.n_samples
+        alarm = np.zeros(n, dtype=bool)
+        indicator = np.zeros(n)
+        for k in range(n):
+            a, i = self.step(k, observations, model)
+            alarm[k], indicator[k] = bool(a), float(i)
+        return DetectorOutput(alarm=alarm, indicator=indicator)

@@ -1,0 +1,1 @@
+"""Shared numerical kernels of the filters: Jacobian, transition matrices, (A-)EKF loops."""

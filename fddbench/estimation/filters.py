@@ -1,0 +1,108 @@
+"""Glue between detector tunings and the (A-)EKF kernels: initial state, kernel call, outputs."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..detector import DetectorOutput, NominalModel, persistent
+from ..plant.aero import rod_force
+from ..trial import Observations
+from .kernels import run_filter
+from .reference import filter_reference
+
+INNOVATION_KINDS = ("residual", "prediction")
+NORMALISATIONS = ("none", "baseline")
+Q_SCALINGS = ("boizot", "fault-only")
+IMPLEMENTATIONS = ("compiled", "reference")
+
+
+@dataclass(frozen=True)
+class AdaptiveSettings:
+    """A-EKF settings in kernel units (samples, codes); ``enabled=False`` gives the plain EKF."""
+
+    enabled: bool = False
+    window_n: int = 30
+    rise_s: float = 0.3
+    theta1: float = 10.0
+    lam: float = 1.0
+    gamma0: float = 0.0
+    gamma1: float = 1.0
+    innovation: str = "residual"
+    baseline_n: int = 0
+    fault_only: bool = False
+
+
+def initial_state(obs: Observations, model: NominalModel) -> np.ndarray:
+    """x0 = (y_0, 0, x3 balancing the nominal aero load at y_0, 1): connected and at rest."""
+    a = model.plant.actuator
+    y0 = float(obs.y[0])
+    f0 = float(rod_force(y0, model.gain[0], model.ch_const[0], model.plant.aero.C_Hdelta, a.r))
+    return np.array([y0, 0.0, -f0 / a.stall_force_n, 1.0])
+
+
+def run_augmented_filter(
+    obs: Observations,
+    model: NominalModel,
+    *,
+    q: tuple[float, ...],
+    r_scale: float,
+    p0: tuple[float, ...],
+    substeps: int,
+    epsilon: float,
+    persistence_s: float,
+    adaptive: AdaptiveSettings,
+    implementation: str = "compiled",
+) -> DetectorOutput:
+    """Run the EKF / A-EKF on the augmented model of eq. (14) and apply the band decision.
+
+    Process noise enters per sample as ``Qd = Q * Ts^2`` (eq. 6 with ``Gamma = Ts I``): Q's
+    entries are variances of state-rate noise held over one sample, in (state unit / s)^2.
+    ``R = r_scale * (sigma_y^2 + LSB^2 / 12)`` from the nominal sensor.
+    Decision: alarm while ``|x4_hat| <= epsilon`` for ``persistence_s``; indicator ``1 - x4_hat``.
+    """
+    a = adaptive
+    args = (
+        np.ascontiguousarray(obs.y, dtype=float),
+        np.ascontiguousarray(obs.u, dtype=float),
+        np.ascontiguousarray(model.gain, dtype=float),
+        np.ascontiguousarray(model.ch_const, dtype=float),
+        model.vector,
+        model.plant.actuator.M,
+        model.sample_period,
+        int(substeps),
+        np.array(q, dtype=float),
+        r_scale * model.measurement_variance,
+        initial_state(obs, model),
+        np.diag(np.array(p0, dtype=float)),
+        a.enabled,
+        a.window_n,
+        a.rise_s,
+        a.theta1,
+        a.lam,
+        a.gamma0,
+        a.gamma1,
+        INNOVATION_KINDS.index(a.innovation),
+        a.baseline_n,
+        a.fault_only,
+    )
+    fn = run_filter if implementation == "compiled" else filter_reference
+    X, Pd, innov, S, theta, I_raw, I_cmp = fn(*args)
+    x4 = X[:, 3]
+    inside = np.abs(x4) <= epsilon
+    if not np.all(np.isfinite(X)):
+        raise FloatingPointError("filter diverged: non-finite state estimate")
+    alarm = persistent(inside, max(1, int(round(persistence_s / model.sample_period)) + 1))
+    traces = {"innovation": innov, "innovation_variance": S}
+    if a.enabled:
+        traces.update({"theta": theta, "innovation_integral": I_raw, "innovation_statistic": I_cmp})
+    return DetectorOutput(
+        alarm=alarm,
+        indicator=1.0 - x4,
+        estimate=x4.copy(),
+        variance=Pd[:, 3].copy(),
+        states=X,
+        state_variances=Pd,
+        traces=traces,
+    )

@@ -1,0 +1,258 @@
+"""Compiled EKF / A-EKF loop on the augmented actuator model (numba, explicit small loops).
+
+:func:`run_filter` is the compiled twin of :func:`.reference.filter_reference`; see there for
+the definition. Matrices are 4 x 4 arrays allocated once per trial and updated in place.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from ..plant.kernels import _constants, _rhs_c
+
+
+@njit(cache=True, inline="always")
+def _jacobian(x1, x2, x3, x4, u, gain, ch, c, F):
+    stall, inv_m, b, v_max, comp_num, vm2, ap2, leak, inv_r, chd = c
+    s = x1 * inv_r
+    if s > 1.0:
+        s = 1.0
+    elif s < -1.0:
+        s = -1.0
+    delta = math.asin(s)
+    cosd = math.sqrt(1.0 - s * s)
+    force = gain * (ch + chd * delta) / cosd
+    dforce = gain * inv_r * (chd / (cosd * cosd) + (ch + chd * delta) * s / (cosd * cosd * cosd))
+    den = vm2 - ap2 * x1 * x1
+    comp = comp_num / den
+    dcomp = comp_num * 2.0 * ap2 * x1 / (den * den)
+    sgn = 1.0 if u > 0.0 else (-1.0 if u < 0.0 else 0.0)
+    arg = 1.0 - sgn * x3
+    if arg < 1e-12:
+        arg = 1e-12
+    sq = math.sqrt(arg)
+    bracket = v_max * sq * u - leak * x3 - x2
+    dflow = v_max * u * (-sgn) / (2.0 * sq)
+    for i in range(4):
+        for j in range(4):
+            F[i, j] = 0.0
+    F[0, 1] = 1.0
+    F[1, 0] = x4 * dforce * inv_m
+    F[1, 1] = -b * inv_m
+    F[1, 2] = stall * inv_m
+    F[1, 3] = force * inv_m
+    F[2, 0] = dcomp * bracket
+    F[2, 1] = -comp
+    F[2, 2] = comp * (dflow - leak)
+
+
+@njit(cache=True, inline="always")
+def _matmul(A, B, out):
+    for i in range(4):
+        for j in range(4):
+            s = 0.0
+            for m in range(4):
+                s += A[i, m] * B[m, j]
+            out[i, j] = s
+
+
+@njit(cache=True, inline="always")
+def _taylor4(A, A2, A3, out):
+    """out = I + A + A^2/2 + A^3/6 + A^4/24 (A2, A3 are scratch)."""
+    _matmul(A, A, A2)
+    _matmul(A2, A, A3)
+    for i in range(4):
+        for j in range(4):
+            a4 = 0.0
+            for m in range(4):
+                a4 += A3[i, m] * A[m, j]
+            out[i, j] = A[i, j] + A2[i, j] / 2.0 + A3[i, j] / 6.0 + a4 / 24.0
+        out[i, i] += 1.0
+
+
+@njit(cache=True, inline="always")
+def _rk4(x1, x2, x3, x4, h, u, gain, ch, c):
+    hh = 0.5 * h
+    a1, a2, a3 = _rhs_c(x1, x2, x3, x4, u, gain, ch, False, c)
+    b1, b2, b3 = _rhs_c(x1 + hh * a1, x2 + hh * a2, x3 + hh * a3, x4, u, gain, ch, False, c)
+    c1, c2, c3 = _rhs_c(x1 + hh * b1, x2 + hh * b2, x3 + hh * b3, x4, u, gain, ch, False, c)
+    d1, d2, d3 = _rhs_c(x1 + h * c1, x2 + h * c2, x3 + h * c3, x4, u, gain, ch, False, c)
+    h6 = h / 6.0
+    return (
+        x1 + h6 * (a1 + 2.0 * b1 + 2.0 * c1 + d1),
+        x2 + h6 * (a2 + 2.0 * b2 + 2.0 * c2 + d2),
+        x3 + h6 * (a3 + 2.0 * b3 + 2.0 * c3 + d3),
+    )
+
+
+@njit(cache=True, inline="always")
+def _smoothstep(I, g0, g1):
+    s = (I - g0) / (g1 - g0)
+    if s < 0.0:
+        s = 0.0
+    elif s > 1.0:
+        s = 1.0
+    return s * s * (3.0 - 2.0 * s)
+
+
+@njit(cache=True, inline="always")
+def _theta_rate(theta, mu, rise_s, theta1, lam):
+    if theta <= theta1:
+        F = theta * theta / rise_s
+    else:
+        d = theta - 2.0 * theta1
+        F = d * d / rise_s
+    return mu * F + lam * (1.0 - mu) * (1.0 - theta)
+
+
+@njit(cache=True, inline="always")
+def _relative_to_baseline(I_raw, k, window_n, baseline_n):
+    """I_k over the mean of I on the ``baseline_n`` samples that end one window before k.
+
+    Returns 0 (no adaptation) until a quarter of the baseline is available.
+    """
+    hi = k - window_n
+    lo = max(window_n, hi - baseline_n + 1)
+    if hi - lo + 1 < max(1, baseline_n // 4):
+        return 0.0
+    total = 0.0
+    for m in range(lo, hi + 1):
+        total += I_raw[m]
+    mean = total / (hi - lo + 1)
+    return I_raw[k] / mean if mean > 0.0 else 0.0
+
+
+@njit(cache=True)
+def predict_covariance_step(x, P, h, u, gain, ch, p, mass, n_sub, Phi, F, A2, A3, Ps, T):
+    """Propagate state ``x`` (in place) over ``n_sub`` RK4 steps and return Phi in ``Phi``.
+
+    Used by :func:`run_filter` and by the benchmarks (one call = ``n_sub`` filter substeps).
+    """
+    c = _constants(p, mass)
+    for i in range(4):
+        for j in range(4):
+            Phi[i, j] = 1.0 if i == j else 0.0
+    for _ in range(n_sub):
+        _jacobian(x[0], x[1], x[2], x[3], u, gain, ch, c, F)
+        for i in range(4):
+            for j in range(4):
+                F[i, j] *= h
+        _taylor4(F, A2, A3, Ps)
+        _matmul(Ps, Phi, T)
+        for i in range(4):
+            for j in range(4):
+                Phi[i, j] = T[i, j]
+        x[0], x[1], x[2] = _rk4(x[0], x[1], x[2], x[3], h, u, gain, ch, c)
+    # P <- Phi P Phi^T
+    _matmul(Phi, P, T)
+    for i in range(4):
+        for j in range(4):
+            s = 0.0
+            for m in range(4):
+                s += T[i, m] * Phi[j, m]
+            P[i, j] = s
+
+
+@njit(cache=True)
+def run_filter(
+    y, u, gain, ch, p, mass, Ts, n_sub, q, R, x0, P0, adaptive, window_n, rise_s, theta1, lam, gamma0,
+    gamma1, innovation_kind, baseline_n, fault_only,
+):  # fmt: skip
+    """EKF / A-EKF over a whole trial. Returns ``(X, Pdiag, innovation, S, theta, I, I_compared)``."""
+    n = y.shape[0]
+    h = Ts / n_sub
+    X = np.zeros((n, 4))
+    Pd = np.zeros((n, 4))
+    innov = np.zeros(n)
+    S_out = np.zeros(n)
+    theta_out = np.ones(n)
+    I_out = np.zeros(n)
+    I_cmp = np.zeros(n)
+    x = x0.copy()
+    P = P0.copy()
+    Phi = np.zeros((4, 4))
+    F = np.zeros((4, 4))
+    A2 = np.zeros((4, 4))
+    A3 = np.zeros((4, 4))
+    Ps = np.zeros((4, 4))
+    T = np.zeros((4, 4))
+    K = np.zeros(4)
+    c = _constants(p, mass)
+    theta = 1.0
+    ts2 = Ts * Ts
+    e2_sum = 0.0
+    for k in range(n):
+        if k > 0:
+            j = k - 1
+            predict_covariance_step(x, P, h, u[j], gain[j], ch[j], p, mass, n_sub, Phi, F, A2, A3, Ps, T)
+            s1 = 1.0 if fault_only else theta
+            P[0, 0] += s1 * q[0] * ts2
+            P[1, 1] += s1 * q[1] * ts2
+            P[2, 2] += s1 * q[2] * ts2
+            P[3, 3] += theta * theta * theta * q[3] * ts2
+        e = y[k] - x[0]
+        S = P[0, 0] + R
+        for i in range(4):
+            K[i] = P[i, 0] / S
+        for i in range(4):
+            x[i] += K[i] * e
+        # Joseph form: P <- (I - K H) P (I - K H)^T + K R K^T, with H = e_1^T.
+        for i in range(4):
+            for m in range(4):
+                T[i, m] = P[i, m] - K[i] * P[0, m]
+        for i in range(4):
+            for m in range(4):
+                Ps[i, m] = T[i, m] - T[i, 0] * K[m] + K[i] * K[m] * R
+        for i in range(4):
+            for m in range(4):
+                P[i, m] = 0.5 * (Ps[i, m] + Ps[m, i])
+        for i in range(4):
+            X[k, i] = x[i]
+            Pd[k, i] = P[i, i]
+        innov[k] = e
+        S_out[k] = S
+        if adaptive:
+            if innovation_kind == 0:
+                # Running window sum, recomputed exactly every window to stop rounding drift.
+                e2_sum += e * e
+                if k >= window_n:
+                    e2_sum -= innov[k - window_n] * innov[k - window_n]
+                if k % window_n == 0:
+                    e2_sum = 0.0
+                    for m in range(max(0, k - window_n + 1), k + 1):
+                        e2_sum += innov[m] * innov[m]
+                I = e2_sum * Ts
+            elif k >= window_n:
+                z1 = X[k - window_n, 0]
+                z2 = X[k - window_n, 1]
+                z3 = X[k - window_n, 2]
+                z4 = X[k - window_n, 3]
+                I = 0.0
+                for m in range(k - window_n, k):
+                    for _ in range(n_sub):
+                        z1, z2, z3 = _rk4(z1, z2, z3, z4, h, u[m], gain[m], ch[m], c)
+                    d = y[m + 1] - z1
+                    I += d * d * Ts
+            else:
+                I = 0.0
+            I_out[k] = I
+            if baseline_n > 0:
+                I = _relative_to_baseline(I_out, k, window_n, baseline_n)
+            mu = _smoothstep(I, gamma0, gamma1)
+            hs = Ts / 4.0
+            for _ in range(4):
+                a = _theta_rate(theta, mu, rise_s, theta1, lam)
+                b = _theta_rate(theta + 0.5 * hs * a, mu, rise_s, theta1, lam)
+                cc = _theta_rate(theta + 0.5 * hs * b, mu, rise_s, theta1, lam)
+                d = _theta_rate(theta + hs * cc, mu, rise_s, theta1, lam)
+                theta = theta + hs / 6.0 * (a + 2.0 * b + 2.0 * cc + d)
+                if theta < 1.0:
+                    theta = 1.0
+                elif theta > 2.0 * theta1:
+                    theta = 2.0 * theta1
+            I_cmp[k] = I
+        theta_out[k] = theta
+    return X, Pd, innov, S_out, theta_out, I_out, I_cmp
