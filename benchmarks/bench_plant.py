@@ -37,20 +37,19 @@ def bench(n_sub: int, n_compiled: int = 200_000, n_reference: int = 300) -> None
     plant = PlantParams.nominal()
     for label, n in (("compiled", n_compiled), ("reference", n_reference)):
         x0, x_cmd, noise, eff, gain, ch, p = _inputs(n, plant)
+        common = (x0, n_sub, 1e-4, x_cmd, noise, 22e-6, 200.0)
         if label == "compiled":
-            call = lambda: simulate_closed_loop(  # noqa: E731
-                x0, n_sub, 1e-4, x_cmd, noise, 22e-6, 200.0, eff.connection, eff.mass,
-                eff.u_offset, eff.u_override, eff.y_bias, eff.jammed, gain, ch, p,
-            )  # fmt: skip
-            call()  # compile / load from cache
+            args = (*common, eff.connection, eff.mass, eff.u_offset, eff.u_override, eff.y_bias,
+                    eff.jammed, gain, ch, p)  # fmt: skip
+            fn = simulate_closed_loop
+            fn(*args)  # compile / load from cache
         else:
-            call = lambda: simulate_reference(  # noqa: E731
-                x0, n_sub, 1e-4, x_cmd, noise, 22e-6, 200.0, eff.as_dict(), gain, ch, p
-            )
+            args = (*common, eff.as_dict(), gain, ch, p)
+            fn = simulate_reference
         best = np.inf
         for _ in range(3):
             t0 = time.perf_counter()
-            call()
+            fn(*args)
             best = min(best, time.perf_counter() - t0)
         rate = n / best
         print(f"{label:<10} substeps={n_sub:<4} {rate:12.4g} samples/s  {rate * n_sub:12.4g} RK4 steps/s")

@@ -98,14 +98,14 @@ class AEKF(Detector):
         Ts = model.sample_period
         adaptive = AdaptiveSettings(
             enabled=True,
-            window_n=max(1, int(round(t.window_s / Ts))),
+            window_n=max(1, round(t.window_s / Ts)),
             rise_s=t.rise_s,
             theta1=t.theta1,
             lam=t.lam,
             gamma0=t.gamma0,
             gamma1=t.gamma1,
             innovation=t.innovation,
-            baseline_n=int(round(t.baseline_s / Ts)) if t.normalisation == "baseline" else 0,
+            baseline_n=round(t.baseline_s / Ts) if t.normalisation == "baseline" else 0,
             fault_only=t.q_scaling == "fault-only",
         )
         return run_augmented_filter(

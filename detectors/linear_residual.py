@@ -118,6 +118,6 @@ class LinearResidual(Detector):
             Ad, Bd, C, L, np.ascontiguousarray(observations.y), np.ascontiguousarray(observations.u), y0, u0
         )
         Ts = model.sample_period
-        stat = windowed_mean(e * e / S, max(1, int(round(t.window_s / Ts))))
-        alarm = persistent(stat > t.threshold, max(1, int(round(t.persistence_s / Ts)) + 1))
+        stat = windowed_mean(e * e / S, max(1, round(t.window_s / Ts)))
+        alarm = persistent(stat > t.threshold, max(1, round(t.persistence_s / Ts) + 1))
         return DetectorOutput(alarm=alarm, indicator=stat, traces={"residual": e, "statistic": stat})

@@ -98,9 +98,8 @@ def check_shapes_and_finite(factory: Callable[[], Detector]) -> str:
         if arr.ndim == 0 or arr.shape[0] != n:
             raise AssertionError(f"{name} has shape {arr.shape}, expected ({n}, ...)")
         if arr.dtype != bool and not np.all(np.isfinite(arr)):
-            raise AssertionError(
-                f"{name} has non-finite values (first at sample {int(np.argmax(~np.isfinite(arr).reshape(n, -1).all(1)))})"
-            )
+            first = int(np.argmax(~np.isfinite(arr).reshape(n, -1).all(axis=1)))
+            raise AssertionError(f"{name} has non-finite values (first at sample {first})")
     return f"{len(out.arrays())} arrays of {n} samples, all finite"
 
 

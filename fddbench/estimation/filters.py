@@ -93,7 +93,7 @@ def run_augmented_filter(
     inside = np.abs(x4) <= epsilon
     if not np.all(np.isfinite(X)):
         raise FloatingPointError("filter diverged: non-finite state estimate")
-    alarm = persistent(inside, max(1, int(round(persistence_s / model.sample_period)) + 1))
+    alarm = persistent(inside, max(1, round(persistence_s / model.sample_period) + 1))
     traces = {"innovation": innov, "innovation_variance": S}
     if a.enabled:
         traces.update({"theta": theta, "innovation_integral": I_raw, "innovation_statistic": I_cmp})
