@@ -52,7 +52,7 @@ class AEKFTuning(EKFTuning):
     q: tuple[float, float, float, float] = (1e-5, 1e-3, 1e-3, 1e-2)
     persistence_s: float = 0.0
     window_s: float = 0.3
-    rise_s: float = 0.3
+    rise_s: float = 0.2
     theta1: float = 30.0
     lam: float = 0.5
     gamma0: float = 5.0

@@ -1,0 +1,53 @@
+"""``fddbench list detectors|tunings`` and ``fddbench check-detector`` from the shell."""
+
+from __future__ import annotations
+
+from .test_cli_simulate import fddbench
+
+
+def test_list_detectors_and_tunings() -> None:
+    res = fddbench("list", "detectors")
+    assert res.returncode == 0, res.stderr
+    for did in ("ekf", "aekf", "linear-residual"):
+        assert did in res.stdout
+    assert "paper" in res.stdout
+    res = fddbench("list", "tunings", "aekf")
+    assert res.returncode == 0 and "boizot" in res.stdout and "Boizot" in res.stdout
+
+
+def test_check_detector_passes_for_builtin() -> None:
+    res = fddbench("check-detector", "aekf")
+    assert res.returncode == 0, res.stdout + res.stderr
+    assert "all 6 checks passed" in res.stdout
+    for name in (
+        "constructs",
+        "deterministic",
+        "causal",
+        "picklable",
+        "fault-free-alarms",
+        "shapes-and-finite",
+    ):
+        assert name in res.stdout
+
+
+def test_check_detector_bad_set_is_exit_2_one_line() -> None:
+    res = fddbench("check-detector", "ekf", "--set", "q44=3")
+    assert res.returncode == 2
+    assert len(res.stderr.strip().splitlines()) == 1 and "allowed: q, r_scale" in res.stderr
+
+
+def test_check_detector_broken_plugin_exits_1(tmp_path) -> None:
+    path = tmp_path / "bad.py"
+    path.write_text(
+        "import numpy as np\n"
+        "from dataclasses import dataclass\n"
+        "from fddbench.detector import Detector, DetectorOutput\n"
+        "@dataclass(frozen=True)\nclass T:\n    k: float = 1.0\n"
+        "class Bad(Detector):\n    id='bad'\n    summary='future'\n    Tuning=T\n"
+        "    def run(self, obs, model):\n"
+        "        v = np.full(obs.n_samples, obs.y[-1])\n"
+        "        return DetectorOutput(alarm=np.zeros(obs.n_samples, bool), indicator=v)\n"
+    )
+    res = fddbench("check-detector", f"{path}:Bad")
+    assert res.returncode == 1
+    assert "FAIL  causal" in res.stdout

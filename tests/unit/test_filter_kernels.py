@@ -1,0 +1,142 @@
+"""Compiled filter kernels against the numpy references and independent maths."""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+import control
+import numpy as np
+import pytest
+from scipy.linalg import expm
+
+from fddbench import load_scenario, simulate
+from fddbench.detector import NominalModel
+from fddbench.estimation.kernels import _constants, _jacobian
+from fddbench.estimation.linear import linear_predictor, linear_predictor_reference
+from fddbench.estimation.reference import jacobian_reference, taylor4
+from fddbench.plant.actuator import rhs_reference
+from fddbench.plant.params import PlantParams
+from fddbench.registry import make_detector
+
+
+@lru_cache(maxsize=2)
+def _trial(sid: str = "addsafe-disconnection"):
+    sc = load_scenario(sid)
+    trial = simulate(sc, run=1, seed=3)
+    return trial, NominalModel.from_scenario(sc, trial.observations)
+
+
+def test_jacobian_matches_finite_differences_and_reference() -> None:
+    plant = PlantParams.nominal()
+    p = plant.vector()
+    rng = np.random.default_rng(2)
+    for _ in range(20):
+        x = np.array(
+            [rng.uniform(-0.04, 0.04), rng.normal(0, 0.03), rng.uniform(-0.4, 0.4), rng.uniform(0, 1)]
+        )
+        u = rng.uniform(-0.8, 0.8)
+        args = (u, plant.actuator.M, 75000.0, -0.12, p)
+        ref = jacobian_reference(x, *args)
+        F = np.zeros((4, 4))
+        _jacobian(x[0], x[1], x[2], x[3], u, 75000.0, -0.12, _constants(p, plant.actuator.M), F)
+        np.testing.assert_allclose(F, ref, rtol=1e-12, atol=1e-12)
+        fd = np.zeros((4, 4))
+        for j in range(4):
+            h = 1e-7 * max(1e-3, abs(x[j]))
+            dx = np.zeros(4)
+            dx[j] = h
+            fd[:, j] = (rhs_reference(x + dx, *args) - rhs_reference(x - dx, *args)) / (2 * h)
+        np.testing.assert_allclose(ref, fd, rtol=1e-5, atol=1e-6 * np.abs(fd).max())
+
+
+def test_taylor4_close_to_expm_at_the_filter_substep() -> None:
+    plant = PlantParams.nominal()
+    F = jacobian_reference(
+        np.array([0.01, 0.02, 0.1, 1.0]), 0.3, plant.actuator.M, 75000.0, -0.12, plant.vector()
+    )
+    A = F * 1e-3  # the default substep at 100 Hz with 10 substeps
+    np.testing.assert_allclose(taylor4(A), expm(A), rtol=0, atol=1e-2 * np.abs(expm(A)).max())
+
+
+CONFIGS = [
+    ("ekf", {}),
+    ("ekf", {"q": "1e-5,1e-3,1e-3,1e-2"}),
+    ("aekf", {"substeps": "5"}),  # the default tuning, fewer substeps: the oracle is slow
+    (
+        "aekf",
+        {
+            "innovation": "residual",
+            "normalisation": "none",
+            "q_scaling": "boizot",
+            "gamma0": "3e-10",
+            "gamma1": "5e-10",
+        },
+    ),
+    ("aekf", {"normalisation": "none", "gamma0": "1e-8", "gamma1": "2e-8", "substeps": "4"}),
+]
+
+
+@pytest.mark.parametrize(("detector", "overrides"), CONFIGS)
+def test_compiled_filter_matches_reference_over_a_trial(detector, overrides) -> None:
+    trial, model = _trial()
+    obs = trial.observations
+    fast = make_detector(detector, None, overrides).run(obs, model)
+    slow = make_detector(detector, None, {**overrides, "implementation": "reference"}).run(obs, model)
+    for name, ref in slow.arrays().items():
+        got = fast.arrays()[name]
+        if ref.dtype == bool:
+            assert np.array_equal(got, ref), name
+            continue
+        cols_ref, cols_got = ref.reshape(len(ref), -1).T, got.reshape(len(got), -1).T
+        for j, (r, g) in enumerate(zip(cols_ref, cols_got, strict=True)):
+            # Relative to each signal's range: x4 and innovations cross zero.
+            scale = float(np.abs(r).max()) or 1.0
+            np.testing.assert_allclose(g, r, rtol=1e-9, atol=1e-9 * scale, err_msg=f"{name}[{j}]")
+    if detector == "aekf" and overrides == {"substeps": "5"}:
+        assert fast.traces["theta"].max() > 2.0  # the adaptation was exercised
+
+
+def test_linear_predictor_kernel_matches_reference() -> None:
+    trial, model = _trial()
+    det = make_detector("linear-residual")
+    Ad, Bd, C, L, S, y0, u0 = det.design(model)
+    o = trial.observations
+    np.testing.assert_allclose(
+        linear_predictor(Ad, Bd, C, L, o.y, o.u, y0, u0),
+        linear_predictor_reference(Ad, Bd, C, L, o.y, o.u, y0, u0),
+        rtol=1e-12,
+        atol=1e-15,
+    )
+
+
+def test_linearisation_matches_analytic_jacobian() -> None:
+    _, model = _trial()
+    det = make_detector("linear-residual")
+    Ad, Bd, C, L, S, y0, u0 = det.design(model)
+    plant = model.plant
+    fp = model.flight
+    from fddbench.plant.aero import load_terms, rod_force
+
+    gain, ch = (
+        float(v[0])
+        for v in load_terms(
+            np.array([fp.qbar]),
+            np.array([fp.alpha]),
+            np.zeros(1),
+            np.array([fp.V]),
+            plant.aero,
+            plant.actuator.r,
+        )
+    )
+    x3 = (
+        -float(rod_force(0.0, gain, ch, plant.aero.C_Hdelta, plant.actuator.r)) / plant.actuator.stall_force_n
+    )
+    F = jacobian_reference(np.array([0.0, 0.0, x3, 1.0]), u0, plant.actuator.M, gain, ch, plant.vector())[
+        :3, :3
+    ]
+    Ad_ref = expm(F * model.sample_period)
+    np.testing.assert_allclose(Ad, Ad_ref, rtol=1e-4, atol=1e-6)
+    # The predictor is stable and its innovation variance exceeds R.
+    assert np.all(np.abs(np.linalg.eigvals(Ad - np.outer(L, C))) < 1.0)
+    assert S > model.measurement_variance
+    assert isinstance(control.ss(Ad, Bd[:, None], C[None, :], 0, model.sample_period), control.StateSpace)

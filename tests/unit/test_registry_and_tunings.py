@@ -1,0 +1,149 @@
+"""Registry lookups, tuning files, overrides and their one-line errors; broken plugins fail checks."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fddbench.checks import run_checks
+from fddbench.detector import StreamingDetector, persistent
+from fddbench.errors import InputError
+from fddbench.registry import list_tunings, make_detector, registered
+
+
+def test_tunings_listed_and_loaded() -> None:
+    assert {"default", "paper", "aekf-q"} <= set(list_tunings("ekf"))
+    assert {"default", "paper", "boizot"} <= set(list_tunings("aekf"))
+    assert make_detector("ekf", "paper").params()["q"] == (1e-5, 1e-3, 1e-3, 1e2)
+    assert make_detector("aekf", "paper").params()["q"] == (1e-5, 1e-3, 1e-3, 1e-2)
+
+
+def test_overrides_are_coerced_and_reported_by_params() -> None:
+    det = make_detector("aekf", "paper", {"gamma1": "7e-10", "q": "1e-5,1e-3,1e-3,2e-2", "substeps": "6"})
+    p = det.params()
+    assert p["gamma1"] == 7e-10 and p["q"] == (1e-5, 1e-3, 1e-3, 2e-2) and p["substeps"] == 6
+
+
+@pytest.mark.parametrize(
+    ("overrides", "fragment"),
+    [
+        ({"gamma3": "1"}, "allowed: "),
+        ({"substeps": "many"}, "expected int"),
+        ({"innovation": "psychic"}, "residual, prediction"),
+        ({"gamma0": "9", "gamma1": "8"}, "greater than gamma0"),
+    ],
+)
+def test_bad_overrides_are_one_line_errors(overrides, fragment) -> None:
+    with pytest.raises(InputError) as info:
+        make_detector("aekf", None, overrides)
+    assert fragment in str(info.value) and "\n" not in str(info.value)
+
+
+def test_unknown_detector_and_tuning_list_what_exists() -> None:
+    with pytest.raises(InputError, match="aekf, ekf, linear-residual"):
+        make_detector("kalman9000")
+    with pytest.raises(InputError, match="default"):
+        make_detector("ekf", "fastest")
+
+
+def test_tuning_file_for_another_detector_is_refused(tmp_path: Path) -> None:
+    f = tmp_path / "t.toml"
+    f.write_text('detector = "aekf"\n[params]\ngamma0 = 1.0\n')
+    with pytest.raises(InputError, match="not 'ekf'"):
+        make_detector("ekf", str(f))
+
+
+PLUGIN = """
+import numpy as np
+from fddbench.detector import Detector, DetectorOutput, StreamingDetector
+from dataclasses import dataclass
+
+@dataclass(frozen=True)
+class T:
+    threshold: float = 1e-3
+
+class Good(StreamingDetector):
+    id = "good"
+    summary = "streaming tracking-error test"
+    Tuning = T
+    def reset(self, model):
+        self.count_ = 0
+    def step(self, k, obs, model):
+        err = abs(obs.x_cmd[k] - obs.y[k])
+        return err > self.tuning.threshold, err
+
+class Peeking(Detector):
+    id = "peeking"
+    summary = "looks at the future"
+    Tuning = T
+    def run(self, obs, model):
+        ind = np.full(obs.n_samples, float(np.mean(obs.y)))
+        return DetectorOutput(alarm=np.zeros(obs.n_samples, bool), indicator=ind)
+
+class Short(Detector):
+    id = "short"
+    summary = "wrong shapes"
+    Tuning = T
+    def run(self, obs, model):
+        return DetectorOutput(alarm=np.zeros(3, bool), indicator=np.zeros(3))
+"""
+
+
+@pytest.fixture
+def plugin_file(tmp_path: Path) -> Path:
+    path = tmp_path / "my_plugin.py"
+    path.write_text(PLUGIN)
+    return path
+
+
+def test_file_plugin_streaming_detector_passes(plugin_file: Path) -> None:
+    det = make_detector(f"{plugin_file}:Good")
+    assert isinstance(det, StreamingDetector)
+    results = {r.name: r for r in run_checks(lambda: make_detector(f"{plugin_file}:Good"))}
+    assert results["causal"].passed and results["picklable"].passed, results
+
+
+def test_non_causal_plugin_fails_with_a_clear_message(plugin_file: Path) -> None:
+    results = {r.name: r for r in run_checks(lambda: make_detector(f"{plugin_file}:Peeking"))}
+    assert not results["causal"].passed
+    assert "changes earlier output" in results["causal"].message
+    assert "indicator" in results["causal"].message
+
+
+def test_wrong_shapes_plugin_fails(plugin_file: Path) -> None:
+    results = {r.name: r for r in run_checks(lambda: make_detector(f"{plugin_file}:Short"))}
+    assert not results["shapes-and-finite"].passed
+    assert "shape (3,)" in results["shapes-and-finite"].message
+
+
+def test_missing_class_lists_the_classes(plugin_file: Path) -> None:
+    with pytest.raises(InputError, match="Good"):
+        make_detector(f"{plugin_file}:Nope")
+
+
+def test_duplicate_entry_point_ids_are_an_error(monkeypatch) -> None:
+    from importlib import metadata
+
+    real = metadata.entry_points
+
+    class EP:
+        def __init__(self, name, value, dist):
+            self.name, self.value = name, value
+            self.dist = type("D", (), {"name": dist})()
+
+    def fake(group=None):
+        if group == "fddbench.detectors":
+            return [EP("ekf", "fddbench.detectors.ekf:EKF", "fddbench"), EP("ekf", "other.mod:EKF", "other")]
+        return real(group=group)
+
+    monkeypatch.setattr(metadata, "entry_points", fake)
+    with pytest.raises(InputError, match="declared twice"):
+        registered()
+
+
+def test_persistent_needs_consecutive_samples() -> None:
+    cond = np.array([1, 1, 0, 1, 1, 1, 0], dtype=bool)
+    assert persistent(cond, 1).tolist() == cond.tolist()
+    assert persistent(cond, 3).tolist() == [False, False, False, False, False, True, False]
