@@ -99,7 +99,7 @@ def test_compiled_filter_matches_reference_over_a_trial(detector, overrides) -> 
 def test_linear_predictor_kernel_matches_reference() -> None:
     trial, model = _trial()
     det = make_detector("linear-residual")
-    Ad, Bd, C, L, S, y0, u0 = det.design(model)
+    Ad, Bd, C, L, _S, y0, u0 = det.design(model)
     o = trial.observations
     np.testing.assert_allclose(
         linear_predictor(Ad, Bd, C, L, o.y, o.u, y0, u0),
@@ -112,7 +112,7 @@ def test_linear_predictor_kernel_matches_reference() -> None:
 def test_linearisation_matches_analytic_jacobian() -> None:
     _, model = _trial()
     det = make_detector("linear-residual")
-    Ad, Bd, C, L, S, y0, u0 = det.design(model)
+    Ad, Bd, C, L, S, _y0, u0 = det.design(model)
     plant = model.plant
     fp = model.flight
     from fddbench.plant.aero import load_terms, rod_force
