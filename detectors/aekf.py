@@ -43,6 +43,8 @@ class AEKFTuning(EKFTuning):
         which makes gamma independent of the run's noise level and model mismatch.
     baseline_s : float
         Length of that baseline [s].
+    prediction_substeps : int
+        RK4 steps per sample of the open-loop prediction (``innovation = "prediction"``).
     q_scaling : str
         ``boizot``: Q_theta = theta Delta Q Delta, Delta = diag(1, 1, 1, theta), as eq. (8)/(16);
         ``fault-only``: only the x4 entry adapts (theta^3 Q44), as the paper's text on eq. (16)
@@ -61,6 +63,7 @@ class AEKFTuning(EKFTuning):
     normalisation: str = "baseline"
     baseline_s: float = 5.0
     q_scaling: str = "fault-only"
+    prediction_substeps: int = 5
 
     def validate(self) -> tuple[str, str] | None:
         """Return (key, problem) for the first invalid value, or None."""
@@ -69,6 +72,8 @@ class AEKFTuning(EKFTuning):
             return problem
         if self.window_s <= 0 or self.rise_s <= 0 or self.baseline_s <= 0:
             return "window_s", "window_s, rise_s and baseline_s must be > 0"
+        if self.prediction_substeps < 1:
+            return "prediction_substeps", "must be >= 1"
         if self.theta1 <= 1:
             return "theta1", "must be > 1"
         if self.lam < 0:
@@ -107,6 +112,7 @@ class AEKF(Detector):
             innovation=t.innovation,
             baseline_n=round(t.baseline_s / Ts) if t.normalisation == "baseline" else 0,
             fault_only=t.q_scaling == "fault-only",
+            prediction_substeps=t.prediction_substeps,
         )
         return run_augmented_filter(
             observations,

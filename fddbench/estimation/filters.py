@@ -32,6 +32,7 @@ class AdaptiveSettings:
     innovation: str = "residual"
     baseline_n: int = 0
     fault_only: bool = False
+    prediction_substeps: int = 5
 
 
 def initial_state(obs: Observations, model: NominalModel) -> np.ndarray:
@@ -86,6 +87,7 @@ def run_augmented_filter(
         INNOVATION_KINDS.index(a.innovation),
         a.baseline_n,
         a.fault_only,
+        a.prediction_substeps,
     )
     fn = run_filter if implementation == "compiled" else filter_reference
     X, Pd, innov, S, theta, I_raw, I_cmp = fn(*args)

@@ -159,7 +159,7 @@ def predict_covariance_step(x, P, h, u, gain, ch, p, mass, n_sub, Phi, F, A2, A3
 @njit(cache=True)
 def run_filter(
     y, u, gain, ch, p, mass, Ts, n_sub, q, R, x0, P0, adaptive, window_n, rise_s, theta1, lam, gamma0,
-    gamma1, innovation_kind, baseline_n, fault_only,
+    gamma1, innovation_kind, baseline_n, fault_only, pred_sub,
 ):  # fmt: skip
     """EKF / A-EKF over a whole trial. Returns ``(X, Pdiag, innovation, S, theta, I, I_compared)``."""
     n = y.shape[0]
@@ -231,9 +231,10 @@ def run_filter(
                 z3 = X[k - window_n, 2]
                 z4 = X[k - window_n, 3]
                 I = 0.0
+                hp = Ts / pred_sub
                 for m in range(k - window_n, k):
-                    for _ in range(n_sub):
-                        z1, z2, z3 = _rk4(z1, z2, z3, z4, h, u[m], gain[m], ch[m], c)
+                    for _ in range(pred_sub):
+                        z1, z2, z3 = _rk4(z1, z2, z3, z4, hp, u[m], gain[m], ch[m], c)
                     d = y[m + 1] - z1
                     I += d * d * Ts
             else:

@@ -74,7 +74,7 @@ def _rk4_model(x, h, u, mass, gain, ch, p):
 
 def filter_reference(
     y, u, gain, ch, p, mass, Ts, n_sub, q, R, x0, P0, adaptive, window_n, rise_s, theta1, lam, gamma0, gamma1,
-    innovation_kind, baseline_n=0, fault_only=False,
+    innovation_kind, baseline_n=0, fault_only=False, pred_sub=10,
 ):  # fmt: skip
     """EKF (``adaptive = False``) or A-EKF over a trial; same outputs as ``kernels.run_filter``.
 
@@ -118,8 +118,8 @@ def filter_reference(
                 z = X[k - window_n].copy()
                 I = 0.0
                 for m in range(k - window_n, k):
-                    for _ in range(n_sub):
-                        z = _rk4_model(z, h, u[m], mass, gain[m], ch[m], p)
+                    for _ in range(pred_sub):
+                        z = _rk4_model(z, Ts / pred_sub, u[m], mass, gain[m], ch[m], p)
                     I += (y[m + 1] - z[0]) ** 2 * Ts
             else:
                 I = 0.0

@@ -1,0 +1,66 @@
+"""Throughput of the detectors: samples/s of each, compiled and reference, and filter substeps/s.
+
+Run: ``python benchmarks/bench_detectors.py``. The substep figure times one RK4 prediction with
+Jacobian, Taylor-4 transition and Phi chaining (the unit the detector issue sets its target on).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from fddbench import load_scenario, simulate
+from fddbench.detector import NominalModel
+from fddbench.estimation.kernels import predict_covariance_step
+from fddbench.registry import make_detector
+
+
+def best_of(fn, repeat: int = 3) -> float:
+    """Smallest wall time of ``repeat`` calls [s]."""
+    best = np.inf
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def bench_substeps(n: int = 200_000) -> float:
+    """Filter substeps per second of the compiled prediction kernel."""
+    sc = load_scenario("addsafe-disconnection")
+    p = sc.plant.vector()
+    x = np.array([0.01, 0.02, 0.1, 1.0])
+    P = np.eye(4) * 1e-6
+    scratch = [np.zeros((4, 4)) for _ in range(6)]
+    predict_covariance_step(x, P, 1e-3, 0.2, 75000.0, -0.12, p, sc.plant.actuator.M, 1, *scratch)
+    x = np.array([0.01, 0.02, 0.1, 1.0])
+    dt = best_of(lambda: predict_covariance_step(x, P.copy(), 1e-6, 0.2, 75000.0, -0.12, p, 421.0, n, *scratch))
+    return n / dt
+
+
+def main() -> None:
+    """Print the figures."""
+    rate = bench_substeps()
+    print(f"EKF prediction substep (RK4 + Jacobian + Taylor-4 + Phi chain): {rate:.3g} substeps/s")
+    sc = load_scenario("addsafe-disconnection")
+    trial = simulate(sc, run=0, seed=0)
+    obs = trial.observations
+    model = NominalModel.from_scenario(sc, obs)
+    n = obs.n_samples
+    short = obs.head(200)
+    short_model = model.head(200)
+    for did in ("ekf", "aekf", "linear-residual"):
+        det = make_detector(did)
+        det.run(obs, model)  # compile / load from cache
+        t = best_of(lambda det=det: det.run(obs, model))
+        line = f"{did:<16} compiled  {n / t:10.4g} samples/s"
+        if "implementation" in det.params():
+            ref = make_detector(did, None, {"implementation": "reference"})
+            tr = best_of(lambda ref=ref: ref.run(short, short_model), repeat=1)
+            line += f"   reference {200 / tr:10.4g} samples/s   ratio {(n / t) / (200 / tr):8.0f}x"
+        print(line)
+
+
+if __name__ == "__main__":
+    main()
