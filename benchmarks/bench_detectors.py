@@ -35,7 +35,9 @@ def bench_substeps(n: int = 200_000) -> float:
     scratch = [np.zeros((4, 4)) for _ in range(6)]
     predict_covariance_step(x, P, 1e-3, 0.2, 75000.0, -0.12, p, sc.plant.actuator.M, 1, *scratch)
     x = np.array([0.01, 0.02, 0.1, 1.0])
-    dt = best_of(lambda: predict_covariance_step(x, P.copy(), 1e-6, 0.2, 75000.0, -0.12, p, 421.0, n, *scratch))
+    dt = best_of(
+        lambda: predict_covariance_step(x, P.copy(), 1e-6, 0.2, 75000.0, -0.12, p, 421.0, n, *scratch)
+    )
     return n / dt
 
 

@@ -52,3 +52,45 @@ def true_detection_fraction(t: np.ndarray, alarm: np.ndarray, t_f: float | None)
         return None
     post = np.asarray(t) >= t_f - 1e-9
     return float(np.mean(np.asarray(alarm)[post])) if post.any() else None
+
+
+def estimate_rmse(
+    t: np.ndarray, estimate: np.ndarray, truth: np.ndarray, t_f: float | None
+) -> tuple[float | None, float | None]:
+    """RMSE of the fault-parameter estimate before and after the fault.
+
+    ``sqrt(mean((x4_hat - x4)^2))`` over ``t < t_f`` and over ``t >= t_f`` (None where empty).
+    """
+    t = np.asarray(t)
+    err = np.asarray(estimate) - np.asarray(truth)
+    post = np.zeros(len(t), dtype=bool) if t_f is None else t >= t_f - 1e-9
+    out = []
+    for mask in (~post, post):
+        out.append(float(np.sqrt(np.mean(err[mask] ** 2))) if mask.any() else None)
+    return out[0], out[1]
+
+
+def convergence_time(
+    t: np.ndarray, estimate: np.ndarray, t_f: float | None, epsilon: float = 0.02, target: float = 0.0
+) -> float | None:
+    """Time after the fault from which the estimate stays inside ``target +- epsilon`` to the end.
+
+    ``t_c - t_f`` with ``t_c = min {t_k >= t_f : |x4_hat_j - target| <= epsilon for all j >= k}``;
+    None when the estimate is outside the band at the last sample (or fault-free).
+    """
+    if t_f is None:
+        return None
+    t = np.asarray(t)
+    inside = np.abs(np.asarray(estimate) - target) <= epsilon
+    post = t >= t_f - 1e-9
+    if not post.any() or not inside[-1]:
+        return None
+    outside_idx = np.flatnonzero(post & ~inside)
+    first = np.flatnonzero(post)[0] if outside_idx.size == 0 else outside_idx[-1] + 1
+    return max(0.0, float(t[first]) - t_f)
+
+
+def within_3_sigma(estimate: np.ndarray, variance: np.ndarray, truth: np.ndarray) -> float:
+    """Share of samples with ``|x4_hat - x4| <= 3 sqrt(P44)``."""
+    err = np.abs(np.asarray(estimate) - np.asarray(truth))
+    return float(np.mean(err <= 3.0 * np.sqrt(np.maximum(np.asarray(variance), 0.0))))

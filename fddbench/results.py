@@ -1,0 +1,172 @@
+"""Result files: the fixed, versioned column order of ``runs.csv``, appending, reading, manifest."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import os
+from collections.abc import Iterable
+from pathlib import Path
+from typing import Any
+
+#: Bump when columns are added, removed or change meaning.
+SCHEMA_VERSION = 1
+
+ID_COLUMNS = ("scenario", "contender", "detector", "tuning", "run", "seed", "status", "message")
+PARAMETER_COLUMNS = (
+    "fault_kind",
+    "fault_time_s",
+    "E_pa",
+    "B_ns_m",
+    "L_m_s",
+    "phi_n_m3_s",
+    "M_kg",
+    "m_rod_kg",
+    "Vm_m3",
+    "C_H0",
+    "C_Halpha_per_rad",
+    "C_Hdelta_per_rad",
+    "rho_kg_m3",
+    "v_mps",
+    "alpha_rad",
+    "qbar_pa",
+    "position_noise_m",
+    "turbulence_sigma_rad",
+)
+METRIC_COLUMNS = (
+    "duration_s",
+    "pre_fault_s",
+    "detected",
+    "detection_time_s",
+    "detection_delay_s",
+    "false_alarms",
+    "false_alarm_fraction",
+    "true_detection_fraction",
+    "rmse_pre_fault",
+    "rmse_post_fault",
+    "convergence_time_s",
+    "within_3sigma_fraction",
+    "detector_s_per_sample",
+)
+RUN_COLUMNS = ID_COLUMNS + PARAMETER_COLUMNS + METRIC_COLUMNS
+#: Wall-clock measurements: the only columns that differ between identical campaigns.
+TIMING_COLUMNS = ("detector_s_per_sample",)
+
+
+def _cell(v: Any) -> str:
+    if v is None:
+        return ""
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, float):
+        return "" if math.isnan(v) else repr(v)  # repr round-trips exactly
+    return str(v)
+
+
+class RowWriter:
+    """Append rows to a CSV with a fixed header, flushing and syncing after each batch.
+
+    A file cut by a kill in the middle of a line is repaired on open: the partial last line is
+    dropped, so resuming never sees half a row.
+    """
+
+    def __init__(self, path: Path, columns: tuple[str, ...] = RUN_COLUMNS) -> None:
+        self.path, self.columns = Path(path), columns
+        repair_partial_line(self.path)
+        new = not self.path.exists() or self.path.stat().st_size == 0
+        self._fh = self.path.open("a", newline="")
+        self._writer = csv.writer(self._fh, lineterminator="\n")
+        if new:
+            self._writer.writerow(columns)
+            self._sync()
+
+    def write(self, rows: Iterable[dict[str, Any]]) -> None:
+        """Append rows (missing keys are empty cells) and make them durable."""
+        for row in rows:
+            self._writer.writerow([_cell(row.get(c)) for c in self.columns])
+        self._sync()
+
+    def _sync(self) -> None:
+        self._fh.flush()
+        os.fsync(self._fh.fileno())
+
+    def close(self) -> None:
+        """Close the file."""
+        self._fh.close()
+
+    def __enter__(self) -> RowWriter:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def repair_partial_line(path: Path) -> None:
+    """Drop a trailing line without its newline (left by a kill during a write)."""
+    path = Path(path)
+    if not path.exists() or path.stat().st_size == 0:
+        return
+    data = path.read_bytes()
+    if data.endswith(b"\n"):
+        return
+    cut = data.rfind(b"\n")
+    with path.open("r+b") as fh:
+        fh.truncate(cut + 1 if cut >= 0 else 0)
+
+
+def read_rows(path: Path) -> list[dict[str, str]]:
+    """Rows of a results CSV as strings (complete lines only)."""
+    path = Path(path)
+    if not path.exists():
+        return []
+    repair_partial_line(path)
+    with path.open(newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def rows_to_csv(rows: Iterable[dict[str, Any]], columns: tuple[str, ...]) -> str:
+    """CSV text of ``rows`` with a header, cells formatted as in every results file."""
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(columns)
+    for row in rows:
+        w.writerow([_cell(row.get(c)) for c in columns])
+    return buf.getvalue()
+
+
+def write_csv_atomic(path: Path, rows: Iterable[dict[str, Any]], columns: tuple[str, ...]) -> None:
+    """Write a whole CSV through a temporary file and rename, so readers never see half of it."""
+    tmp = Path(path).with_suffix(".csv.tmp")
+    with tmp.open("w", newline="") as fh:
+        fh.write(rows_to_csv(rows, columns))
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
+
+
+def write_json_atomic(path: Path, data: dict[str, Any]) -> None:
+    """Write JSON through a temporary file and rename."""
+    tmp = Path(path).with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(data, indent=2, sort_keys=False, default=str) + "\n")
+    os.replace(tmp, path)
+
+
+STRING_COLUMNS = (*ID_COLUMNS, "fault_kind")
+
+
+def read_runs_frame(source: Any) -> Any:
+    """``runs.csv`` (path or text buffer) as a DataFrame: identifiers stay strings.
+
+    A contender labelled ``nan`` or ``NA`` must not turn into a missing value, so only the empty
+    cell means missing, and only in the numeric columns.
+    """
+    import pandas as pd
+
+    return pd.read_csv(
+        source,
+        dtype={c: str for c in STRING_COLUMNS},
+        keep_default_na=False,
+        na_values={c: [""] for c in RUN_COLUMNS if c not in STRING_COLUMNS},
+    )

@@ -1,0 +1,127 @@
+"""Aggregates per (scenario, contender) with intervals: the ``summary.csv`` rows."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from .stats import bootstrap_interval, p95, poisson_rate_interval, wilson_interval
+
+SUMMARY_COLUMNS = (
+    "scenario",
+    "contender",
+    "detector",
+    "tuning",
+    "runs",
+    "ok_runs",
+    "failed_runs",
+    "fault_runs",
+    "detected_runs",
+    "detection_rate",
+    "detection_rate_lo",
+    "detection_rate_hi",
+    "false_alarm_runs",
+    "false_alarm_rate",
+    "false_alarm_rate_lo",
+    "false_alarm_rate_hi",
+    "false_alarms",
+    "pre_fault_hours",
+    "false_alarms_per_hour",
+    "false_alarms_per_hour_lo",
+    "false_alarms_per_hour_hi",
+    "delay_median_s",
+    "delay_median_lo_s",
+    "delay_median_hi_s",
+    "delay_mean_s",
+    "delay_mean_lo_s",
+    "delay_mean_hi_s",
+    "delay_p95_s",
+    "delay_p95_lo_s",
+    "delay_p95_hi_s",
+    "rmse_pre_fault_mean",
+    "rmse_post_fault_mean",
+    "convergence_time_median_s",
+    "within_3sigma_mean",
+    "detector_s_per_sample_mean",
+)
+
+
+def _mean(s: pd.Series) -> float:
+    v = pd.to_numeric(s, errors="coerce").dropna()
+    return float(v.mean()) if len(v) else math.nan
+
+
+def summarise_group(g: pd.DataFrame) -> dict[str, Any]:
+    """Aggregates of one (scenario, contender) group of run rows.
+
+    Rates use Wilson 95 % intervals over ok runs (zero in N is an upper bound ~3/N, not zero);
+    false alarms per flight hour use an exact Poisson interval over the pre-fault time; delay
+    statistics use seeded percentile-bootstrap intervals over the detected runs.
+    """
+    first = g.iloc[0]
+    ok = g[g["status"] == "ok"]
+    fault = ok[ok["fault_time_s"].notna()]
+    detected = fault[fault["detected"].astype(str).str.lower() == "true"]
+    delays = pd.to_numeric(detected["detection_delay_s"], errors="coerce").dropna().to_numpy()
+    fa_runs = int((pd.to_numeric(ok["false_alarms"], errors="coerce") > 0).sum())
+    fa_total = int(pd.to_numeric(ok["false_alarms"], errors="coerce").fillna(0).sum())
+    hours = float(pd.to_numeric(ok["pre_fault_s"], errors="coerce").fillna(0).sum()) / 3600.0
+    row: dict[str, Any] = {
+        "scenario": first["scenario"],
+        "contender": first["contender"],
+        "detector": first["detector"],
+        "tuning": first["tuning"],
+        "runs": len(g),
+        "ok_runs": len(ok),
+        "failed_runs": len(g) - len(ok),
+        "fault_runs": len(fault),
+        "detected_runs": len(detected),
+        "false_alarm_runs": fa_runs,
+        "false_alarms": fa_total,
+        "pre_fault_hours": hours,
+    }
+    if len(fault):
+        lo, hi = wilson_interval(len(detected), len(fault))
+        row.update(detection_rate=len(detected) / len(fault), detection_rate_lo=lo, detection_rate_hi=hi)
+    if len(ok):
+        lo, hi = wilson_interval(fa_runs, len(ok))
+        row.update(false_alarm_rate=fa_runs / len(ok), false_alarm_rate_lo=lo, false_alarm_rate_hi=hi)
+    if hours > 0:
+        lo, hi = poisson_rate_interval(fa_total, hours)
+        row.update(
+            false_alarms_per_hour=fa_total / hours, false_alarms_per_hour_lo=lo, false_alarms_per_hour_hi=hi
+        )
+    if delays.size:
+        for name, fn in (("median", np.median), ("mean", np.mean), ("p95", p95)):
+            lo, hi = bootstrap_interval(delays, fn)
+            row[f"delay_{name}_s"] = float(fn(delays))
+            row[f"delay_{name}_lo_s"], row[f"delay_{name}_hi_s"] = lo, hi
+    conv = pd.to_numeric(fault.get("convergence_time_s"), errors="coerce").dropna() if len(fault) else []
+    row.update(
+        rmse_pre_fault_mean=_mean(ok["rmse_pre_fault"]),
+        rmse_post_fault_mean=_mean(ok["rmse_post_fault"]),
+        convergence_time_median_s=float(np.median(conv)) if len(conv) else math.nan,
+        within_3sigma_mean=_mean(ok["within_3sigma_fraction"]),
+        detector_s_per_sample_mean=_mean(ok["detector_s_per_sample"]),
+    )
+    return row
+
+
+def summarise(
+    runs: pd.DataFrame, scenario_order: list[str] | None = None, contender_order: list[str] | None = None
+) -> pd.DataFrame:
+    """One summary row per (scenario, contender), in the given orders."""
+    if runs.empty:
+        return pd.DataFrame(columns=list(SUMMARY_COLUMNS))
+    scenario_order = scenario_order or list(dict.fromkeys(runs["scenario"]))
+    contender_order = contender_order or list(dict.fromkeys(runs["contender"]))
+    rows = []
+    for s in scenario_order:
+        for c in contender_order:
+            g = runs[(runs["scenario"] == s) & (runs["contender"] == c)]
+            if len(g):
+                rows.append(summarise_group(g))
+    return pd.DataFrame(rows).reindex(columns=list(SUMMARY_COLUMNS))

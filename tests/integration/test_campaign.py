@@ -1,0 +1,128 @@
+"""Campaigns: determinism across executors, resume after kill -9, failures as rows, Dask."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from fddbench.campaign import Contender, run_campaign
+from fddbench.errors import InputError
+from fddbench.results import RUN_COLUMNS, TIMING_COLUMNS, read_runs_frame
+
+FIXTURES = Path(__file__).resolve().parents[1] / "fixtures" / "broken_detectors.py"
+
+
+def _same_rows(a: pd.DataFrame, b: pd.DataFrame) -> None:
+    cols = [c for c in RUN_COLUMNS if c not in TIMING_COLUMNS]
+    pd.testing.assert_frame_equal(a[cols].reset_index(drop=True), b[cols].reset_index(drop=True))
+
+
+def test_rows_do_not_depend_on_jobs_and_match_the_files(tmp_path: Path) -> None:
+    serial = run_campaign(["ekf", "aekf"], runs=4, seed=3, jobs=1)
+    parallel = run_campaign(["ekf", "aekf"], runs=4, seed=3, jobs=2, out=tmp_path / "p")
+    _same_rows(serial.runs, parallel.runs)
+    _same_rows(parallel.runs, read_runs_frame(tmp_path / "p" / "runs.csv"))
+    assert list(parallel.runs.columns) == list(RUN_COLUMNS)
+    assert len(serial.runs) == 2 * 4 * 2 and set(serial.runs["status"]) == {"ok"}
+    manifest = json.loads((tmp_path / "p" / "manifest.json").read_text())
+    assert manifest["complete"] and manifest["seed"] == 3 and manifest["fddbench_schema_version"] == 1
+    assert {c["label"] for c in manifest["contenders"]} == {"ekf", "aekf"}
+    assert manifest["scenarios"][0]["text"].startswith('id = "addsafe-disconnection"')
+    summary = pd.read_csv(tmp_path / "p" / "summary.csv")
+    assert len(summary) == 4 and {"detection_rate_lo", "false_alarm_rate_hi", "delay_median_s"} <= set(
+        summary
+    )
+
+
+def test_out_folder_rules(tmp_path: Path) -> None:
+    out = tmp_path / "o"
+    run_campaign(["ekf"], scenarios=["addsafe-nominal"], runs=1, jobs=1, out=out)
+    with pytest.raises(InputError, match="not empty"):
+        run_campaign(["ekf"], scenarios=["addsafe-nominal"], runs=1, jobs=1, out=out)
+    with pytest.raises(InputError, match="different contenders"):
+        run_campaign(["aekf"], scenarios=["addsafe-nominal"], runs=1, jobs=1, out=out, resume=True)
+    with pytest.raises(InputError, match="different seed"):
+        run_campaign(["ekf"], scenarios=["addsafe-nominal"], runs=1, seed=9, jobs=1, out=out, resume=True)
+    res = run_campaign(["ekf"], scenarios=["addsafe-nominal"], runs=1, jobs=1, out=out, resume=True)
+    assert res.computed_tasks == 0 and len(res.runs) == 1
+    res = run_campaign(["ekf"], scenarios=["addsafe-nominal"], runs=2, jobs=1, out=out, force=True)
+    assert res.computed_tasks == 2
+
+
+def test_failing_detectors_are_rows_and_the_campaign_goes_on() -> None:
+    contenders = [
+        Contender(f"{FIXTURES}:Raises", label="raises"),
+        Contender(f"{FIXTURES}:ReturnsNaN", label="nan"),
+        Contender(f"{FIXTURES}:Sleeps", overrides=(("sleep_s", "3.0"),), label="sleeps"),
+        Contender("ekf"),
+    ]
+    res = run_campaign(contenders, scenarios=["addsafe-disconnection"], runs=2, jobs=1, time_limit_s=0.5)
+    by = {c: g for c, g in res.runs.groupby("contender")}
+    assert set(by["raises"]["status"]) == {"error"} and by["raises"]["message"].str.contains("boom").all()
+    assert set(by["nan"]["status"]) == {"error"} and by["nan"]["message"].str.contains("NaN").all()
+    assert set(by["sleeps"]["status"]) == {"timeout"}
+    assert set(by["ekf"]["status"]) == {"ok"}
+    assert res.failed == 6
+
+
+def _cli(*args: str, **kw) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "fddbench", *args], capture_output=True, text=True, check=False, **kw
+    )
+
+
+def test_cli_failed_runs_exit_1_unknown_detector_exit_2(tmp_path: Path) -> None:
+    res = _cli("run", "--detector", f"{FIXTURES}:Raises", "--detector", "ekf", "--runs", "1",
+               "--scenario", "addsafe-nominal", "--out", str(tmp_path / "a"), "--quiet")  # fmt: skip
+    assert res.returncode == 1, res.stderr
+    assert "failed" in res.stderr
+    res = _cli("run", "--detector", "kalman9000", "--out", str(tmp_path / "b"))
+    assert res.returncode == 2
+    assert res.stderr.count("\n") == 1 and "aekf, ekf, linear-residual" in res.stderr
+    res = _cli("run", "--detector", "ekf", "--tuning", "ekf=fastest", "--out", str(tmp_path / "c"))
+    assert res.returncode == 2 and "aekf-q" in res.stderr and "Traceback" not in res.stderr
+
+
+def test_resume_after_kill_9_gives_the_uninterrupted_rows(tmp_path: Path) -> None:
+    args = ["run", "--detector", "ekf", "--detector", "aekf", "--scenario", "addsafe-disconnection",
+            "--runs", "60", "--seed", "5", "--jobs", "1", "--quiet"]  # fmt: skip
+    full = tmp_path / "full"
+    assert _cli(*args, "--out", str(full)).returncode == 0
+    cut = tmp_path / "cut"
+    proc = subprocess.Popen([sys.executable, "-m", "fddbench", *args, "--out", str(cut)],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
+    runs_csv = cut / "runs.csv"
+    deadline = time.time() + 60
+    while time.time() < deadline:
+        if runs_csv.exists() and runs_csv.read_text().count("\n") > 20:
+            break
+        time.sleep(0.05)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    partial = runs_csv.read_text().count("\n") - 1
+    assert 0 < partial < 120, partial
+    res = _cli(*args, "--out", str(cut), "--resume")
+    assert res.returncode == 0, res.stderr
+    computed = int(res.stdout.split("(")[-1].split(" runs computed")[0])
+    assert computed <= 60 - partial // 2 + 1
+    _same_rows(read_runs_frame(full / "runs.csv"), read_runs_frame(runs_csv))
+
+
+def test_dask_cluster_gives_the_local_rows(tmp_path: Path) -> None:
+    distributed = pytest.importorskip("distributed")
+    local = run_campaign(["ekf", "aekf"], runs=3, seed=11, jobs=1)
+    with distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+    ) as cluster:
+        remote = run_campaign(["ekf", "aekf"], runs=3, seed=11, scheduler=cluster.scheduler_address,
+                              out=tmp_path / "d")  # fmt: skip
+    _same_rows(local.runs, remote.runs)
+    assert (tmp_path / "d" / "summary.csv").exists()
