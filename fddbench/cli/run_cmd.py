@@ -25,7 +25,10 @@ def _fmt(v: float, digits: int = 2) -> str:
 def summary_table(summary: pd.DataFrame) -> str:
     """Human-readable summary: rates and delays with their 95 % intervals."""
     lines = []
-    header = f"{'scenario':<24} {'contender':<22} {'runs':>4}  {'detection rate':<20} {'FA-run rate':<20} {'FA/h':>7}  {'delay median [s]':<20} {'p95 [s]':>7}"
+    header = (
+        f"{'scenario':<24} {'contender':<22} {'runs':>4}  {'detection rate':<20} {'FA-run rate':<20} "
+        f"{'FA/h':>7}  {'delay median [s]':<20} {'p95 [s]':>7}"
+    )
     lines.append(header)
     lines.append("-" * len(header))
     for r in summary.to_dict("records"):
@@ -34,7 +37,8 @@ def summary_table(summary: pd.DataFrame) -> str:
             if not pd.isna(r["detection_rate"])
             else "-"
         )
-        fa = f"{_fmt(r['false_alarm_rate'])} [{_fmt(r['false_alarm_rate_lo'])}, {_fmt(r['false_alarm_rate_hi'])}]"
+        lo, hi = _fmt(r["false_alarm_rate_lo"]), _fmt(r["false_alarm_rate_hi"])
+        fa = f"{_fmt(r['false_alarm_rate'])} [{lo}, {hi}]"
         dm = (
             f"{_fmt(r['delay_median_s'])} [{_fmt(r['delay_median_lo_s'])}, {_fmt(r['delay_median_hi_s'])}]"
             if not pd.isna(r["delay_median_s"])

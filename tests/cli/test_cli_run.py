@@ -28,7 +28,8 @@ def test_run_aekf_writes_results_and_prints_the_summary(tmp_path) -> None:
 def test_run_json_summary_with_tuning_and_set(tmp_path) -> None:
     res = fddbench(
         "run", "-d", "ekf", "-d", "aekf", "--tuning", "aekf=paper", "--set", "ekf.persistence_s=0.05",
-        "--scenario", "addsafe-quiet", "--runs", "2", "--out", str(tmp_path / "o"), "--format", "json", "--quiet",
+        "--scenario", "addsafe-quiet", "--runs", "2", "--out", str(tmp_path / "o"),
+        "--format", "json", "--quiet",
     )  # fmt: skip
     assert res.returncode == 0, res.stderr
     rows = json.loads(res.stdout)
