@@ -1,0 +1,60 @@
+"""``fddbench leaderboard [--check]``."""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+from pathlib import Path
+
+import typer
+
+from ..leaderboard import check, generate, load_suite
+from .app import app
+
+
+@app.command("leaderboard")
+def leaderboard_command(
+    check_only: bool = typer.Option(
+        False, "--check", help="Fail (exit 1) when the committed files are stale."
+    ),
+    suite: Path = typer.Option(Path("leaderboard/suite.toml"), "--suite", help="Suite file."),
+    jobs: int = typer.Option(0, "--jobs", "-j", min=0, help="Local processes (0: all cores)."),
+    quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar."),
+) -> None:
+    """Run the leaderboard suite and regenerate (or check) leaderboard/results.csv and README.md."""
+    s = load_suite(suite)
+    board = s.path.parent
+    bar = None
+    last = [0]
+
+    def progress(done: int, total: int) -> None:
+        nonlocal bar
+        if quiet:
+            return
+        if bar is None:
+            bar = typer.progressbar(length=total, label="leaderboard runs", file=sys.stderr, show_pos=True)
+            bar.__enter__()
+        bar.update(done - last[0])
+        last[0] = done
+
+    t0 = time.perf_counter()
+    try:
+        if check_only:
+            problems = check(s, board, jobs or os.cpu_count(), progress)
+        else:
+            generate(s, board, jobs or os.cpu_count(), progress=progress)
+            problems = []
+    finally:
+        if bar is not None:
+            bar.__exit__(None, None, None)
+    elapsed = time.perf_counter() - t0
+    if problems:
+        typer.echo(
+            f"leaderboard is stale ({len(problems)} differences); run `fddbench leaderboard` and commit:"
+        )
+        for p in problems[:200]:
+            typer.echo(f"  {p}")
+        raise typer.Exit(1)
+    verb = "up to date" if check_only else "regenerated"
+    typer.echo(f"{board / 'results.csv'} and {board / 'README.md'} {verb} ({elapsed:.0f} s)")
