@@ -19,7 +19,14 @@ app = typer.Typer(
 
 def main() -> None:
     """Entry point: bad input is one line on stderr and exit code 2, never a traceback."""
-    from . import detectors_cmd, leaderboard_cmd, list_cmd, run_cmd, simulate_cmd  # noqa: F401  (registers)
+    from . import (  # noqa: F401  (registers the commands)
+        detectors_cmd,
+        leaderboard_cmd,
+        list_cmd,
+        run_cmd,
+        scaffold_cmd,
+        simulate_cmd,
+    )
 
     try:
         app()

@@ -1,0 +1,31 @@
+"""``fddbench new-detector``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from ..scaffold import entry_point_line, new_detector
+from .app import app
+
+
+@app.command("new-detector")
+def new_detector_command(
+    name: str = typer.Argument(..., help="Detector id: lower-case letters, digits and '-'."),
+    streaming: bool = typer.Option(False, "--streaming", help="Sample-by-sample (reset/step) skeleton."),
+    root: Path = typer.Option(Path("."), "--root", help="Repository root to write into."),
+) -> None:
+    """Write a working detector skeleton: module, tuning and test."""
+    written = new_detector(name, root, streaming)
+    for p in written:
+        typer.echo(f"wrote {p}")
+    module = written[0]
+    cls = "".join(part.capitalize() for part in name.split("-"))
+    typer.echo("")
+    typer.echo(f"try it now:   fddbench check-detector {module}:{cls}")
+    typer.echo(
+        'register it:  add this line under [project.entry-points."fddbench.detectors"] in pyproject.toml,'
+    )
+    typer.echo(f"              {entry_point_line(name)}")
+    typer.echo("              then `python -m pip install -e .` and `fddbench check-detector " + name + "`")

@@ -1,0 +1,34 @@
+"""``fddbench new-detector`` writes skeletons that pass the contract checks as generated."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+
+from .test_cli_simulate import fddbench
+
+
+@pytest.mark.parametrize("streaming", [False, True])
+def test_generated_skeleton_passes_check_detector_and_its_own_test(tmp_path, streaming) -> None:
+    args = ["new-detector", "my-test-det", "--root", str(tmp_path)] + (["--streaming"] if streaming else [])
+    res = fddbench(*args)
+    assert res.returncode == 0, res.stderr
+    assert 'my-test-det = "fddbench.detectors.my_test_det:MyTestDet"' in res.stdout
+    module = tmp_path / "detectors" / "my_test_det.py"
+    assert (tmp_path / "detectors" / "tunings" / "my-test-det" / "sensitive.toml").exists()
+    res = fddbench("check-detector", f"{module}:MyTestDet")
+    assert res.returncode == 0, res.stdout
+    res = subprocess.run(
+        [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", str(tmp_path / "tests")],
+        capture_output=True, text=True, check=False, cwd=tmp_path,
+    )  # fmt: skip
+    assert res.returncode == 0, res.stdout[-2000:]
+    res = fddbench(*args)
+    assert res.returncode == 2 and "already exists" in res.stderr
+
+
+def test_bad_name_is_refused() -> None:
+    res = fddbench("new-detector", "My Detector!")
+    assert res.returncode == 2 and "invalid detector id" in res.stderr
