@@ -67,7 +67,7 @@ class {cls}({base}):
         for k in range(n):
             residual[k] = observations.y[k] - y_hat
             y_hat = model_step(y_hat, float(observations.x_cmd[k]), model)
-        window = max(1, int(round(self.tuning.window_s / model.sample_period)))
+        window = max(1, round(self.tuning.window_s / model.sample_period))
         energy = np.cumsum(np.concatenate([[0.0], residual**2 / model.measurement_variance]))
         k = np.arange(1, n + 1)
         lo = np.maximum(0, k - window)
@@ -185,7 +185,7 @@ def new_detector(name: str, root: Path, streaming: bool = False) -> list[Path]:
         text = text.replace(
             "import StreamingDetector, DetectorOutput, NominalModel", "import NominalModel, StreamingDetector"
         )
-        text = text.replace("\nimport numpy as np\n", "\n")
+        text = text.replace("import numpy as np\n\n", "")
     written = []
     for rel, content in (
         (module_path, text),
