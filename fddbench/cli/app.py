@@ -23,6 +23,7 @@ def main() -> None:
         detectors_cmd,
         leaderboard_cmd,
         list_cmd,
+        plot_cmd,
         run_cmd,
         scaffold_cmd,
         simulate_cmd,

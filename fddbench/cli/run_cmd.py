@@ -88,6 +88,7 @@ def run_command(
     ),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar."),
     fmt: str = typer.Option("table", "--format", help="Summary format: table or json."),
+    plot: bool = typer.Option(False, "--plot", help="Also write the campaign figures to OUT/figures."),
 ) -> None:
     """Run a Monte Carlo campaign and write runs.csv, summary.csv and manifest.json."""
     if fmt not in ("table", "json"):
@@ -135,6 +136,11 @@ def run_command(
         f"results: {result.out}  ({result.computed_tasks} runs computed, {len(result.runs)} rows)",
         err=fmt == "json",
     )
+    if plot:
+        from ..plots import plot_campaign
+
+        paths = plot_campaign(result.out)
+        typer.echo(f"figures: {paths[0].parent} ({len(paths)} files)", err=fmt == "json")
     if result.failed:
         typer.echo(f"{result.failed} run(s) failed: see status and message in runs.csv", err=True)
         raise typer.Exit(1)

@@ -1,0 +1,56 @@
+"""``fddbench plot run`` and ``fddbench plot campaign``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from ..campaign import build_contenders
+from ..errors import InputError
+from .app import app
+
+plot_app = typer.Typer(help="Figures: one run (the paper's Fig. 1-5) or a campaign.", no_args_is_help=True)
+app.add_typer(plot_app, name="plot")
+
+
+@plot_app.command("run")
+def plot_run_command(
+    scenario: str = typer.Option(
+        "addsafe-disconnection", "--scenario", "-s", help="Scenario id or TOML path."
+    ),
+    run: int = typer.Option(0, "--run", min=0, help="Run index."),
+    seed: int = typer.Option(2026, "--seed", min=0, help="Master seed."),
+    detector: list[str] = typer.Option(["ekf", "aekf"], "--detector", "-d", help="Detector (repeatable)."),
+    tuning: list[str] = typer.Option([], "--tuning", help="DETECTOR=NAME_OR_PATH (repeatable)."),
+    set_: list[str] = typer.Option([], "--set", help="DETECTOR.KEY=VALUE (repeatable)."),
+    aekf_q: bool = typer.Option(False, "--aekf-q", help="Also Fig. 3: the EKF run with the A-EKF's Q."),
+    out: Path = typer.Option(Path("figures"), "--out", "-o", help="Output folder."),
+    svg: bool = typer.Option(False, "--svg", help="Also write SVG."),
+) -> None:
+    """Simulate one trial, run the detectors and write the figures with their data as CSV."""
+    from ..plots import plot_run
+
+    paths = plot_run(scenario, run, seed, build_contenders(detector, tuning, set_), out, svg, aekf_q)
+    for p in paths:
+        typer.echo(f"wrote {p}")
+
+
+@plot_app.command("campaign")
+def plot_campaign_command(
+    results: Path = typer.Argument(..., help="Results folder of `fddbench run`."),
+    out: Path | None = typer.Option(None, "--out", "-o", help="Output folder (default RESULTS/figures)."),
+    param: str = typer.Option("E_pa", "--param", help="Sampled parameter for the delay scatter."),
+    svg: bool = typer.Option(False, "--svg", help="Also write SVG."),
+) -> None:
+    """Delay distributions, rates with intervals, delay vs a sampled parameter."""
+    from ..plots import plot_campaign
+    from ..results import PARAMETER_COLUMNS
+
+    if not (results / "runs.csv").exists() or not (results / "summary.csv").exists():
+        raise InputError(str(results), "", "not a results folder (needs runs.csv and summary.csv)")
+    if param not in PARAMETER_COLUMNS or param == "fault_kind":
+        allowed = ", ".join(c for c in PARAMETER_COLUMNS if c != "fault_kind")
+        raise InputError("--param", param, "not a sampled parameter column", allowed)
+    for p in plot_campaign(results, out, param, svg):
+        typer.echo(f"wrote {p}")
