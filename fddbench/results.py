@@ -153,7 +153,7 @@ def write_json_atomic(path: Path, data: dict[str, Any]) -> None:
     os.replace(tmp, path)
 
 
-STRING_COLUMNS = tuple(c for c in ID_COLUMNS if c not in ("run", "seed")) + ("fault_kind",)
+STRING_COLUMNS = (*tuple(c for c in ID_COLUMNS if c not in ("run", "seed")), "fault_kind")
 
 
 def read_runs_frame(source: Any) -> Any:

@@ -19,11 +19,12 @@ def png_size(path: Path) -> tuple[int, int]:
 
 def test_plot_run_writes_the_paper_figures_with_data(tmp_path: Path) -> None:
     out = tmp_path / "figs"
-    res = fddbench("plot", "run", "--scenario", "addsafe-disconnection", "--run", "0", "-d", "ekf", "-d", "aekf",
-                   "-d", "linear-residual", "--aekf-q", "--svg", "--out", str(out))  # fmt: skip
+    res = fddbench("plot", "run", "--scenario", "addsafe-disconnection", "--run", "0",
+                   "-d", "ekf", "-d", "aekf", "-d", "linear-residual",
+                   "--aekf-q", "--svg", "--out", str(out))  # fmt: skip
     assert res.returncode == 0, res.stderr
-    stems = ["fig1_rod_and_force", "fig2_x4_estimates", "fig3_ekf_with_aekf_q", "fig4_error_zoom", "fig5_theta",
-             "fig6_residual_statistic"]  # fmt: skip
+    stems = ["fig1_rod_and_force", "fig2_x4_estimates", "fig3_ekf_with_aekf_q", "fig4_error_zoom",
+             "fig5_theta", "fig6_residual_statistic"]  # fmt: skip
     for stem in stems:
         w, h = png_size(out / f"{stem}.png")
         assert 500 < w < 3000 and 300 < h < 3000, (stem, w, h)
