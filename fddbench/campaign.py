@@ -122,6 +122,7 @@ class Task:
     seed: int
     contenders: tuple[Contender, ...]
     time_limit_s: float = DEFAULT_TIME_LIMIT_S
+    keep_indicator: bool = False
 
 
 class RunTimeout(Exception):
@@ -186,6 +187,10 @@ def execute_task(task: Task) -> list[dict[str, Any]]:
             epsilon = float(det.params().get("epsilon", 0.02))
             row.update(score_run(trial, out, elapsed, epsilon))
             row["status"], row["message"] = "ok", ""
+            if task.keep_indicator:
+                # Not a CSV column: threshold calibration re-scores runs from the raw indicator.
+                row["_indicator"] = out.indicator.astype(float)
+                row["_sample_period_s"] = trial.observations.sample_period
         except RunTimeout as exc:
             row["status"], row["message"] = "timeout", str(exc)
         except Exception as exc:  # any plugin failure is that run's error
@@ -211,6 +216,7 @@ class CampaignResult:
     failed: int
     computed_tasks: int
     manifest: dict[str, Any] = field(default_factory=dict)
+    indicators: dict[tuple[str, str, int], tuple[Any, float]] = field(default_factory=dict)
 
 
 def _git_commit() -> str | None:
@@ -282,6 +288,8 @@ def run_campaign(
     time_limit_s: float = DEFAULT_TIME_LIMIT_S,
     progress: Callable[[int, int], None] | None = None,
     command_line: str | None = None,
+    first_run: int = 0,
+    keep_indicators: bool = False,
 ) -> CampaignResult:
     """Run a Monte Carlo campaign and return its run rows (also written to ``out``).
 
@@ -309,6 +317,11 @@ def run_campaign(
         Per-run, per-detector time limit; a run past it is recorded as ``timeout``.
     progress : callable, optional
         Called as ``progress(done_tasks, total_tasks)``.
+    first_run : int
+        Index of the first run: runs ``first_run .. first_run + runs - 1`` (calibration sets use
+        indices past the evaluation's, so their seeds are disjoint).
+    keep_indicators : bool
+        Keep each computed run's indicator series in ``CampaignResult.indicators``.
 
     Returns
     -------
@@ -336,6 +349,7 @@ def run_campaign(
         "versions": _versions(),
         "seed": seed,
         "runs": runs,
+        "first_run": first_run,
         "seed_derivation": "run i of every scenario: numpy.random.SeedSequence(seed).spawn(...)[i]",
         "scenarios": [{"id": s.id, "source": s.source, "sha256": s.sha256, "text": s.text} for s in scen],
         "contenders": [_contender_record(c) for c in contenders],
@@ -355,15 +369,20 @@ def run_campaign(
     tasks = []
     for s in scen:
         ref = ScenarioRef.of(s)
-        for run in range(runs):
+        for run in range(first_run, first_run + runs):
             missing = tuple(c for c in contenders if (s.id, c.name, run) not in done)
             if missing:
-                tasks.append(Task(ref, run, seed, missing, time_limit_s))
+                tasks.append(Task(ref, run, seed, missing, time_limit_s, keep_indicators))
 
     new_rows: list[dict[str, Any]] = []
+    indicators: dict[tuple[str, str, int], tuple[Any, float]] = {}
     writer = RowWriter(out_dir / "runs.csv") if out_dir is not None else None
     try:
         for i, rows in enumerate(_execute(tasks, jobs, scheduler), start=1):
+            for r in rows:
+                if "_indicator" in r:
+                    key = (r["scenario"], r["contender"], int(r["run"]))
+                    indicators[key] = (r.pop("_indicator"), r.pop("_sample_period_s"))
             if writer is not None:
                 writer.write(rows)
             new_rows.extend(rows)
@@ -378,7 +397,7 @@ def run_campaign(
     keyed: dict[tuple, dict[str, Any]] = {}
     for r in [*existing, *new_rows]:
         key = (r["scenario"], r["contender"], int(r["run"]))
-        if key[0] in order_s and key[1] in order_c and key[2] < runs:
+        if key[0] in order_s and key[1] in order_c and first_run <= key[2] < first_run + runs:
             keyed[key] = r
     final = [keyed[k] for k in sorted(keyed, key=lambda k: (order_s[k[0]], k[2], order_c[k[1]]))]
     if out_dir is not None:
@@ -396,7 +415,7 @@ def run_campaign(
     if out_dir is not None:
         write_csv_atomic(out_dir / "summary.csv", summary.to_dict("records"), SUMMARY_COLUMNS)
         write_json_atomic(out_dir / "manifest.json", manifest)
-    return CampaignResult(frame, summary, out_dir, failed, len(tasks), manifest)
+    return CampaignResult(frame, summary, out_dir, failed, len(tasks), manifest, indicators)
 
 
 def _prepare_out(out_dir: Path, manifest: dict[str, Any], resume: bool, force: bool) -> list[dict[str, str]]:

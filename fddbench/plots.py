@@ -117,8 +117,15 @@ def fig_x4_estimates(
         frame[f"{name}.alarm"] = o.alarm.astype(int)
         td = detection_time(t, o.alarm, t_f)
         if td is not None:
-            ax.plot([td], [o.estimate[np.searchsorted(t, td)]], "o", color=col, ms=7, mfc="none",
-                    label=f"{name}: detection at {td:.2f} s (+{td - t_f:.2f} s)")  # fmt: skip
+            ax.plot(
+                [td],
+                [o.estimate[np.searchsorted(t, td)]],
+                "o",
+                color=col,
+                ms=7,
+                mfc="none",
+                label=f"{name}: detection at {td:.2f} s (+{td - t_f:.2f} s)",
+            )
     ax.plot(t, r.trial.truth.x[:, 3], color="0.4", lw=1, ls=":", label="x4 true")
     ax.axhspan(-eps, eps, color="tab:red", alpha=0.15, label=f"fault band +-{eps:g}")
     _mark_fault(ax, t_f)
@@ -315,8 +322,16 @@ def plot_campaign(
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
     fig.suptitle(f"Rates with Wilson 95 % intervals ({n_runs} runs per scenario)")
-    cols = ["scenario", "contender", "detection_rate", "detection_rate_lo", "detection_rate_hi",
-            "false_alarm_rate", "false_alarm_rate_lo", "false_alarm_rate_hi"]  # fmt: skip
+    cols = [
+        "scenario",
+        "contender",
+        "detection_rate",
+        "detection_rate_lo",
+        "detection_rate_hi",
+        "false_alarm_rate",
+        "false_alarm_rate_lo",
+        "false_alarm_rate_hi",
+    ]
     paths += _save(fig, summary[cols], out, "campaign_rates", svg)
 
     # 3. Delay against a sampled parameter: where does a detector struggle?
@@ -346,3 +361,49 @@ def plot_campaign(
 
 
 __all__ = ["make_detector", "plot_campaign", "plot_run", "run_detectors"]
+
+
+def plot_tradeoff(
+    tradeoff_csv: Path, out: Path, scenarios: list[str], runs: int, svg: bool = False
+) -> list[Path]:
+    """Trade-off curves: median detection delay and detection rate against the false-alarm rate."""
+    curves = pd.read_csv(tradeoff_csv, dtype={"contender": str})
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 4))
+    for j, (name, g) in enumerate(curves.groupby("contender", sort=False)):
+        g = g.sort_values("false_alarm_rate")
+        col = COLOURS[j % len(COLOURS)]
+        a1.plot(g["false_alarm_rate"], g["delay_median_s"], "o-", ms=3, color=col, label=name)
+        a2.plot(g["false_alarm_rate"], g["detection_rate"], "o-", ms=3, color=col, label=name)
+    a1.set_ylabel("median detection delay [s]")
+    a2.set_ylabel("detection rate [-]")
+    for ax in (a1, a2):
+        ax.set_xlabel("false-alarm rate (runs with >= 1 false alarm) [-]")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.suptitle(f"Threshold trade-off on {', '.join(scenarios)} ({runs} runs per scenario)")
+    return _save(fig, curves, out, "tradeoff", svg)
+
+
+def plot_pareto(
+    frame: pd.DataFrame, keys: list[str], out: Path, scenarios: list[str], runs: int, svg: bool = False
+) -> list[Path]:
+    """Sweep points in (false-alarm rate, median delay) with the Pareto front highlighted."""
+    fig, ax = plt.subplots(figsize=(8, 5))
+    far, delay = frame["false_alarm_rate"].to_numpy(float), frame["delay_median_s"].to_numpy(float)
+    ax.plot(far[~frame["pareto"]], delay[~frame["pareto"]], "o", color="0.6", label="grid point")
+    front = frame[frame["pareto"]].sort_values("false_alarm_rate")
+    ax.plot(front["false_alarm_rate"], front["delay_median_s"], "o-", color="tab:red", label="Pareto front")
+    for _, r in front.iterrows():
+        ax.annotate(
+            ",".join(f"{k}={r[k]}" for k in keys),
+            (r["false_alarm_rate"], r["delay_median_s"]),
+            fontsize=7,
+            xytext=(4, 4),
+            textcoords="offset points",
+        )
+    ax.set_xlabel("false-alarm rate (runs with >= 1 false alarm) [-]")
+    ax.set_ylabel("median detection delay [s]")
+    ax.set_title(f"Sweep over {', '.join(keys)}\n{', '.join(scenarios)}, {runs} runs per scenario and point")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    return _save(fig, frame, out, "sweep_pareto", svg)

@@ -142,7 +142,9 @@ def resolve_tuning(cls: type[Detector], tuning: str | None) -> tuple[str, dict[s
     return path.stem, values, str(path)
 
 
-def make_detector(ref: str, tuning: str | None = None, overrides: dict[str, Any] | None = None) -> Detector:
+def make_detector(
+    ref: str, tuning: str | None = None, overrides: dict[str, Any] | None = None, source: str = "--set"
+) -> Detector:
     """Construct a detector from its id or file reference, a tuning name/path and ``key=value`` overrides.
 
     Parameters
@@ -153,15 +155,17 @@ def make_detector(ref: str, tuning: str | None = None, overrides: dict[str, Any]
         Tuning name (see :func:`list_tunings`) or TOML path; default: the dataclass defaults.
     overrides : dict, optional
         Values that replace the tuning's, as Python values or strings (from ``--set``).
+    source : str
+        Where the overrides came from, for error messages.
     """
     cls = load_detector_class(ref)
-    _, values, source = resolve_tuning(cls, tuning)
-    tuning_obj = make_tuning(cls.Tuning, values, source)
+    _, values, tuning_source = resolve_tuning(cls, tuning)
+    tuning_obj = make_tuning(cls.Tuning, values, tuning_source)
     if overrides:
         merged = dataclasses.asdict(tuning_obj)
         for k, v in overrides.items():
             if k not in merged:
-                make_tuning(cls.Tuning, {k: v}, "--set")  # raises with the allowed keys
+                make_tuning(cls.Tuning, {k: v}, source)  # raises with the allowed keys
             merged[k] = v
-        tuning_obj = make_tuning(cls.Tuning, merged, "--set")
+        tuning_obj = make_tuning(cls.Tuning, merged, source)
     return cls(tuning_obj)

@@ -64,3 +64,27 @@ def bootstrap_interval(
 def p95(values: np.ndarray) -> float:
     """95th percentile (linear interpolation)."""
     return float(np.quantile(values, 0.95))
+
+
+def mcnemar_exact(b: int, c: int) -> float:
+    """Two-sided exact McNemar p-value for discordant pair counts b and c.
+
+    Under H0 each discordant pair is equally likely either way: ``min(1, 2 P(X <= min(b, c)))``
+    with ``X ~ Binomial(b + c, 1/2)``; 1 when there are no discordant pairs.
+    """
+    n = b + c
+    if n == 0:
+        return 1.0
+    return float(min(1.0, 2.0 * stats.binom.cdf(min(b, c), n, 0.5)))
+
+
+def paired_bootstrap(
+    differences: np.ndarray, statistic=np.mean, n_boot: int = 2000, level: float = 0.95, seed: int = 0
+) -> tuple[float, float, float]:
+    """Statistic of paired differences and its seeded percentile-bootstrap interval."""
+    d = np.asarray(differences, dtype=float)
+    d = d[~np.isnan(d)]
+    if d.size == 0:
+        return (math.nan, math.nan, math.nan)
+    lo, hi = bootstrap_interval(d, statistic, n_boot, level, seed) if d.size > 1 else (math.nan, math.nan)
+    return (float(statistic(d)), lo, hi)

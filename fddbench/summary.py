@@ -125,3 +125,16 @@ def summarise(
             if len(g):
                 rows.append(summarise_group(g))
     return pd.DataFrame(rows).reindex(columns=list(SUMMARY_COLUMNS))
+
+
+def summarise_overall(runs: pd.DataFrame, contender_order: list[str] | None = None) -> pd.DataFrame:
+    """One row per contender with every scenario pooled (``scenario = "overall"``)."""
+    contender_order = contender_order or list(dict.fromkeys(runs["contender"]))
+    rows = []
+    for c in contender_order:
+        g = runs[runs["contender"] == c]
+        if len(g):
+            row = summarise_group(g)
+            row["scenario"] = "overall"
+            rows.append(row)
+    return pd.DataFrame(rows).reindex(columns=list(SUMMARY_COLUMNS))

@@ -20,6 +20,7 @@ app = typer.Typer(
 def main() -> None:
     """Entry point: bad input is one line on stderr and exit code 2, never a traceback."""
     from . import (  # noqa: F401  (registers the commands)
+        compare_cmd,
         detectors_cmd,
         leaderboard_cmd,
         list_cmd,

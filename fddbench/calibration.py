@@ -1,0 +1,103 @@
+"""Threshold calibration on fault-free runs, re-scoring with the calibrated threshold, trade-offs.
+
+A detector's native decision and its threshold are not comparable across detectors. Here the
+harness picks, per contender, the threshold on ``indicator`` that meets a false-alarm budget on
+fault-free *calibration* runs (run indices past the evaluation's, so no evaluation seed is
+ever used), and re-scores the evaluation runs with it, keeping the contender's persistence time.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from . import metrics as m
+from .detector import persistent
+
+
+def persistent_max(indicator: np.ndarray, samples: int) -> float:
+    """Largest level the indicator exceeds for ``samples`` consecutive samples.
+
+    ``max_k min(indicator[k - samples + 1 .. k])``: a threshold below it raises a persistent alarm.
+    """
+    x = np.asarray(indicator, dtype=float)
+    if samples <= 1 or x.size < samples:
+        return float(np.max(x)) if samples <= 1 else -math.inf
+    win = np.lib.stride_tricks.sliding_window_view(x, samples)
+    return float(np.max(win.min(axis=1)))
+
+
+def calibrate_threshold(indicators: list[np.ndarray], samples: int, far: float) -> float:
+    """Threshold such that at most ``floor(far N)`` of the N fault-free runs raise an alarm.
+
+    A run alarms when its indicator stays strictly above the threshold for ``samples`` samples.
+    """
+    if not indicators:
+        raise ValueError("no calibration runs")
+    peaks = np.sort([persistent_max(x, samples) for x in indicators])[::-1]
+    allowed = math.floor(far * len(peaks) + 1e-9)
+    return float(peaks[min(allowed, len(peaks) - 1)])
+
+
+def persistence_samples(params: dict[str, Any], sample_period: float) -> int:
+    """Samples of persistence from a tuning's ``persistence_s`` (1 when it has none)."""
+    return max(1, round(float(params.get("persistence_s", 0.0)) / sample_period) + 1)
+
+
+def rescore(
+    row: dict[str, Any], indicator: np.ndarray, Ts: float, threshold: float, samples: int
+) -> dict[str, Any]:
+    """A copy of ``row`` whose detection metrics use ``indicator > threshold`` (with persistence)."""
+    t = np.arange(len(indicator)) * Ts
+    t_f = row.get("fault_time_s")
+    t_f = None if t_f is None or (isinstance(t_f, float) and math.isnan(t_f)) else float(t_f)
+    alarm = persistent(np.asarray(indicator) > threshold, samples)
+    delay = m.detection_delay(t, alarm, t_f)
+    out = dict(row)
+    out.update(
+        detected=None if t_f is None else delay is not None,
+        detection_time_s=m.detection_time(t, alarm, t_f),
+        detection_delay_s=delay,
+        false_alarms=m.false_alarms(t, alarm, t_f),
+        false_alarm_fraction=m.false_alarm_fraction(t, alarm, t_f),
+        true_detection_fraction=m.true_detection_fraction(t, alarm, t_f),
+    )
+    return out
+
+
+def tradeoff_curve(
+    rows: list[dict[str, Any]],
+    indicators: dict[tuple, tuple[np.ndarray, float]],
+    samples: int,
+    levels: int = 40,
+) -> list[dict[str, float]]:
+    """Detection delay and rates against the threshold (a DET-style curve) for one contender.
+
+    Thresholds span the runs' persistent maxima; each point re-scores every run.
+    """
+    keyed = [
+        (r, *indicators[(r["scenario"], r["contender"], int(r["run"]))])
+        for r in rows
+        if (r["scenario"], r["contender"], int(r["run"])) in indicators
+    ]
+    if not keyed:
+        return []
+    peaks = np.array([persistent_max(x, samples) for _, x, _ in keyed])
+    finite = peaks[np.isfinite(peaks)]
+    grid = np.unique(np.quantile(finite, np.linspace(0.0, 1.0, levels))) if finite.size else []
+    out = []
+    for thr in grid:
+        scored = [rescore(r, x, Ts, float(thr), samples) for r, x, Ts in keyed]
+        fault = [s for s in scored if s["detected"] is not None]
+        delays = [s["detection_delay_s"] for s in fault if s["detection_delay_s"] is not None]
+        out.append(
+            {
+                "threshold": float(thr),
+                "false_alarm_rate": float(np.mean([s["false_alarms"] > 0 for s in scored])),
+                "detection_rate": float(np.mean([s["detected"] for s in fault])) if fault else math.nan,
+                "delay_median_s": float(np.median(delays)) if delays else math.nan,
+            }
+        )
+    return out

@@ -1,0 +1,226 @@
+"""``fddbench compare`` and ``fddbench sweep``."""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+from pathlib import Path
+
+import pandas as pd
+import typer
+
+from ..campaign import DEFAULT_RUNS, DEFAULT_SCENARIOS, DEFAULT_SEED, run_campaign
+from ..errors import InputError
+from ..results import RUN_COLUMNS, write_csv_atomic, write_json_atomic
+from ..summary import SUMMARY_COLUMNS, summarise, summarise_overall
+from .app import app
+from .run_cmd import default_out, summary_table
+
+
+def _progress(quiet: bool, label: str):
+    state = {"bar": None, "last": 0}
+
+    def update(done: int, total: int) -> None:
+        if quiet:
+            return
+        if state["bar"] is None:
+            state["bar"] = typer.progressbar(length=total, label=label, file=sys.stderr, show_pos=True)
+            state["bar"].__enter__()
+        state["bar"].update(done - state["last"])
+        state["last"] = done
+        if done == total:
+            state["bar"].__exit__(None, None, None)
+            state["bar"], state["last"] = None, 0
+
+    return update
+
+
+@app.command("compare")
+def compare_command(
+    results: list[Path] = typer.Argument(
+        None, help="Existing result folders to compare (instead of --detector)."
+    ),
+    detector: list[str] = typer.Option(
+        [], "--detector", "-d", help="Contender ID[=TUNING][,KEY=VALUE...] (repeatable)."
+    ),
+    label: list[str] = typer.Option([], "--label", help="Labels for the contenders, in --detector order."),
+    scenario: list[str] = typer.Option(
+        list(DEFAULT_SCENARIOS), "--scenario", "-s", help="Scenario (repeatable)."
+    ),
+    runs: int = typer.Option(DEFAULT_RUNS, "--runs", "-n", min=1, help="Evaluation runs per scenario."),
+    seed: int = typer.Option(DEFAULT_SEED, "--seed", min=0, help="Master seed."),
+    jobs: int = typer.Option(0, "--jobs", "-j", min=0, help="Local processes (0: all cores)."),
+    out: Path | None = typer.Option(None, "--out", "-o", help="Output folder."),
+    force: bool = typer.Option(False, "--force", help="Overwrite a non-empty --out."),
+    calibrate_far: float | None = typer.Option(
+        None,
+        "--calibrate-far",
+        min=0.0,
+        max=1.0,
+        help="Calibrate each contender's threshold to this false-alarm run rate.",
+    ),
+    calibration_runs: int = typer.Option(
+        100, "--calibration-runs", min=1, help="Fault-free calibration runs."
+    ),
+    calibration_scenario: str = typer.Option(
+        "addsafe-nominal", "--calibration-scenario", help="Fault-free scenario."
+    ),
+    plot: bool = typer.Option(False, "--plot", help="Write trade-off curves (with --calibrate-far)."),
+    quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar."),
+) -> None:
+    """Run contenders on the same seeds (or read result folders) and test their paired differences."""
+    from ..calibration import calibrate_threshold, persistence_samples, rescore, tradeoff_curve
+    from ..compare import (
+        COMPARE_COLUMNS,
+        compare_frame,
+        format_compare,
+        load_result_folders,
+        parse_contender_spec,
+    )
+
+    if results and detector:
+        raise InputError("compare", "", "give result folders or --detector contenders, not both")
+    if results:
+        if calibrate_far is not None:
+            raise InputError(
+                "--calibrate-far", "", "needs the indicators: run the contenders with --detector"
+            )
+        all_runs, names, scenarios = load_result_folders(results)
+        out = out or default_out(["compare"])
+        out.mkdir(parents=True, exist_ok=True)
+    else:
+        if len(detector) < 2:
+            raise InputError(
+                "--detector", "", "compare needs at least two contenders (the first is the baseline)"
+            )
+        if label and len(label) != len(detector):
+            raise InputError("--label", "", f"{len(label)} labels for {len(detector)} contenders")
+        contenders = [parse_contender_spec(d, label[i] if label else None) for i, d in enumerate(detector)]
+        out = out or default_out(["compare", *detector])
+        res = run_campaign(
+            contenders,
+            scenario,
+            runs=runs,
+            seed=seed,
+            jobs=jobs or os.cpu_count(),
+            out=out,
+            force=force,
+            keep_indicators=calibrate_far is not None,
+            progress=_progress(quiet, "evaluation runs"),
+            command_line="fddbench " + " ".join(sys.argv[1:]),
+        )
+        all_runs, names = res.runs, [c.name for c in contenders]
+        scenarios = list(dict.fromkeys(res.runs["scenario"]))
+        if calibrate_far is not None:
+            cal = run_campaign(
+                contenders,
+                [calibration_scenario],
+                runs=calibration_runs,
+                seed=seed,
+                jobs=jobs or os.cpu_count(),
+                first_run=runs,
+                keep_indicators=True,
+                progress=_progress(quiet, "calibration runs"),
+            )
+            calibrated, curves, record = [], [], {}
+            for c in contenders:
+                params = c.make().params()
+                cal_ind = [x for (s, name, r), (x, Ts) in cal.indicators.items() if name == c.name]
+                Ts = next(iter(cal.indicators.values()))[1]
+                samples = persistence_samples(params, Ts)
+                thr = calibrate_threshold(cal_ind, samples, calibrate_far)
+                new_name = f"{c.name}@far={calibrate_far:g}"
+                rows = res.runs[(res.runs["contender"] == c.name) & (res.runs["status"] == "ok")].to_dict(
+                    "records"
+                )
+                for r in rows:
+                    x, ts = res.indicators[(r["scenario"], r["contender"], int(r["run"]))]
+                    calibrated.append({**rescore(r, x, ts, thr, samples), "contender": new_name})
+                for pt in tradeoff_curve(rows, res.indicators, samples):
+                    curves.append({"contender": c.name, **pt})
+                record[c.name] = {
+                    "threshold": thr,
+                    "persistence_samples": samples,
+                    "calibrated_label": new_name,
+                    "calibration_runs": len(cal_ind),
+                }
+            cal_frame = pd.DataFrame(calibrated).reindex(columns=list(RUN_COLUMNS))
+            write_csv_atomic(out / "calibrated_runs.csv", cal_frame.to_dict("records"), RUN_COLUMNS)
+            pd.DataFrame(curves).to_csv(out / "tradeoff.csv", index=False)
+            calibration = {
+                "false_alarm_budget": calibrate_far,
+                "budget_definition": "share of fault-free calibration runs with at least one alarm",
+                "scenario": calibration_scenario,
+                "seed": seed,
+                "run_indices": [runs, runs + calibration_runs - 1],
+                "evaluation_run_indices": [0, runs - 1],
+                "contenders": record,
+            }
+            manifest = json.loads((out / "manifest.json").read_text())
+            manifest["calibration"] = calibration
+            write_json_atomic(out / "manifest.json", manifest)
+            all_runs = pd.concat([all_runs, cal_frame], ignore_index=True)
+            names = names + [record[c.name]["calibrated_label"] for c in contenders]
+            if plot:
+                from ..plots import plot_tradeoff
+
+                for p in plot_tradeoff(out / "tradeoff.csv", out / "figures", scenarios, runs):
+                    typer.echo(f"wrote {p}")
+    cmp = compare_frame(all_runs, names, scenarios)
+    write_csv_atomic(out / "compare.csv", cmp.to_dict("records"), COMPARE_COLUMNS)
+    summary = summarise(all_runs, scenarios, names)
+    write_csv_atomic(out / "compare_summary.csv", summary.to_dict("records"), SUMMARY_COLUMNS)
+    typer.echo(summary_table(summary))
+    typer.echo("")
+    typer.echo(format_compare(cmp))
+    typer.echo(f"results: {out}")
+
+
+@app.command("sweep")
+def sweep_command(
+    detector: str = typer.Option(..., "--detector", "-d", help="Detector id or path."),
+    tuning: str | None = typer.Option(None, "--tuning", help="Base tuning name or path."),
+    grid: list[str] = typer.Option(
+        ..., "--grid", help="KEY=v1,v2 | KEY=linspace(a,b,n) | KEY=logspace(a,b,n)."
+    ),
+    scenario: list[str] = typer.Option(
+        list(DEFAULT_SCENARIOS), "--scenario", "-s", help="Scenario (repeatable)."
+    ),
+    runs: int = typer.Option(20, "--runs", "-n", min=1, help="Runs per scenario and grid point."),
+    seed: int = typer.Option(DEFAULT_SEED, "--seed", min=0, help="Master seed."),
+    jobs: int = typer.Option(0, "--jobs", "-j", min=0, help="Local processes (0: all cores)."),
+    out: Path | None = typer.Option(None, "--out", "-o", help="Output folder."),
+    force: bool = typer.Option(False, "--force", help="Overwrite a non-empty --out."),
+    plot: bool = typer.Option(False, "--plot", help="Write the Pareto-front figure."),
+    quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar."),
+) -> None:
+    """Run the Cartesian product of tuning values; mark the Pareto front of (delay p50, FA rate)."""
+    from ..sweep import grid_contenders, sweep_frame
+
+    contenders, keys = grid_contenders(detector, tuning, grid)
+    out = out or default_out(["sweep", detector])
+    res = run_campaign(
+        contenders,
+        scenario,
+        runs=runs,
+        seed=seed,
+        jobs=jobs or os.cpu_count(),
+        out=out,
+        force=force,
+        progress=_progress(quiet, "sweep runs"),
+        command_line="fddbench " + " ".join(sys.argv[1:]),
+    )
+    frame = sweep_frame(summarise_overall(res.runs, [c.name for c in contenders]), contenders, keys)
+    frame.to_csv(out / "sweep.csv", index=False)
+    cols = [*keys, "detection_rate", "delay_median_s", "false_alarm_rate", "pareto"]
+    typer.echo(frame[cols].to_string(index=False, float_format=lambda v: f"{v:.3g}"))
+    typer.echo(
+        f"{int(frame['pareto'].sum())} Pareto-optimal of {len(frame)} points (delay median, false-alarm rate)"
+    )
+    if plot:
+        from ..plots import plot_pareto
+
+        for p in plot_pareto(frame, keys, out / "figures", scenario, runs):
+            typer.echo(f"wrote {p}")
+    typer.echo(f"results: {out}")

@@ -1,0 +1,216 @@
+"""Paired comparison of contenders on the same runs: differences against a baseline, verdicts."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from .campaign import Contender
+from .errors import InputError
+from .results import read_runs_frame
+from .stats import mcnemar_exact, paired_bootstrap
+
+NSD = "no significant difference at 95 %"
+COMPARE_COLUMNS = (
+    "scenario",
+    "contender",
+    "baseline",
+    "metric",
+    "contender_value",
+    "baseline_value",
+    "difference",
+    "ci_lo",
+    "ci_hi",
+    "p_value",
+    "pairs",
+    "verdict",
+)
+
+
+def parse_contender_spec(spec: str, label: str | None = None) -> Contender:
+    """``ID_OR_PATH[=TUNING][,KEY=VALUE...]`` -> Contender (label: the spec, or ``label``)."""
+    head, *sets = spec.split(",")
+    det, sep, tuning = head.partition("=")
+    overrides = []
+    for item in sets:
+        k, s, v = item.partition("=")
+        if not s or not k:
+            raise InputError("--detector", spec, f"bad override {item!r}", "ID[=TUNING][,KEY=VALUE...]")
+        overrides.append((k.strip(), v.strip()))
+    return Contender(det.strip(), tuning.strip() if sep else None, tuple(overrides), label or "")
+
+
+def _bool(s: pd.Series) -> np.ndarray:
+    return s.astype(str).str.lower().eq("true").to_numpy()
+
+
+def _verdict_rate(b: int, c: int, p: float, higher_is_better: bool) -> str:
+    if p >= 0.05 or b == c:
+        return NSD
+    contender_more = b > c
+    return "better" if contender_more == higher_is_better else "worse"
+
+
+def paired_differences(
+    runs: pd.DataFrame, baseline: str, contender: str, scenario: str
+) -> list[dict[str, Any]]:
+    """Detection, false-alarm and delay differences of ``contender`` vs ``baseline`` on one scenario.
+
+    Pairs are the runs (same index, same seed) where both have ``status == ok``. Detection and
+    false-alarm-run differences use the exact McNemar test on the discordant pairs; the delay
+    difference is the mean of per-run differences over runs detected by both, with a seeded
+    bootstrap 95 % interval.
+    """
+    sel = runs[runs["scenario"] == scenario]
+    a = sel[(sel["contender"] == contender) & (sel["status"] == "ok")].set_index("run")
+    b = sel[(sel["contender"] == baseline) & (sel["status"] == "ok")].set_index("run")
+    idx = a.index.intersection(b.index)
+    a, b = a.loc[idx], b.loc[idx]
+    base = {"scenario": scenario, "contender": contender, "baseline": baseline, "pairs": len(idx)}
+    out = []
+    fault = a["fault_time_s"].notna().to_numpy()
+    if fault.any():
+        da, db = _bool(a["detected"])[fault], _bool(b["detected"])[fault]
+        n_b, n_c = int(np.sum(da & ~db)), int(np.sum(~da & db))
+        p = mcnemar_exact(n_b, n_c)
+        out.append(
+            {
+                **base,
+                "metric": "detection_rate",
+                "contender_value": da.mean(),
+                "baseline_value": db.mean(),
+                "difference": da.mean() - db.mean(),
+                "p_value": p,
+                "pairs": int(fault.sum()),
+                "verdict": _verdict_rate(n_b, n_c, p, higher_is_better=True),
+            }
+        )
+        both = da & db
+        delay_a = a["detection_delay_s"].to_numpy(float)[fault][both]
+        delay_b = b["detection_delay_s"].to_numpy(float)[fault][both]
+        diffs = delay_a - delay_b
+        mean, lo, hi = paired_bootstrap(diffs)
+        if diffs.size < 2:
+            verdict = "not enough runs detected by both"
+        elif hi < 0:
+            verdict = "better"
+        elif lo > 0:
+            verdict = "worse"
+        else:
+            verdict = NSD
+        out.append(
+            {
+                **base,
+                "metric": "detection_delay_s",
+                "contender_value": float(np.mean(delay_a)) if both.any() else math.nan,
+                "baseline_value": float(np.mean(delay_b)) if both.any() else math.nan,
+                "difference": mean,
+                "ci_lo": lo,
+                "ci_hi": hi,
+                "pairs": int(diffs.size),
+                "verdict": verdict,
+            }
+        )
+    fa, fb = (a["false_alarms"].to_numpy(float) > 0), (b["false_alarms"].to_numpy(float) > 0)
+    n_b, n_c = int(np.sum(fa & ~fb)), int(np.sum(~fa & fb))
+    p = mcnemar_exact(n_b, n_c)
+    out.append(
+        {
+            **base,
+            "metric": "false_alarm_rate",
+            "contender_value": fa.mean() if len(fa) else math.nan,
+            "baseline_value": fb.mean() if len(fb) else math.nan,
+            "difference": (fa.mean() - fb.mean()) if len(fa) else math.nan,
+            "p_value": p,
+            "verdict": _verdict_rate(n_b, n_c, p, higher_is_better=False),
+        }
+    )
+    return out
+
+
+def compare_frame(runs: pd.DataFrame, contenders: list[str], scenarios: list[str]) -> pd.DataFrame:
+    """Every contender after the first against the first (the baseline), per scenario."""
+    rows = []
+    for s in scenarios:
+        for c in contenders[1:]:
+            rows += paired_differences(runs, contenders[0], c, s)
+    return pd.DataFrame(rows).reindex(columns=list(COMPARE_COLUMNS))
+
+
+def load_result_folders(folders: list[Path]) -> tuple[pd.DataFrame, list[str], list[str]]:
+    """Merge the run rows of result folders whose seeds, scenarios and runs match.
+
+    Raises
+    ------
+    InputError
+        When the folders were not run on the same seed, scenarios (same contents) and runs.
+    """
+    frames, contenders, key0 = [], [], None
+    scenarios: list[str] = []
+    for f in folders:
+        f = Path(f)
+        if not (f / "runs.csv").exists() or not (f / "manifest.json").exists():
+            raise InputError(str(f), "", "not a results folder (needs runs.csv and manifest.json)")
+        m = json.loads((f / "manifest.json").read_text())
+        runs = read_runs_frame(f / "runs.csv")
+        key = {
+            "seed": m["seed"],
+            "scenarios": [(s["id"], s["sha256"]) for s in m["scenarios"]],
+            "runs": sorted(set(runs["run"].tolist())),
+        }
+        if key0 is None:
+            key0, scenarios = key, [s["id"] for s in m["scenarios"]]
+        else:
+            for k in ("seed", "scenarios", "runs"):
+                if key[k] != key0[k]:
+                    what = {
+                        "seed": "master seed",
+                        "scenarios": "scenarios (ids or contents)",
+                        "runs": "run indices",
+                    }[k]
+                    raise InputError(
+                        str(f / "manifest.json"),
+                        k,
+                        f"{what} differ from {folders[0]}: the runs are not paired",
+                        "result folders made with the same --seed, --scenario and --runs",
+                    )
+        names = list(dict.fromkeys(runs["contender"]))
+        clash = set(names) & set(contenders)
+        if clash:
+            runs = runs.copy()
+            runs["contender"] = runs["contender"].where(
+                ~runs["contender"].isin(clash), f.name + ":" + runs["contender"]
+            )
+            names = list(dict.fromkeys(runs["contender"]))
+        contenders += names
+        frames.append(runs)
+    return pd.concat(frames, ignore_index=True), contenders, scenarios
+
+
+def format_compare(cmp: pd.DataFrame) -> str:
+    """Human-readable paired differences."""
+    if cmp.empty:
+        return "(only one contender: nothing to compare)"
+    lines = [
+        f"{'scenario':<24} {'contender':<26} {'metric':<18} {'difference':>11} {'95 % CI / p':<22} verdict"
+    ]
+    lines.append("-" * 110)
+    for r in cmp.to_dict("records"):
+        if r["metric"] == "detection_delay_s":
+            ci = f"[{r['ci_lo']:+.2f}, {r['ci_hi']:+.2f}] s" if not pd.isna(r["ci_lo"]) else "-"
+            diff = f"{r['difference']:+.2f} s" if not pd.isna(r["difference"]) else "-"
+        else:
+            ci = f"p = {r['p_value']:.3g}"
+            diff = f"{r['difference']:+.3f}" if not pd.isna(r["difference"]) else "-"
+        lines.append(
+            f"{r['scenario']:<24} {r['contender']:<26} {r['metric']:<18} {diff:>11} {ci:<22} {r['verdict']}"
+        )
+    lines.append(
+        f"baseline: {cmp['baseline'].iloc[0]}; differences are contender - baseline on the same runs"
+    )
+    return "\n".join(lines)
