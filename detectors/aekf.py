@@ -4,17 +4,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from fddbench.detector import Detector, DetectorOutput, NominalModel
-from fddbench.estimation.filters import (
-    INNOVATION_KINDS,
-    NORMALISATIONS,
-    Q_SCALINGS,
-    AdaptiveSettings,
-    run_augmented_filter,
-)
-from fddbench.trial import Observations
+from fddbench.estimation.filters import INNOVATION_KINDS, NORMALISATIONS, Q_SCALINGS, AdaptiveSettings
 
-from .ekf import EKFTuning
+from .ekf import EKF, EKFTuning
 
 
 @dataclass(frozen=True)
@@ -90,39 +82,29 @@ class AEKFTuning(EKFTuning):
         return None
 
 
-class AEKF(Detector):
-    """Adaptive EKF: x4's process noise grows with theta when the innovation rises."""
+class AEKF(EKF):
+    """Adaptive EKF: x4's process noise grows with theta when the innovation rises.
+
+    The filter and decision are the EKF's; only :meth:`adaptation` differs.
+    """
 
     id = "aekf"
     summary = "Adaptive EKF (Boizot et al.): Q adapted by the innovation; fault when x4_hat in [-eps, eps]"
     Tuning = AEKFTuning
 
-    def run(self, observations: Observations, model: NominalModel) -> DetectorOutput:
-        """Filter the whole trial (causal: sample k uses samples 0..k only)."""
+    def adaptation(self, sample_period: float) -> AdaptiveSettings:
+        """Eq. (8)-(13) settings in kernel units (window and baseline in samples)."""
         t = self.tuning
-        Ts = model.sample_period
-        adaptive = AdaptiveSettings(
+        return AdaptiveSettings(
             enabled=True,
-            window_n=max(1, round(t.window_s / Ts)),
+            window_n=max(1, round(t.window_s / sample_period)),
             rise_s=t.rise_s,
             theta1=t.theta1,
             lam=t.lam,
             gamma0=t.gamma0,
             gamma1=t.gamma1,
             innovation=t.innovation,
-            baseline_n=round(t.baseline_s / Ts) if t.normalisation == "baseline" else 0,
+            baseline_n=round(t.baseline_s / sample_period) if t.normalisation == "baseline" else 0,
             fault_only=t.q_scaling == "fault-only",
             prediction_substeps=t.prediction_substeps,
-        )
-        return run_augmented_filter(
-            observations,
-            model,
-            q=t.q,
-            r_scale=t.r_scale,
-            p0=t.p0,
-            substeps=t.substeps,
-            epsilon=t.epsilon,
-            persistence_s=t.persistence_s,
-            adaptive=adaptive,
-            implementation=t.implementation,
         )

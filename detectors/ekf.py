@@ -64,6 +64,10 @@ class EKF(Detector):
     summary = "EKF on the augmented 4-state actuator model; fault when x4_hat in [-eps, eps]"
     Tuning = EKFTuning
 
+    def adaptation(self, sample_period: float) -> AdaptiveSettings:
+        """Adaptation settings for the kernel: none for the plain EKF."""
+        return AdaptiveSettings(enabled=False)
+
     def run(self, observations: Observations, model: NominalModel) -> DetectorOutput:
         """Filter the whole trial (causal: sample k uses samples 0..k only)."""
         t = self.tuning
@@ -76,6 +80,6 @@ class EKF(Detector):
             substeps=t.substeps,
             epsilon=t.epsilon,
             persistence_s=t.persistence_s,
-            adaptive=AdaptiveSettings(enabled=False),
+            adaptive=self.adaptation(model.sample_period),
             implementation=t.implementation,
         )

@@ -15,25 +15,8 @@ from ..errors import InputError
 from ..results import RUN_COLUMNS, write_csv_atomic, write_json_atomic
 from ..summary import SUMMARY_COLUMNS, summarise, summarise_overall
 from .app import app
+from .options import Progress
 from .run_cmd import default_out, summary_table
-
-
-def _progress(quiet: bool, label: str):
-    state = {"bar": None, "last": 0}
-
-    def update(done: int, total: int) -> None:
-        if quiet:
-            return
-        if state["bar"] is None:
-            state["bar"] = typer.progressbar(length=total, label=label, file=sys.stderr, show_pos=True)
-            state["bar"].__enter__()
-        state["bar"].update(done - state["last"])
-        state["last"] = done
-        if done == total:
-            state["bar"].__exit__(None, None, None)
-            state["bar"], state["last"] = None, 0
-
-    return update
 
 
 @app.command("compare")
@@ -107,7 +90,7 @@ def compare_command(
             out=out,
             force=force,
             keep_indicators=calibrate_far is not None,
-            progress=_progress(quiet, "evaluation runs"),
+            progress=Progress("evaluation runs", quiet),
             command_line="fddbench " + " ".join(sys.argv[1:]),
         )
         all_runs, names = res.runs, [c.name for c in contenders]
@@ -121,7 +104,7 @@ def compare_command(
                 jobs=jobs or os.cpu_count(),
                 first_run=runs,
                 keep_indicators=True,
-                progress=_progress(quiet, "calibration runs"),
+                progress=Progress("calibration runs", quiet),
             )
             calibrated, curves, record = [], [], {}
             for c in contenders:
@@ -208,7 +191,7 @@ def sweep_command(
         jobs=jobs or os.cpu_count(),
         out=out,
         force=force,
-        progress=_progress(quiet, "sweep runs"),
+        progress=Progress("sweep runs", quiet),
         command_line="fddbench " + " ".join(sys.argv[1:]),
     )
     frame = sweep_frame(summarise_overall(res.runs, [c.name for c in contenders]), contenders, keys)

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import os
-import sys
 import time
 from pathlib import Path
 
@@ -11,6 +10,7 @@ import typer
 
 from ..leaderboard import check, generate, load_suite
 from .app import app
+from .options import Progress
 
 
 @app.command("leaderboard")
@@ -25,19 +25,7 @@ def leaderboard_command(
     """Run the leaderboard suite and regenerate (or check) leaderboard/results.csv and README.md."""
     s = load_suite(suite)
     board = s.path.parent
-    bar = None
-    last = [0]
-
-    def progress(done: int, total: int) -> None:
-        nonlocal bar
-        if quiet:
-            return
-        if bar is None:
-            bar = typer.progressbar(length=total, label="leaderboard runs", file=sys.stderr, show_pos=True)
-            bar.__enter__()
-        bar.update(done - last[0])
-        last[0] = done
-
+    progress = Progress("leaderboard runs", quiet)
     t0 = time.perf_counter()
     try:
         if check_only:
@@ -46,8 +34,7 @@ def leaderboard_command(
             generate(s, board, jobs or os.cpu_count(), progress=progress)
             problems = []
     finally:
-        if bar is not None:
-            bar.__exit__(None, None, None)
+        progress.close()
     elapsed = time.perf_counter() - t0
     if problems:
         typer.echo(

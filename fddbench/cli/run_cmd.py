@@ -16,6 +16,7 @@ import typer
 from ..campaign import DEFAULT_RUNS, DEFAULT_SCENARIOS, DEFAULT_SEED, build_contenders, run_campaign
 from ..errors import InputError
 from .app import app
+from .options import Progress
 
 
 def _fmt(v: float, digits: int = 2) -> str:
@@ -97,19 +98,7 @@ def run_command(
         raise InputError("--resume", "", "needs --out FOLDER of the campaign to continue")
     contenders = build_contenders(detector, tuning, set_)
     out = out or default_out(detector)
-    bar = None
-    state = {"last": 0}
-
-    def progress(done: int, total: int) -> None:
-        nonlocal bar
-        if quiet:
-            return
-        if bar is None:
-            bar = typer.progressbar(length=total, label="runs", file=sys.stderr, show_pos=True)
-            bar.__enter__()
-        bar.update(done - state["last"])
-        state["last"] = done
-
+    progress = Progress("runs", quiet)
     try:
         result = run_campaign(
             contenders,
@@ -126,8 +115,7 @@ def run_command(
             command_line="fddbench " + " ".join(sys.argv[1:]),
         )
     finally:
-        if bar is not None:
-            bar.__exit__(None, None, None)
+        progress.close()
     if fmt == "json":
         typer.echo(json.dumps(json.loads(result.summary.to_json(orient="records")), indent=2))
     else:
