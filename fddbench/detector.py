@@ -114,6 +114,19 @@ class NominalModel:
         )
         return np.array([d[0], d[1], d[2], 0.0])
 
+    def jacobian(self, x: np.ndarray, u: float, k: int) -> np.ndarray:
+        """Jacobian d f / d x (4 x 4) of the nominal model at sample ``k`` (compiled kernel)."""
+        from .estimation.kernels import jacobian_at
+
+        return jacobian_at(
+            np.asarray(x, dtype=float),
+            float(u),
+            self.plant.actuator.M,
+            self.gain[k],
+            self.ch_const[k],
+            self.vector,
+        )
+
     @staticmethod
     def h(x: np.ndarray) -> float:
         """Output map: the rod position."""

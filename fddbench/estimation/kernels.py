@@ -49,6 +49,14 @@ def _jacobian(x1, x2, x3, x4, u, gain, ch, c, F):
     F[2, 2] = comp * (dflow - leak)
 
 
+@njit(cache=True)
+def jacobian_at(x, u, mass, gain, ch, p):
+    """Jacobian of eq. (14) at ``x`` as a new 4 x 4 array (for plugins; the filters use ``_jacobian``)."""
+    F = np.zeros((4, 4))
+    _jacobian(x[0], x[1], x[2], x[3], u, gain, ch, _constants(p, mass), F)
+    return F
+
+
 @njit(cache=True, inline="always")
 def _matmul(A, B, out):
     for i in range(4):
