@@ -1,5 +1,6 @@
 """The paper's qualitative results (sec. V) as acceptance tests on addsafe-disconnection.
 
+The EKF runs with the paper's tuning (its printed Q), the A-EKF with our calibrated default.
 Each claim is checked over the same 20 Monte Carlo runs (parametric uncertainty, turbulence,
 sensor noise), so these are statements about the population, not one lucky trace.
 """
@@ -18,7 +19,7 @@ def _delays(rows: list[dict]) -> np.ndarray:
 
 
 def test_claim1_both_filters_detect_and_aekf_never_alarms_early() -> None:
-    ekf, aekf = paper_runs(DISC, "ekf"), paper_runs(DISC, "aekf")
+    ekf, aekf = paper_runs(DISC, "ekf", "paper"), paper_runs(DISC, "aekf")
     d_ekf, d_aekf = _delays(ekf), _delays(aekf)
     assert np.mean(~np.isnan(d_ekf)) >= 0.9
     assert np.mean(~np.isnan(d_aekf)) >= 0.9
@@ -31,7 +32,7 @@ def test_claim1_both_filters_detect_and_aekf_never_alarms_early() -> None:
 
 
 def test_claim2_aekf_steadier_before_the_fault() -> None:
-    s_ekf = np.median([r["pre_std"] for r in paper_runs(DISC, "ekf")])
+    s_ekf = np.median([r["pre_std"] for r in paper_runs(DISC, "ekf", "paper")])
     s_aekf = np.median([r["pre_std"] for r in paper_runs(DISC, "aekf")])
     assert s_aekf < 0.5 * s_ekf, (s_aekf, s_ekf)
 
@@ -57,8 +58,8 @@ def test_claim5_theta_near_1_before_rises_after_and_returns() -> None:
 
 
 def test_claim6_quiet_rod_is_slower_or_missed() -> None:
-    for det in ("ekf", "aekf"):
-        moving, quiet = _delays(paper_runs(DISC, det)), _delays(paper_runs(QUIET, det))
+    for det, tuning in (("ekf", "paper"), ("aekf", None)):
+        moving, quiet = _delays(paper_runs(DISC, det, tuning)), _delays(paper_runs(QUIET, det, tuning))
         rate_m, rate_q = np.mean(~np.isnan(moving)), np.mean(~np.isnan(quiet))
         slower = np.nanmedian(quiet) > np.nanmedian(moving) if rate_q > 0 else True
         assert rate_q < rate_m or slower, (det, rate_m, rate_q, np.nanmedian(moving), np.nanmedian(quiet))
