@@ -6,6 +6,11 @@ import sys
 
 import typer
 
+try:  # recent typer vendors click; older ones use the click package
+    from typer._click import exceptions as click_exceptions
+except ImportError:  # pragma: no cover - depends on the typer version
+    from click import exceptions as click_exceptions
+
 from ..errors import InputError
 
 app = typer.Typer(
@@ -31,7 +36,22 @@ def main() -> None:
     )
 
     try:
-        app()
+        code = app(standalone_mode=False, prog_name="fddbench")
     except InputError as err:
         print(f"error: {err}", file=sys.stderr)
         sys.exit(2)
+    except click_exceptions.NoArgsIsHelpError as err:
+        # Rich help is printed while the error is built; plain help comes back as its message.
+        if err.format_message().strip():
+            print(err.format_message())
+        sys.exit(0)
+    except click_exceptions.ClickException as err:
+        # One line, like our own input errors, instead of click's usage panel.
+        ctx = getattr(err, "ctx", None)
+        where = f" ({ctx.command_path})" if ctx is not None else ""
+        print(f"error{where}: {err.format_message()}", file=sys.stderr)
+        sys.exit(err.exit_code)
+    except typer.Abort:
+        print("aborted", file=sys.stderr)
+        sys.exit(130)
+    sys.exit(code if isinstance(code, int) else 0)

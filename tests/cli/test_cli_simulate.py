@@ -65,3 +65,16 @@ def test_scenario_path_works_like_an_id(scenario_file, tmp_path) -> None:
     path = scenario_file(base="addsafe-quiet")
     res = fddbench("simulate", "--scenario", str(path), "--out", str(tmp_path / "t.csv"))
     assert res.returncode == 0, res.stderr
+
+
+def test_option_errors_are_one_line_exit_2() -> None:
+    for args in (
+        ["run", "-d", "aekf", "--runs", "0"],
+        ["run", "--detectr", "aekf"],
+        ["simulate", "--run", "-1"],
+    ):
+        res = fddbench(*args)
+        assert res.returncode == 2, args
+        lines = res.stderr.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith("error (fddbench "), res.stderr
+        assert "Traceback" not in res.stderr
