@@ -70,6 +70,17 @@ def _mark_fault(ax, t_f: float | None) -> None:
         ax.axvline(t_f, color="k", ls="--", lw=1, label=f"fault ({t_f:g} s)")
 
 
+def _finish(ax, r: RunOutputs, ylabel: str, what: str, fault: bool = True) -> None:
+    """Fault marker, axis labels with units, a title naming scenario, run and contenders, legend."""
+    if fault:
+        _mark_fault(ax, r.trial.fault_time)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel(ylabel)
+    ax.set_title(_title(r, what))
+    ax.legend(loc="best", fontsize=8)
+    ax.grid(alpha=0.3)
+
+
 def _title(r: RunOutputs, what: str) -> str:
     tunings = ", ".join(r.outputs) if r.outputs else ""
     return f"{what}\n{r.scenario_id}, run {r.run} (seed {r.seed}); {tunings}"
@@ -128,12 +139,7 @@ def fig_x4_estimates(
             )
     ax.plot(t, r.trial.truth.x[:, 3], color="0.4", lw=1, ls=":", label="x4 true")
     ax.axhspan(-eps, eps, color="tab:red", alpha=0.15, label=f"fault band +-{eps:g}")
-    _mark_fault(ax, t_f)
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel("connection parameter x4 [-]")
-    ax.set_title(_title(r, "Estimate of the augmented state x4"))
-    ax.legend(loc="best", fontsize=8)
-    ax.grid(alpha=0.3)
+    _finish(ax, r, "connection parameter x4 [-]", "Estimate of the augmented state x4")
     return _save(fig, pd.DataFrame(frame), out, stem, svg)
 
 
@@ -155,12 +161,7 @@ def fig_error_zoom(
         ax.plot(t[win], err, color=col, label=f"{name}: x4_hat - x4")
         ax.fill_between(t[win], -s3, s3, color=col, alpha=0.15, label=f"{name}: +-3 sqrt(P44)")
         frame[f"{name}.error"], frame[f"{name}.three_sigma"] = err, s3
-    _mark_fault(ax, r.trial.fault_time)
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel("x4 estimation error [-]")
-    ax.set_title(_title(r, "Estimation error of x4 around the fault"))
-    ax.legend(loc="best", fontsize=8)
-    ax.grid(alpha=0.3)
+    _finish(ax, r, "x4 estimation error [-]", "Estimation error of x4 around the fault")
     return _save(fig, pd.DataFrame(frame), out, "fig4_error_zoom", svg)
 
 
@@ -210,12 +211,7 @@ def fig_residual_statistic(r: RunOutputs, out: Path, svg: bool = False) -> list[
         ax.axhline(r.params[name]["threshold"], color=col, ls="--", label=f"{name}: threshold")
         frame[f"{name}.statistic"] = o.traces["statistic"]
         frame[f"{name}.alarm"] = o.alarm.astype(int)
-    _mark_fault(ax, r.trial.fault_time)
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel("normalised residual energy [-]")
-    ax.set_title(_title(r, "Linearised residual test"))
-    ax.legend(loc="best", fontsize=8)
-    ax.grid(alpha=0.3)
+    _finish(ax, r, "normalised residual energy [-]", "Linearised residual test")
     return _save(fig, pd.DataFrame(frame), out, "fig6_residual_statistic", svg)
 
 

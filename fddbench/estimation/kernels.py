@@ -11,19 +11,13 @@ import math
 import numpy as np
 from numba import njit
 
-from ..plant.kernels import _constants, _rhs_c
+from ..plant.kernels import _constants, _rhs_c, deflection
 
 
 @njit(cache=True, inline="always")
 def _jacobian(x1, x2, x3, x4, u, gain, ch, c, F):
     stall, inv_m, b, v_max, comp_num, vm2, ap2, leak, inv_r, chd = c
-    s = x1 * inv_r
-    if s > 1.0:
-        s = 1.0
-    elif s < -1.0:
-        s = -1.0
-    delta = math.asin(s)
-    cosd = math.sqrt(1.0 - s * s)
+    s, delta, cosd = deflection(x1, inv_r)
     force = gain * (ch + chd * delta) / cosd
     dforce = gain * inv_r * (chd / (cosd * cosd) + (ch + chd * delta) * s / (cosd * cosd * cosd))
     den = vm2 - ap2 * x1 * x1

@@ -41,18 +41,23 @@ def _constants(p, mass):
 
 
 @njit(cache=True, inline="always")
-def _rhs_c(x1, x2, x3, x4, u, gain, ch_const, jammed, c):
-    stall, inv_m, b, v_max, comp_num, vm2, ap2, leak, inv_r, chd = c
-    if jammed:
-        x2 = 0.0
+def deflection(x1, inv_r):
+    """(sin, angle, cos) of the surface deflection for rod position x1, clamped to +-90 deg."""
     s = x1 * inv_r
     if s > 1.0:
         s = 1.0
     elif s < -1.0:
         s = -1.0
-    delta = math.asin(s)
     # cos(asin(s)) = sqrt(1 - s^2): one sqrt instead of a cos call in the innermost loop.
-    cosd = math.sqrt(1.0 - s * s)
+    return s, math.asin(s), math.sqrt(1.0 - s * s)
+
+
+@njit(cache=True, inline="always")
+def _rhs_c(x1, x2, x3, x4, u, gain, ch_const, jammed, c):
+    stall, inv_m, b, v_max, comp_num, vm2, ap2, leak, inv_r, chd = c
+    if jammed:
+        x2 = 0.0
+    _, delta, cosd = deflection(x1, inv_r)
     force = x4 * gain * (ch_const + chd * delta) / cosd
     accel = (stall * x3 - b * x2 + force) * inv_m
     sgn = 1.0 if u > 0.0 else (-1.0 if u < 0.0 else 0.0)
