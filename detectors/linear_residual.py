@@ -8,7 +8,7 @@ from functools import lru_cache
 import control
 import numpy as np
 
-from fddbench.detector import Detector, DetectorOutput, NominalModel, persistent
+from fddbench.detector import Detector, DetectorOutput, NominalModel, persistence_samples, persistent
 from fddbench.estimation.linear import linear_predictor, windowed_mean
 from fddbench.plant.actuator import rhs_reference
 from fddbench.plant.aero import load_terms, rod_force
@@ -119,5 +119,5 @@ class LinearResidual(Detector):
         )
         Ts = model.sample_period
         stat = windowed_mean(e * e / S, max(1, round(t.window_s / Ts)))
-        alarm = persistent(stat > t.threshold, max(1, round(t.persistence_s / Ts) + 1))
+        alarm = persistent(stat > t.threshold, persistence_samples(t.persistence_s, Ts))
         return DetectorOutput(alarm=alarm, indicator=stat, traces={"residual": e, "statistic": stat})

@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from . import metrics as m
+from .detector import persistence_samples as detector_persistence
 from .detector import persistent
 
 
@@ -43,7 +44,7 @@ def calibrate_threshold(indicators: list[np.ndarray], samples: int, far: float) 
 
 def persistence_samples(params: dict[str, Any], sample_period: float) -> int:
     """Samples of persistence from a tuning's ``persistence_s`` (1 when it has none)."""
-    return max(1, round(float(params.get("persistence_s", 0.0)) / sample_period) + 1)
+    return detector_persistence(float(params.get("persistence_s", 0.0)), sample_period)
 
 
 def rescore(

@@ -10,7 +10,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from .detector import Detector, DetectorOutput, NominalModel
+from .detector import Detector, DetectorOutput, NominalModel, output_problem
 from .scenario import load_scenario
 from .simulate import simulate
 from .trial import Observations
@@ -87,19 +87,13 @@ def check_shapes_and_finite(factory: Callable[[], Detector]) -> str:
     """Per-sample outputs of length n, alarm boolean, every value finite."""
     obs, model = _trial("addsafe-disconnection", 0)
     out = factory().run(obs, model)
-    if not isinstance(out, DetectorOutput):
-        raise AssertionError(f"run() returned {type(out).__name__}, expected DetectorOutput")
     n = obs.n_samples
+    problem = output_problem(out, n)
+    if problem:
+        raise AssertionError(problem)
     alarm = np.asarray(out.alarm)
     if alarm.dtype != bool:
         raise AssertionError(f"alarm has dtype {alarm.dtype}, expected bool")
-    for name, arr in out.arrays().items():
-        arr = np.asarray(arr)
-        if arr.ndim == 0 or arr.shape[0] != n:
-            raise AssertionError(f"{name} has shape {arr.shape}, expected ({n}, ...)")
-        if arr.dtype != bool and not np.all(np.isfinite(arr)):
-            first = int(np.argmax(~np.isfinite(arr).reshape(n, -1).all(axis=1)))
-            raise AssertionError(f"{name} has non-finite values (first at sample {first})")
     return f"{len(out.arrays())} arrays of {n} samples, all finite"
 
 

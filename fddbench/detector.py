@@ -173,6 +173,33 @@ class DetectorOutput:
         return out
 
 
+def output_problem(out: object, n: int) -> str | None:
+    """What makes ``out`` unusable for a trial of ``n`` samples, or None.
+
+    Every per-sample array needs ``n`` rows and finite values; shared by the contract check
+    and the campaign's scorer so both reject the same outputs with the same words.
+    """
+    if not isinstance(out, DetectorOutput):
+        return f"run() returned {type(out).__name__}, expected DetectorOutput"
+    for name, arr in out.arrays().items():
+        a = np.asarray(arr)
+        if a.ndim == 0 or a.shape[0] != n:
+            return f"{name} has shape {a.shape}, expected ({n}, ...)"
+        if a.dtype != bool and not np.all(np.isfinite(a)):
+            first = int(np.argmax(~np.isfinite(a).reshape(n, -1).all(axis=1)))
+            return f"{name} contains NaN or inf (first at sample {first})"
+    return None
+
+
+def persistence_samples(persistence_s: float, sample_period: float) -> int:
+    """Consecutive samples that span ``persistence_s`` (1 for no persistence).
+
+    One rule for every built-in decision and for threshold calibration, so a calibrated
+    threshold reproduces the detector's own persistence.
+    """
+    return max(1, round(persistence_s / sample_period) + 1)
+
+
 def persistent(condition: np.ndarray, samples: int) -> np.ndarray:
     """Alarm once ``condition`` has held for ``samples`` consecutive samples (causal).
 

@@ -19,7 +19,6 @@ import pandas as pd
 from .campaign import Contender
 from .detector import DetectorOutput, NominalModel
 from .metrics import detection_time
-from .registry import make_detector
 from .results import read_runs_frame
 from .scenario import load_scenario
 from .simulate import simulate
@@ -356,7 +355,7 @@ def plot_campaign(
     return paths
 
 
-__all__ = ["make_detector", "plot_campaign", "plot_run", "run_detectors"]
+__all__ = ["plot_campaign", "plot_pareto", "plot_run", "plot_tradeoff", "run_detectors"]
 
 
 def plot_tradeoff(

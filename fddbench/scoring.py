@@ -7,7 +7,7 @@ from typing import Any
 import numpy as np
 
 from . import metrics as m
-from .detector import DetectorOutput
+from .detector import DetectorOutput, output_problem
 from .trial import Trial
 
 
@@ -53,13 +53,8 @@ def score_run(trial: Trial, out: DetectorOutput, seconds: float, epsilon: float 
 
 def validate_output(out: object, n: int) -> DetectorOutput:
     """Raise ValueError with a clear message when an output cannot be scored."""
-    if not isinstance(out, DetectorOutput):
-        raise ValueError(f"run() returned {type(out).__name__}, expected DetectorOutput")
-    for name, arr in out.arrays().items():
-        a = np.asarray(arr)
-        if a.ndim == 0 or a.shape[0] != n:
-            raise ValueError(f"{name} has shape {a.shape}, expected ({n}, ...)")
-        if a.dtype != bool and not np.all(np.isfinite(a)):
-            raise ValueError(f"{name} contains NaN or inf")
+    problem = output_problem(out, n)
+    if problem:
+        raise ValueError(problem)
     out.alarm = np.asarray(out.alarm, dtype=bool)
     return out

@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..detector import DetectorOutput, NominalModel, persistent
+from ..detector import DetectorOutput, NominalModel, persistence_samples, persistent
 from ..plant.aero import rod_force
 from ..trial import Observations
 from .kernels import run_filter
@@ -95,7 +95,7 @@ def run_augmented_filter(
     inside = np.abs(x4) <= epsilon
     if not np.all(np.isfinite(X)):
         raise FloatingPointError("filter diverged: non-finite state estimate")
-    alarm = persistent(inside, max(1, round(persistence_s / model.sample_period) + 1))
+    alarm = persistent(inside, persistence_samples(persistence_s, model.sample_period))
     traces = {"innovation": innov, "innovation_variance": S}
     if a.enabled:
         traces.update({"theta": theta, "innovation_integral": I_raw, "innovation_statistic": I_cmp})

@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fddbench.detector import Detector, DetectorOutput, NominalModel, persistent
+from fddbench.detector import Detector, DetectorOutput, NominalModel, persistence_samples, persistent
 from fddbench.trial import Observations
 
 
@@ -65,5 +65,5 @@ class RodObserverCusum(Detector):
             stat[k] = max(g_hi, g_lo)
             u = observations.u[k]
             x1, x2 = x1 + Ts * x2 + l1 * e * sigma, v_max * u + l2 * e * sigma
-        alarm = persistent(stat > t.threshold, max(1, round(t.persistence_s / Ts) + 1))
+        alarm = persistent(stat > t.threshold, persistence_samples(t.persistence_s, Ts))
         return DetectorOutput(alarm=alarm, indicator=stat, traces={"residual": residual})
