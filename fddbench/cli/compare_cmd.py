@@ -109,8 +109,14 @@ def compare_command(
             calibrated, curves, record = [], [], {}
             for c in contenders:
                 params = c.make().params()
-                cal_ind = [x for (s, name, r), (x, Ts) in cal.indicators.items() if name == c.name]
-                Ts = next(iter(cal.indicators.values()))[1]
+                own = [(x, ts) for (_, name, _), (x, ts) in cal.indicators.items() if name == c.name]
+                if not own:
+                    typer.echo(
+                        f"error: {c.name}: no successful fault-free calibration run to set a threshold from",
+                        err=True,
+                    )
+                    raise typer.Exit(1)
+                cal_ind, Ts = [x for x, _ in own], own[0][1]
                 samples = persistence_samples(params, Ts)
                 thr = calibrate_threshold(cal_ind, samples, calibrate_far)
                 new_name = f"{c.name}@far={calibrate_far:g}"
