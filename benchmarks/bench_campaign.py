@@ -11,9 +11,9 @@ import tempfile
 import time
 
 from fddbench import load_scenario, simulate
-from fddbench.campaign import run_campaign
+from fddbench.detect.registry import make_detector
 from fddbench.detector import NominalModel
-from fddbench.registry import make_detector
+from fddbench.study.campaign import run_campaign
 
 
 def kernel_seconds_per_run(n: int = 20) -> float:

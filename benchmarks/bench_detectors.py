@@ -11,9 +11,9 @@ import time
 import numpy as np
 
 from fddbench import load_scenario, simulate
+from fddbench.detect.registry import make_detector
 from fddbench.detector import NominalModel
 from fddbench.estimation.kernels import predict_covariance_step
-from fddbench.registry import make_detector
 
 
 def best_of(fn, repeat: int = 3) -> float:

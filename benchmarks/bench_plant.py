@@ -10,10 +10,10 @@ import time
 
 import numpy as np
 
-from fddbench.faults import Effects
 from fddbench.plant.actuator import simulate_reference
 from fddbench.plant.kernels import simulate_closed_loop
 from fddbench.plant.params import PlantParams
+from fddbench.sim.faults import Effects
 
 
 def _inputs(n: int, plant: PlantParams):

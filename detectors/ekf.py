@@ -4,9 +4,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from fddbench.detector import Detector, DetectorOutput, NominalModel
+from fddbench.detector import Detector, DetectorOutput, NominalModel, Observations
 from fddbench.estimation.filters import IMPLEMENTATIONS, AdaptiveSettings, run_augmented_filter
-from fddbench.trial import Observations
 
 
 @dataclass(frozen=True)

@@ -8,12 +8,18 @@ from functools import lru_cache
 import control
 import numpy as np
 
-from fddbench.detector import Detector, DetectorOutput, NominalModel, persistence_samples, persistent
+from fddbench.detector import (
+    Detector,
+    DetectorOutput,
+    NominalModel,
+    Observations,
+    persistence_samples,
+    persistent,
+)
 from fddbench.estimation.linear import linear_predictor, windowed_mean
 from fddbench.plant.actuator import rhs_reference
 from fddbench.plant.aero import load_terms, rod_force
 from fddbench.plant.params import FlightPoint, PlantParams
-from fddbench.trial import Observations
 
 
 @dataclass(frozen=True)

@@ -1,19 +1,44 @@
-"""fddbench: benchmark harness for model-based fault detection of flight-control actuators."""
+"""fddbench: benchmark harness for model-based fault detection of flight-control actuators.
+
+The pipeline is one stage per sub-package, each importing only the stages below it::
+
+    sim (scenario -> Trial)  ->  detect (plugins)  ->  score (metrics, summaries)  ->  study (campaigns)
+
+Plugins import :mod:`fddbench.detector` only. This namespace is the user API; its names are
+imported on first use so that ``import fddbench`` (and the command line's start-up) stays cheap.
+"""
 
 from __future__ import annotations
 
-from importlib.metadata import PackageNotFoundError, version
+import importlib
+from typing import TYPE_CHECKING, Any
 
-from .scenario import Scenario, draw, load_scenario
-from .simulate import simulate
-from .trial import Observations, Trial, Truth
+from ._version import __version__
 
-try:
-    __version__ = version("fddbench")
-except PackageNotFoundError:  # running from a source tree that was never installed
-    __version__ = "0.0.0"
+if TYPE_CHECKING:  # pragma: no cover - for type checkers and IDEs only
+    from .detect.registry import make_detector
+    from .sim.scenario import Scenario, draw, load_scenario
+    from .sim.simulate import simulate
+    from .sim.trial import Observations, Trial, Truth
+    from .study.campaign import CampaignResult, Contender, run_campaign
+
+_EXPORTS: dict[str, str] = {
+    "Observations": "fddbench.sim.trial",
+    "Trial": "fddbench.sim.trial",
+    "Truth": "fddbench.sim.trial",
+    "Scenario": "fddbench.sim.scenario",
+    "draw": "fddbench.sim.scenario",
+    "load_scenario": "fddbench.sim.scenario",
+    "simulate": "fddbench.sim.simulate",
+    "make_detector": "fddbench.detect.registry",
+    "CampaignResult": "fddbench.study.campaign",
+    "Contender": "fddbench.study.campaign",
+    "run_campaign": "fddbench.study.campaign",
+}
 
 __all__ = [
+    "CampaignResult",
+    "Contender",
     "Observations",
     "Scenario",
     "Trial",
@@ -21,5 +46,21 @@ __all__ = [
     "__version__",
     "draw",
     "load_scenario",
+    "make_detector",
+    "run_campaign",
     "simulate",
 ]
+
+
+def __getattr__(name: str) -> Any:
+    """Import a user-API name from its stage on first access (PEP 562)."""
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module 'fddbench' has no attribute {name!r}")
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_EXPORTS))

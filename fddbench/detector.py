@@ -10,6 +10,9 @@ A detector is a class with
 
 :class:`StreamingDetector` derives ``run`` from ``reset`` and ``step`` for simple or real-time
 plugins.
+
+This module is the whole plugin API and stays stable: a plugin imports from here only
+(``Observations`` included), never from the stages (``fddbench.sim``, ``fddbench.detect``, ...).
 """
 
 from __future__ import annotations
@@ -28,7 +31,22 @@ from .errors import InputError
 from .plant.aero import load_terms
 from .plant.kernels import rhs as _rhs_kernel
 from .plant.params import FlightPoint, PlantParams
-from .trial import Observations
+from .sim.trial import Observations
+
+__all__ = [
+    "Detector",
+    "DetectorOutput",
+    "NominalModel",
+    "Observations",
+    "StreamingDetector",
+    "coerce_value",
+    "make_tuning",
+    "output_problem",
+    "persistence_samples",
+    "persistent",
+    "read_tuning_file",
+    "tuning_fields",
+]
 
 
 @dataclass(frozen=True)

@@ -9,7 +9,7 @@ from typing import Any
 
 import pytest
 
-from fddbench.scenario import builtin_scenarios
+from fddbench.sim.scenario import builtin_scenarios
 
 
 def _value(v: Any) -> str:

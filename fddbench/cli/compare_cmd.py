@@ -10,10 +10,10 @@ from pathlib import Path
 import pandas as pd
 import typer
 
-from ..campaign import DEFAULT_RUNS, DEFAULT_SCENARIOS, DEFAULT_SEED, run_campaign
 from ..errors import InputError
-from ..results import RUN_COLUMNS, write_csv_atomic, write_json_atomic
-from ..summary import SUMMARY_COLUMNS, summarise, summarise_overall
+from ..score.results import RUN_COLUMNS, write_csv_atomic, write_json_atomic
+from ..score.summary import SUMMARY_COLUMNS, summarise, summarise_overall
+from ..study.campaign import DEFAULT_RUNS, DEFAULT_SCENARIOS, DEFAULT_SEED, run_campaign
 from .app import app
 from .options import Progress
 from .run_cmd import default_out, summary_table
@@ -53,8 +53,8 @@ def compare_command(
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar."),
 ) -> None:
     """Run contenders on the same seeds (or read result folders) and test their paired differences."""
-    from ..calibration import calibrate_threshold, persistence_samples, rescore, tradeoff_curve
-    from ..compare import (
+    from ..study.calibration import calibrate_threshold, persistence_samples, rescore, tradeoff_curve
+    from ..study.compare import (
         COMPARE_COLUMNS,
         compare_frame,
         format_compare,
@@ -152,7 +152,7 @@ def compare_command(
             all_runs = pd.concat([all_runs, cal_frame], ignore_index=True)
             names = names + [record[c.name]["calibrated_label"] for c in contenders]
             if plot:
-                from ..plots import plot_tradeoff
+                from ..study.plots import plot_tradeoff
 
                 for p in plot_tradeoff(out / "tradeoff.csv", out / "figures", scenarios, runs):
                     typer.echo(f"wrote {p}")
@@ -185,7 +185,7 @@ def sweep_command(
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar."),
 ) -> None:
     """Run the Cartesian product of tuning values; mark the Pareto front of (delay p50, FA rate)."""
-    from ..sweep import grid_contenders, sweep_frame
+    from ..study.sweep import grid_contenders, sweep_frame
 
     contenders, keys = grid_contenders(detector, tuning, grid)
     out = out or default_out(["sweep", detector])
@@ -208,7 +208,7 @@ def sweep_command(
         f"{int(frame['pareto'].sum())} Pareto-optimal of {len(frame)} points (delay median, false-alarm rate)"
     )
     if plot:
-        from ..plots import plot_pareto
+        from ..study.plots import plot_pareto
 
         for p in plot_pareto(frame, keys, out / "figures", scenario, runs):
             typer.echo(f"wrote {p}")

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import typer
 
-from ..checks import run_checks
+from ..detect.checks import run_checks
+from ..detect.registry import list_tunings, load_detector_class, make_detector, registered, tuning_files
 from ..detector import read_tuning_file
-from ..registry import list_tunings, load_detector_class, make_detector, registered, tuning_files
 from .app import app
 from .list_cmd import list_app
 from .options import parse_sets

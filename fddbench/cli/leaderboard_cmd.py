@@ -8,7 +8,7 @@ from pathlib import Path
 
 import typer
 
-from ..leaderboard import check, generate, load_suite
+from ..study.leaderboard import check, generate, load_suite
 from .app import app
 from .options import Progress
 

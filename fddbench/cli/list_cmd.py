@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import typer
 
-from ..scenario import builtin_scenarios, load_scenario
+from ..sim.scenario import builtin_scenarios, load_scenario
 from .app import app
 
 list_app = typer.Typer(help="List scenarios, detectors or tunings.", no_args_is_help=True)

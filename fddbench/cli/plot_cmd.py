@@ -6,8 +6,8 @@ from pathlib import Path
 
 import typer
 
-from ..campaign import build_contenders
 from ..errors import InputError
+from ..study.campaign import build_contenders
 from .app import app
 
 plot_app = typer.Typer(help="Figures: one run (the paper's Fig. 1-5) or a campaign.", no_args_is_help=True)
@@ -29,7 +29,7 @@ def plot_run_command(
     svg: bool = typer.Option(False, "--svg", help="Also write SVG."),
 ) -> None:
     """Simulate one trial, run the detectors and write the figures with their data as CSV."""
-    from ..plots import plot_run
+    from ..study.plots import plot_run
 
     paths = plot_run(scenario, run, seed, build_contenders(detector, tuning, set_), out, svg, aekf_q)
     for p in paths:
@@ -44,8 +44,8 @@ def plot_campaign_command(
     svg: bool = typer.Option(False, "--svg", help="Also write SVG."),
 ) -> None:
     """Delay distributions, rates with intervals, delay vs a sampled parameter."""
-    from ..plots import plot_campaign
-    from ..results import PARAMETER_COLUMNS
+    from ..score.results import PARAMETER_COLUMNS
+    from ..study.plots import plot_campaign
 
     if not (results / "runs.csv").exists() or not (results / "summary.csv").exists():
         raise InputError(str(results), "", "not a results folder (needs runs.csv and summary.csv)")

@@ -13,8 +13,8 @@ from pathlib import Path
 import pandas as pd
 import typer
 
-from ..campaign import DEFAULT_RUNS, DEFAULT_SCENARIOS, DEFAULT_SEED, build_contenders, run_campaign
 from ..errors import InputError
+from ..study.campaign import DEFAULT_RUNS, DEFAULT_SCENARIOS, DEFAULT_SEED, build_contenders, run_campaign
 from .app import app
 from .options import Progress
 
@@ -125,7 +125,7 @@ def run_command(
         err=fmt == "json",
     )
     if plot:
-        from ..plots import plot_campaign
+        from ..study.plots import plot_campaign
 
         paths = plot_campaign(result.out)
         typer.echo(f"figures: {paths[0].parent} ({len(paths)} files)", err=fmt == "json")

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from ..scaffold import entry_point_line, new_detector
+from ..detect.scaffold import entry_point_line, new_detector
 from .app import app
 
 

@@ -9,8 +9,8 @@ import numpy as np
 import pandas as pd
 import typer
 
-from ..scenario import load_scenario
-from ..simulate import simulate
+from ..sim.scenario import load_scenario
+from ..sim.simulate import simulate
 from .app import app
 
 TRACE_COLUMNS = (

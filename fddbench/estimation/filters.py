@@ -8,7 +8,7 @@ import numpy as np
 
 from ..detector import DetectorOutput, NominalModel, persistence_samples, persistent
 from ..plant.aero import rod_force
-from ..trial import Observations
+from ..sim.trial import Observations
 from .kernels import run_filter
 from .reference import filter_reference
 

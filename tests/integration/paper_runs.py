@@ -7,9 +7,9 @@ from functools import cache
 import numpy as np
 
 from fddbench import load_scenario, simulate
+from fddbench.detect.registry import make_detector
 from fddbench.detector import NominalModel
-from fddbench.metrics import detection_time, false_alarms
-from fddbench.registry import make_detector
+from fddbench.score.metrics import detection_time, false_alarms
 
 RUNS = 20
 SEED = 7

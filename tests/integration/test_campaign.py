@@ -13,9 +13,9 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from fddbench.campaign import Contender, run_campaign
 from fddbench.errors import InputError
-from fddbench.results import RUN_COLUMNS, TIMING_COLUMNS, read_runs_frame
+from fddbench.score.results import RUN_COLUMNS, TIMING_COLUMNS, read_runs_frame
+from fddbench.study.campaign import Contender, run_campaign
 
 FIXTURES = Path(__file__).resolve().parents[1] / "fixtures" / "broken_detectors.py"
 

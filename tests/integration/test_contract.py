@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from fddbench.checks import CHECKS, run_checks
-from fddbench.registry import list_tunings, make_detector, registered
+from fddbench.detect.checks import CHECKS, run_checks
+from fddbench.detect.registry import list_tunings, make_detector, registered
 
 CASES = [(d, t) for d in registered() for t in list_tunings(d)]
 

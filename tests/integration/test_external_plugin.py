@@ -41,7 +41,7 @@ def test_external_plugin_is_listed_checked_and_runs(installed, tmp_path: Path) -
 
 def test_external_plugin_is_not_on_the_builtin_leaderboard(installed) -> None:
     suite = EXAMPLE.parents[1] / "leaderboard" / "suite.toml"
-    out = _run(sys.executable, "-c", "from fddbench.leaderboard import load_suite; "
+    out = _run(sys.executable, "-c", "from fddbench.study.leaderboard import load_suite; "
                f"print([c.name for c in load_suite({str(suite)!r}).contenders])")  # fmt: skip
     assert out.returncode == 0, out.stderr
     assert "cusum" not in out.stdout

@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 from fddbench.errors import InputError
-from fddbench.leaderboard import GENERATED_BY, check, diff_results, generate, load_suite
+from fddbench.study.leaderboard import GENERATED_BY, check, diff_results, generate, load_suite
 
 SUITE = """
 description = "tiny suite for tests"

@@ -7,9 +7,9 @@ from dataclasses import replace
 import numpy as np
 
 from fddbench import load_scenario, simulate
-from fddbench.faults import NoFault
 from fddbench.plant.aero import load_terms, rod_force
 from fddbench.plant.params import FlightPoint, PlantParams
+from fddbench.sim.faults import NoFault
 
 
 def test_rod_follows_10mm_doublet_within_half_a_second(scenario_file) -> None:

@@ -8,11 +8,11 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from fddbench.calibration import calibrate_threshold, persistent_max, rescore
-from fddbench.compare import NSD, compare_frame, parse_contender_spec
 from fddbench.errors import InputError
-from fddbench.stats import mcnemar_exact
-from fddbench.sweep import grid_contenders, pareto_mask, parse_grid_item
+from fddbench.score.stats import mcnemar_exact
+from fddbench.study.calibration import calibrate_threshold, persistent_max, rescore
+from fddbench.study.compare import NSD, compare_frame, parse_contender_spec
+from fddbench.study.sweep import grid_contenders, pareto_mask, parse_grid_item
 
 
 def _runs(

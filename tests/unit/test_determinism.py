@@ -7,7 +7,7 @@ from concurrent.futures import ProcessPoolExecutor
 import numpy as np
 
 from fddbench import draw, load_scenario, simulate
-from fddbench.scenario import run_seed_sequence
+from fddbench.sim.scenario import run_seed_sequence
 
 
 def _y(run: int) -> np.ndarray:

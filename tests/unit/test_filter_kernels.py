@@ -10,13 +10,13 @@ import pytest
 from scipy.linalg import expm
 
 from fddbench import load_scenario, simulate
+from fddbench.detect.registry import make_detector
 from fddbench.detector import NominalModel
 from fddbench.estimation.kernels import _constants, _jacobian
 from fddbench.estimation.linear import linear_predictor, linear_predictor_reference
 from fddbench.estimation.reference import jacobian_reference, taylor4
 from fddbench.plant.actuator import rhs_reference
 from fddbench.plant.params import PlantParams
-from fddbench.registry import make_detector
 
 
 @lru_cache(maxsize=2)

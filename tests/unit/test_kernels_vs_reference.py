@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 from fddbench import load_scenario
-from fddbench.faults import Effects
 from fddbench.plant.actuator import rhs_reference, simulate_reference
 from fddbench.plant.kernels import rhs, simulate_closed_loop
 from fddbench.plant.params import PlantParams
+from fddbench.sim.faults import Effects
 
 
 @pytest.mark.parametrize("u", [-0.7, 0.0, 0.35])

@@ -6,8 +6,8 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from fddbench import metrics as m
-from fddbench.stats import (
+from fddbench.score import metrics as m
+from fddbench.score.stats import (
     bootstrap_interval,
     clopper_pearson_interval,
     poisson_rate_interval,

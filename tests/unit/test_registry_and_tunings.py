@@ -7,10 +7,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fddbench.checks import run_checks
+from fddbench.detect.checks import run_checks
+from fddbench.detect.registry import list_tunings, make_detector, registered
 from fddbench.detector import StreamingDetector, persistent
 from fddbench.errors import InputError
-from fddbench.registry import list_tunings, make_detector, registered
 
 
 def test_tunings_listed_and_loaded() -> None:

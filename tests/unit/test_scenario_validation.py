@@ -6,7 +6,7 @@ import pytest
 
 from fddbench import load_scenario
 from fddbench.errors import ScenarioError
-from fddbench.scenario import builtin_scenarios
+from fddbench.sim.scenario import builtin_scenarios
 
 
 @pytest.mark.parametrize("sid", sorted(builtin_scenarios()))

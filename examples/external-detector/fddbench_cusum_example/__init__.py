@@ -6,8 +6,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fddbench.detector import Detector, DetectorOutput, NominalModel, persistence_samples, persistent
-from fddbench.trial import Observations
+from fddbench.detector import (
+    Detector,
+    DetectorOutput,
+    NominalModel,
+    Observations,
+    persistence_samples,
+    persistent,
+)
 
 
 @dataclass(frozen=True)

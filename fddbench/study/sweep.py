@@ -9,9 +9,9 @@ import re
 import numpy as np
 import pandas as pd
 
+from ..detect.registry import make_detector
+from ..errors import InputError
 from .campaign import Contender
-from .errors import InputError
-from .registry import make_detector
 
 _FORM = re.compile(r"^(linspace|logspace)\(([^,]+),([^,]+),([^,]+)\)$")
 

@@ -16,13 +16,13 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
+from ..detector import DetectorOutput, NominalModel
+from ..score.metrics import detection_time
+from ..score.results import read_runs_frame
+from ..sim.scenario import load_scenario
+from ..sim.simulate import simulate
+from ..sim.trial import Trial
 from .campaign import Contender
-from .detector import DetectorOutput, NominalModel
-from .metrics import detection_time
-from .results import read_runs_frame
-from .scenario import load_scenario
-from .simulate import simulate
-from .trial import Trial
 
 COLOURS = plt.rcParams["axes.prop_cycle"].by_key()["color"]
 

@@ -13,8 +13,8 @@ from typing import ClassVar
 
 import numpy as np
 
+from ..plant.params import ActuatorParams
 from .distributions import Distribution, parse_distribution
-from .plant.params import ActuatorParams
 from .tables import Table
 
 

@@ -13,9 +13,9 @@ from typing import Any
 
 import numpy as np
 
-from . import metrics as m
-from .detector import persistence_samples as detector_persistence
-from .detector import persistent
+from ..detector import persistence_samples as detector_persistence
+from ..detector import persistent
+from ..score import metrics as m
 
 
 def persistent_max(indicator: np.ndarray, samples: int) -> float:

@@ -14,8 +14,8 @@ from importlib import metadata, resources
 from pathlib import Path
 from typing import Any
 
-from .detector import Detector, make_tuning, read_tuning_file
-from .errors import InputError
+from ..detector import Detector, make_tuning, read_tuning_file
+from ..errors import InputError
 
 GROUP = "fddbench.detectors"
 DEFAULT_TUNING = "default"

@@ -16,15 +16,15 @@ from pathlib import Path
 
 import numpy as np
 
-from .distributions import Distribution, parse_distribution
-from .errors import ScenarioError
-from .faults import Fault, parse_fault
-from .plant.params import (
+from ..errors import ScenarioError
+from ..plant.params import (
     AeroParams,
     FlightPoint,
     PlantParams,
     calibrate_ch0,
 )
+from .distributions import Distribution, parse_distribution
+from .faults import Fault, parse_fault
 from .profiles import CommandProfile, parse_profile
 from .tables import Table
 

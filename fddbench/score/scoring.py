@@ -6,9 +6,9 @@ from typing import Any
 
 import numpy as np
 
+from ..detector import DetectorOutput, output_problem
+from ..sim.trial import Trial
 from . import metrics as m
-from .detector import DetectorOutput, output_problem
-from .trial import Trial
 
 
 def score_run(trial: Trial, out: DetectorOutput, seconds: float, epsilon: float = 0.02) -> dict[str, Any]:

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..plant.aero import load_terms, rod_force
+from ..plant.kernels import simulate_closed_loop
 from .faults import Effects
-from .plant.aero import load_terms, rod_force
-from .plant.kernels import simulate_closed_loop
 from .scenario import RunSpec, Scenario, draw, load_scenario
 from .trial import Observations, Trial, Truth
 

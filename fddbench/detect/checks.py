@@ -10,10 +10,10 @@ from functools import lru_cache
 
 import numpy as np
 
-from .detector import Detector, DetectorOutput, NominalModel, output_problem
-from .scenario import load_scenario
-from .simulate import simulate
-from .trial import Observations
+from ..detector import Detector, DetectorOutput, NominalModel, output_problem
+from ..sim.scenario import load_scenario
+from ..sim.simulate import simulate
+from ..sim.trial import Observations
 
 #: False-alarm budget on one fault-free 20 s trial: a detector beyond it is not usable as is.
 MAX_FAULT_FREE_ONSETS = 3

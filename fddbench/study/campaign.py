@@ -26,10 +26,10 @@ from typing import Any
 
 import pandas as pd
 
-from .detector import NominalModel
-from .errors import InputError
-from .registry import load_detector_class, make_detector, resolve_tuning
-from .results import (
+from ..detect.registry import load_detector_class, make_detector, resolve_tuning
+from ..detector import NominalModel
+from ..errors import InputError
+from ..score.results import (
     RUN_COLUMNS,
     SCHEMA_VERSION,
     RowWriter,
@@ -39,10 +39,10 @@ from .results import (
     write_csv_atomic,
     write_json_atomic,
 )
-from .scenario import Scenario, load_scenario, parse_scenario
-from .scoring import score_run, validate_output
-from .simulate import simulate
-from .summary import SUMMARY_COLUMNS, summarise
+from ..score.scoring import score_run, validate_output
+from ..score.summary import SUMMARY_COLUMNS, summarise
+from ..sim.scenario import Scenario, load_scenario, parse_scenario
+from ..sim.simulate import simulate
 
 DEFAULT_SCENARIOS = ("addsafe-disconnection", "addsafe-nominal")
 DEFAULT_RUNS = 50

@@ -10,10 +10,10 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from ..errors import InputError
+from ..score.results import read_runs_frame
+from ..score.stats import mcnemar_exact, paired_bootstrap
 from .campaign import Contender
-from .errors import InputError
-from .results import read_runs_frame
-from .stats import mcnemar_exact, paired_bootstrap
 
 NSD = "no significant difference at 95 %"
 COMPARE_COLUMNS = (
