@@ -50,10 +50,13 @@ def compare_command(
         "addsafe-nominal", "--calibration-scenario", help="Fault-free scenario."
     ),
     plot: bool = typer.Option(False, "--plot", help="Write trade-off curves (with --calibrate-far)."),
+    merge_gap: float | None = typer.Option(
+        None, "--merge-gap", min=0.0, help="Alarm-episode merge gap in s (default: the scenario's, 1 s)."
+    ),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar."),
 ) -> None:
     """Run contenders on the same seeds (or read result folders) and test their paired differences."""
-    from ..study.calibration import calibrate_threshold, persistence_samples, rescore, tradeoff_curve
+    from ..study.calibration import CalibrationError, calibrate_contenders, tradeoff_curve
     from ..study.compare import (
         COMPARE_COLUMNS,
         compare_frame,
@@ -62,6 +65,7 @@ def compare_command(
         parse_contender_spec,
     )
 
+    calibrated_names: list[str] = []
     if results and detector:
         raise InputError("compare", "", "give result folders or --detector contenders, not both")
     if results:
@@ -92,6 +96,7 @@ def compare_command(
             keep_indicators=calibrate_far is not None,
             progress=Progress("evaluation runs", quiet),
             command_line="fddbench " + " ".join(sys.argv[1:]),
+            merge_gap_s=merge_gap,
         )
         all_runs, names = res.runs, [c.name for c in contenders]
         scenarios = list(dict.fromkeys(res.runs["scenario"]))
@@ -105,35 +110,21 @@ def compare_command(
                 first_run=runs,
                 keep_indicators=True,
                 progress=Progress("calibration runs", quiet),
+                merge_gap_s=merge_gap,
             )
-            calibrated, curves, record = [], [], {}
+            try:
+                calibrated, record = calibrate_contenders(contenders, res, cal, calibrate_far)
+            except CalibrationError as exc:
+                typer.echo(f"error: {exc}", err=True)
+                raise typer.Exit(1) from None
+            curves = []
             for c in contenders:
-                params = c.make().params()
-                own = [(x, ts) for (_, name, _), (x, ts) in cal.indicators.items() if name == c.name]
-                if not own:
-                    typer.echo(
-                        f"error: {c.name}: no successful fault-free calibration run to set a threshold from",
-                        err=True,
-                    )
-                    raise typer.Exit(1)
-                cal_ind, Ts = [x for x, _ in own], own[0][1]
-                samples = persistence_samples(params, Ts)
-                thr = calibrate_threshold(cal_ind, samples, calibrate_far)
-                new_name = f"{c.name}@far={calibrate_far:g}"
-                rows = res.runs[(res.runs["contender"] == c.name) & (res.runs["status"] == "ok")].to_dict(
-                    "records"
-                )
-                for r in rows:
-                    x, ts = res.indicators[(r["scenario"], r["contender"], int(r["run"]))]
-                    calibrated.append({**rescore(r, x, ts, thr, samples), "contender": new_name})
-                for pt in tradeoff_curve(rows, res.indicators, samples):
+                rec = record[c.name]
+                rows = res.runs[(res.runs["contender"] == c.name) & (res.runs["status"] == "ok")]
+                gaps = {sid: v["merge_gap_s"] for sid, v in res.manifest["scoring"].items()}
+                samples = rec["persistence_samples"]
+                for pt in tradeoff_curve(rows.to_dict("records"), res.indicators, samples, merge_gaps=gaps):
                     curves.append({"contender": c.name, **pt})
-                record[c.name] = {
-                    "threshold": thr,
-                    "persistence_samples": samples,
-                    "calibrated_label": new_name,
-                    "calibration_runs": len(cal_ind),
-                }
             cal_frame = pd.DataFrame(calibrated).reindex(columns=list(RUN_COLUMNS))
             write_csv_atomic(out / "calibrated_runs.csv", cal_frame.to_dict("records"), RUN_COLUMNS)
             pd.DataFrame(curves).to_csv(out / "tradeoff.csv", index=False)
@@ -150,13 +141,19 @@ def compare_command(
             manifest["calibration"] = calibration
             write_json_atomic(out / "manifest.json", manifest)
             all_runs = pd.concat([all_runs, cal_frame], ignore_index=True)
-            names = names + [record[c.name]["calibrated_label"] for c in contenders]
+            calibrated_names = [record[c.name]["calibrated_label"] for c in contenders]
             if plot:
                 from ..study.plots import plot_tradeoff
 
                 for p in plot_tradeoff(out / "tradeoff.csv", out / "figures", scenarios, runs):
                     typer.echo(f"wrote {p}")
     cmp = compare_frame(all_runs, names, scenarios)
+    if calibrated_names:
+        # At equal false-alarm budget: calibrated contenders against the calibrated baseline.
+        cmp = pd.concat(
+            [cmp, compare_frame(all_runs, calibrated_names, scenarios, calibrated=True)], ignore_index=True
+        )
+        names = names + calibrated_names
     write_csv_atomic(out / "compare.csv", cmp.to_dict("records"), COMPARE_COLUMNS)
     summary = summarise(all_runs, scenarios, names)
     write_csv_atomic(out / "compare_summary.csv", summary.to_dict("records"), SUMMARY_COLUMNS)

@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import typer
 
-from ..detect.checks import run_checks
+from ..detect.checks import DEFAULT_FAULT_FREE_RUNS, run_checks
 from ..detect.registry import list_tunings, load_detector_class, make_detector, registered, tuning_files
 from ..detector import read_tuning_file
 from .app import app
 from .list_cmd import list_app
-from .options import parse_sets
+from .options import Progress, parse_sets
 
 
 @list_app.command("detectors")
@@ -39,13 +39,21 @@ def check_detector(
     detector: str = typer.Argument(..., help="Detector id or path/to/file.py:ClassName."),
     tuning: str | None = typer.Option(None, help="Tuning name or TOML path."),
     set_: list[str] | None = typer.Option(None, "--set", help="Tuning override key=value (repeatable)."),
+    runs: int = typer.Option(
+        DEFAULT_FAULT_FREE_RUNS, "--runs", "-n", min=1, help="Fault-free runs of the false-alarm check."
+    ),
+    quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress line."),
 ) -> None:
     """Run the contract checks on a detector and report each; exit 1 if any fails."""
     overrides = parse_sets(set_)
     make_detector(detector, tuning, overrides)  # bad id / tuning / key: one-line error, exit 2
-    results = run_checks(lambda: make_detector(detector, tuning, overrides))
+    progress = Progress("fault-free runs", quiet)
+    try:
+        results = run_checks(lambda: make_detector(detector, tuning, overrides), None, runs, progress)
+    finally:
+        progress.close()
     for r in results:
-        mark = "PASS" if r.passed else "FAIL"
+        mark = "FAIL" if not r.passed else ("WARN" if r.warning else "PASS")
         typer.echo(f"{mark}  {r.name:<18} {r.message}")
     failed = [r.name for r in results if not r.passed]
     if failed:

@@ -44,4 +44,4 @@ def leaderboard_command(
             typer.echo(f"  {p}")
         raise typer.Exit(1)
     verb = "up to date" if check_only else "regenerated"
-    typer.echo(f"{board / 'results.csv'} and {board / 'README.md'} {verb} ({elapsed:.0f} s)")
+    typer.echo(f"{board / 'results.csv'}, results.json and README.md {verb} ({elapsed:.0f} s)")

@@ -28,7 +28,7 @@ def summary_table(summary: pd.DataFrame) -> str:
     lines = []
     header = (
         f"{'scenario':<24} {'contender':<22} {'runs':>4}  {'detection rate':<20} {'FA-run rate':<20} "
-        f"{'FA/h':>7}  {'delay median [s]':<20} {'p95 [s]':>7}"
+        f"{'FA episodes/h':<20} {'delay median [s]':<20} {'p95 [s]':>7}"
     )
     lines.append(header)
     lines.append("-" * len(header))
@@ -40,6 +40,12 @@ def summary_table(summary: pd.DataFrame) -> str:
         )
         lo, hi = _fmt(r["false_alarm_rate_lo"]), _fmt(r["false_alarm_rate_hi"])
         fa = f"{_fmt(r['false_alarm_rate'])} [{lo}, {hi}]"
+        fah = (
+            f"{_fmt(r['false_alarms_per_hour'], 1)} [{_fmt(r['false_alarms_per_hour_lo'], 1)}, "
+            f"{_fmt(r['false_alarms_per_hour_hi'], 1)}]"
+            if not pd.isna(r["false_alarms_per_hour"])
+            else "-"
+        )
         dm = (
             f"{_fmt(r['delay_median_s'])} [{_fmt(r['delay_median_lo_s'])}, {_fmt(r['delay_median_hi_s'])}]"
             if not pd.isna(r["delay_median_s"])
@@ -48,10 +54,11 @@ def summary_table(summary: pd.DataFrame) -> str:
         fails = f" ({int(r['failed_runs'])} failed)" if r["failed_runs"] else ""
         lines.append(
             f"{r['scenario']:<24} {r['contender']:<22} {int(r['runs']):>4}  {det:<20} {fa:<20} "
-            f"{_fmt(r['false_alarms_per_hour'], 1):>7}  {dm:<20} {_fmt(r['delay_p95_s']):>7}{fails}"
+            f"{fah:<20} {dm:<20} {_fmt(r['delay_p95_s']):>7}{fails}"
         )
     lines.append(
-        "rates: share of runs, Wilson 95 % interval; delay: median over detected runs, bootstrap 95 %"
+        "rates: share of runs, Wilson 95 % interval; FA episodes per pre-fault flight hour, 95 % "
+        "interval resampling whole runs; delay: median over detected runs, bootstrap 95 %"
     )
     return "\n".join(lines)
 
@@ -90,6 +97,9 @@ def run_command(
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar."),
     fmt: str = typer.Option("table", "--format", help="Summary format: table or json."),
     plot: bool = typer.Option(False, "--plot", help="Also write the campaign figures to OUT/figures."),
+    merge_gap: float | None = typer.Option(
+        None, "--merge-gap", min=0.0, help="Alarm-episode merge gap in s (default: the scenario's, 1 s)."
+    ),
 ) -> None:
     """Run a Monte Carlo campaign and write runs.csv, summary.csv and manifest.json."""
     if fmt not in ("table", "json"):
@@ -113,6 +123,7 @@ def run_command(
             time_limit_s=time_limit,
             progress=progress,
             command_line="fddbench " + " ".join(sys.argv[1:]),
+            merge_gap_s=merge_gap,
         )
     finally:
         progress.close()

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import functools
 import pickle
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -11,13 +12,22 @@ from functools import lru_cache
 import numpy as np
 
 from ..detector import Detector, DetectorOutput, NominalModel, output_problem
+from ..score.metrics import false_alarm_episodes
+from ..score.stats import wilson_interval
 from ..sim.scenario import load_scenario
 from ..sim.simulate import simulate
 from ..sim.trial import Observations
 
-#: False-alarm budget on one fault-free 20 s trial: a detector beyond it is not usable as is.
-MAX_FAULT_FREE_ONSETS = 3
-MAX_FAULT_FREE_FRACTION = 0.05
+#: Fault-free runs of the false-alarm check (``check-detector --runs``).
+DEFAULT_FAULT_FREE_RUNS = 20
+#: A false-alarm-run rate above this is reported as a warning (a tuning matter, not a broken contract).
+WARN_FALSE_ALARM_RATE = 0.10
+FAULT_FREE_SCENARIO = "addsafe-nominal"
+CHECK_SEED = 20261213
+
+
+class CheckWarning(Exception):
+    """Raised by a check that passes the contract but whose result deserves attention."""
 
 
 @dataclass(frozen=True)
@@ -27,12 +37,13 @@ class CheckResult:
     name: str
     passed: bool
     message: str
+    warning: bool = False
 
 
 @lru_cache(maxsize=4)
 def _trial(scenario_id: str, run: int) -> tuple[Observations, NominalModel]:
     sc = load_scenario(scenario_id)
-    trial = simulate(sc, run=run, seed=20261213)
+    trial = simulate(sc, run=run, seed=CHECK_SEED)
     return trial.observations, NominalModel.from_scenario(sc, trial.observations)
 
 
@@ -139,18 +150,41 @@ def check_picklable(factory: Callable[[], Detector]) -> str:
     return "pickles and runs identically"
 
 
-def check_fault_free_alarms(factory: Callable[[], Detector]) -> str:
-    """A fault-free trial raises at most a few alarms."""
-    obs, model = _trial("addsafe-nominal", 0)
-    alarm = np.asarray(factory().run(obs, model).alarm, dtype=bool)
-    onsets = int(alarm[0]) + int(np.sum(alarm[1:] & ~alarm[:-1]))
-    frac = float(alarm.mean())
-    if onsets > MAX_FAULT_FREE_ONSETS or frac > MAX_FAULT_FREE_FRACTION:
-        raise AssertionError(
-            f"{onsets} alarm onsets and {frac:.1%} of the time in alarm on a fault-free trial "
-            f"(allowed: <= {MAX_FAULT_FREE_ONSETS} onsets and <= {MAX_FAULT_FREE_FRACTION:.0%})"
-        )
-    return f"{onsets} alarm onsets, {frac:.1%} of the time in alarm on addsafe-nominal run 0"
+def check_fault_free_alarms(
+    factory: Callable[[], Detector],
+    runs: int = DEFAULT_FAULT_FREE_RUNS,
+    progress: Callable[[int, int], None] | None = None,
+) -> str:
+    """False alarms on ``runs`` fault-free trials, as a run rate with its Wilson 95 % interval.
+
+    Fails only when the alarm is on from the first sample and never turns off (a detector that
+    cannot be scored); a high false-alarm-run rate is a warning: a tuning matter, which the
+    leaderboard's false-alarm budget handles.
+    """
+    sc = load_scenario(FAULT_FREE_SCENARIO)
+    det = factory()
+    alarmed, episodes = 0, 0
+    for i in range(runs):
+        trial = simulate(sc, run=i, seed=CHECK_SEED)
+        obs = trial.observations
+        alarm = np.asarray(det.run(obs, NominalModel.from_scenario(sc, obs)).alarm, dtype=bool)
+        if alarm.size and alarm.all():
+            raise AssertionError(
+                f"the alarm is on from the first sample and never turns off ({FAULT_FREE_SCENARIO} run {i})"
+            )
+        n_ep = false_alarm_episodes(obs.t, alarm, None, sc.scoring.merge_gap_s)
+        alarmed += n_ep > 0
+        episodes += n_ep
+        if progress is not None:
+            progress(i + 1, runs)
+    lo, hi = wilson_interval(alarmed, runs)
+    msg = (
+        f"{alarmed} of {runs} fault-free runs of {FAULT_FREE_SCENARIO} raise a false alarm "
+        f"(run rate {alarmed / runs:.2f} [{lo:.2f}, {hi:.2f}] at 95 %; {episodes} episodes)"
+    )
+    if alarmed / runs > WARN_FALSE_ALARM_RATE:
+        raise CheckWarning(f"{msg}: above {WARN_FALSE_ALARM_RATE:.0%}, consider a less sensitive tuning")
+    return msg
 
 
 CHECKS: dict[str, Callable[[Callable[[], Detector]], str]] = {
@@ -163,12 +197,25 @@ CHECKS: dict[str, Callable[[Callable[[], Detector]], str]] = {
 }
 
 
-def run_checks(factory: Callable[[], Detector], names: list[str] | None = None) -> list[CheckResult]:
-    """Run the named checks (all by default); a check that raises fails with its message."""
+def run_checks(
+    factory: Callable[[], Detector],
+    names: list[str] | None = None,
+    fault_free_runs: int = DEFAULT_FAULT_FREE_RUNS,
+    progress: Callable[[int, int], None] | None = None,
+) -> list[CheckResult]:
+    """Run the named checks (all by default); a check that raises fails with its message.
+
+    ``fault_free_runs`` and ``progress`` go to the fault-free-alarms check, the only long one.
+    """
     results = []
     for name in names or list(CHECKS):
+        fn = CHECKS[name]
+        if fn is check_fault_free_alarms:
+            fn = functools.partial(fn, runs=fault_free_runs, progress=progress)
         try:
-            results.append(CheckResult(name, True, CHECKS[name](factory)))
+            results.append(CheckResult(name, True, fn(factory)))
+        except CheckWarning as warn:
+            results.append(CheckResult(name, True, str(warn), warning=True))
         except Exception as exc:  # a plugin may raise anything; report it, do not crash
             msg = str(exc) if isinstance(exc, AssertionError) else f"{type(exc).__name__}: {exc}"
             results.append(CheckResult(name, False, msg))

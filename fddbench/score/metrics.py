@@ -18,26 +18,89 @@ def alarm_onsets(alarm: np.ndarray) -> np.ndarray:
     return np.concatenate([[0], rising]) if a[0] else rising
 
 
-def detection_time(t: np.ndarray, alarm: np.ndarray, t_f: float | None) -> float | None:
-    """First alarm time at or after the fault, ``min {t_k : alarm_k, t_k >= t_f}``; None if none."""
+#: Default merge gap [s]: alarm onsets less than this after the previous alarm sample are one episode.
+DEFAULT_MERGE_GAP_S = 1.0
+#: Default length [s] of the post-fault window for the consistency metrics.
+DEFAULT_POST_WINDOW_S = 2.0
+_TOL = 1e-9
+
+
+def alarm_episodes(t: np.ndarray, alarm: np.ndarray, merge_gap_s: float = DEFAULT_MERGE_GAP_S) -> np.ndarray:
+    """Alarm episodes as ``(start_index, end_index)`` rows (end inclusive).
+
+    An episode starts at an alarm onset and takes in every later onset that comes less than
+    ``merge_gap_s`` after the episode's last alarm sample, so a flickering alarm is one event,
+    not one per flicker. ``merge_gap_s = 0`` makes every onset its own episode.
+    """
+    a = np.asarray(alarm, dtype=bool)
+    t = np.asarray(t, dtype=float)
+    on = alarm_onsets(a)
+    if on.size == 0:
+        return np.zeros((0, 2), dtype=int)
+    falling = np.flatnonzero(a[:-1] & ~a[1:])  # last alarm sample of each raw interval
+    ends = np.concatenate([falling, [a.size - 1]]) if a[-1] else falling
+    keep = np.ones(on.size, dtype=bool)
+    keep[1:] = t[on[1:]] - t[ends[:-1]] >= merge_gap_s - _TOL
+    starts = on[keep]
+    last = np.concatenate([np.flatnonzero(keep)[1:] - 1, [on.size - 1]])
+    return np.column_stack([starts, ends[last]])
+
+
+def detection_time(
+    t: np.ndarray, alarm: np.ndarray, t_f: float | None, merge_gap_s: float = DEFAULT_MERGE_GAP_S
+) -> float | None:
+    """Start of the first alarm episode that starts at or after the fault; None if none.
+
+    An episode that started before ``t_f`` is a false alarm even while it lasts past ``t_f``: it
+    never counts as a (zero-delay) detection.
+    """
     if t_f is None:
         return None
-    idx = np.flatnonzero(np.asarray(alarm, dtype=bool) & (np.asarray(t) >= t_f - 1e-9))
-    return float(t[idx[0]]) if idx.size else None
+    t = np.asarray(t, dtype=float)
+    starts = t[alarm_episodes(t, alarm, merge_gap_s)[:, 0]]
+    after = starts[starts >= t_f - _TOL]
+    return float(after[0]) if after.size else None
 
 
-def detection_delay(t: np.ndarray, alarm: np.ndarray, t_f: float | None) -> float | None:
+def detection_delay(
+    t: np.ndarray, alarm: np.ndarray, t_f: float | None, merge_gap_s: float = DEFAULT_MERGE_GAP_S
+) -> float | None:
     """Detection time minus fault time (>= 0), or None when not detected or fault-free."""
-    td = detection_time(t, alarm, t_f)
+    td = detection_time(t, alarm, t_f, merge_gap_s)
     return None if td is None else max(0.0, td - t_f)
 
 
 def false_alarms(t: np.ndarray, alarm: np.ndarray, t_f: float | None) -> int:
-    """Alarm onsets before the fault (anywhere in a fault-free run)."""
+    """Raw alarm onsets before the fault (anywhere in a fault-free run), without merging."""
     on = alarm_onsets(alarm)
     if t_f is None:
         return int(on.size)
-    return int(np.sum(np.asarray(t)[on] < t_f - 1e-9))
+    return int(np.sum(np.asarray(t)[on] < t_f - _TOL))
+
+
+def false_alarm_episodes(
+    t: np.ndarray, alarm: np.ndarray, t_f: float | None, merge_gap_s: float = DEFAULT_MERGE_GAP_S
+) -> int:
+    """Alarm episodes that start before the fault (every episode of a fault-free run)."""
+    t = np.asarray(t, dtype=float)
+    starts = t[alarm_episodes(t, alarm, merge_gap_s)[:, 0]]
+    return int(starts.size if t_f is None else np.sum(starts < t_f - _TOL))
+
+
+def detection_metrics(
+    t: np.ndarray, alarm: np.ndarray, t_f: float | None, merge_gap_s: float = DEFAULT_MERGE_GAP_S
+) -> dict[str, object]:
+    """Every alarm-based column of a ``runs.csv`` row (see README, "Results")."""
+    delay = detection_delay(t, alarm, t_f, merge_gap_s)
+    return {
+        "detected": None if t_f is None else delay is not None,
+        "detection_time_s": detection_time(t, alarm, t_f, merge_gap_s),
+        "detection_delay_s": delay,
+        "false_alarm_episodes": false_alarm_episodes(t, alarm, t_f, merge_gap_s),
+        "alarm_onsets_pre_fault": false_alarms(t, alarm, t_f),
+        "false_alarm_fraction": false_alarm_fraction(t, alarm, t_f),
+        "true_detection_fraction": true_detection_fraction(t, alarm, t_f),
+    }
 
 
 def false_alarm_fraction(t: np.ndarray, alarm: np.ndarray, t_f: float | None) -> float:
@@ -91,6 +154,38 @@ def convergence_time(
 
 
 def within_3_sigma(estimate: np.ndarray, variance: np.ndarray, truth: np.ndarray) -> float:
-    """Share of samples with ``|x4_hat - x4| <= 3 sqrt(P44)``."""
+    """Share of samples with ``|x4_hat - x4| <= 3 sqrt(P44)`` (pooled over the given samples)."""
     err = np.abs(np.asarray(estimate) - np.asarray(truth))
     return float(np.mean(err <= 3.0 * np.sqrt(np.maximum(np.asarray(variance), 0.0))))
+
+
+def consistency(
+    t: np.ndarray,
+    estimate: np.ndarray,
+    variance: np.ndarray,
+    truth: np.ndarray,
+    t_f: float | None,
+    post_window_s: float = DEFAULT_POST_WINDOW_S,
+) -> dict[str, float | None]:
+    """3-sigma coverage before the fault and in ``[t_f, t_f + post_window_s]``, and the NEES there.
+
+    Pooling the whole run hides a filter that is overconfident just after the fault (where it
+    matters): the pre-fault part is near 1 by construction. The NEES of the scalar x4 is
+    ``mean((x4_hat - x4)^2 / P44)`` over the window; a consistent filter gives ~1.
+    """
+    t = np.asarray(t, dtype=float)
+    est, var, tru = (np.asarray(a, dtype=float) for a in (estimate, variance, truth))
+    pre = t < (np.inf if t_f is None else t_f - _TOL)
+    out: dict[str, float | None] = {
+        "within_3sigma_pre_fault": within_3_sigma(est[pre], var[pre], tru[pre]) if pre.any() else None,
+        "within_3sigma_post_fault": None,
+        "nees_x4_post_fault": None,
+    }
+    if t_f is not None:
+        post = (t >= t_f - _TOL) & (t <= t_f + post_window_s + _TOL)
+        if post.any():
+            out["within_3sigma_post_fault"] = within_3_sigma(est[post], var[post], tru[post])
+            with np.errstate(divide="ignore", invalid="ignore"):
+                nees = (est[post] - tru[post]) ** 2 / np.maximum(var[post], 1e-300)
+            out["nees_x4_post_fault"] = float(np.mean(nees))
+    return out

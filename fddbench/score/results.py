@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any
 
 #: Bump when columns are added, removed or change meaning.
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
 
 ID_COLUMNS = ("scenario", "contender", "detector", "tuning", "run", "seed", "status", "message")
 PARAMETER_COLUMNS = (
@@ -41,13 +41,16 @@ METRIC_COLUMNS = (
     "detected",
     "detection_time_s",
     "detection_delay_s",
-    "false_alarms",
+    "false_alarm_episodes",
+    "alarm_onsets_pre_fault",
     "false_alarm_fraction",
     "true_detection_fraction",
     "rmse_pre_fault",
     "rmse_post_fault",
     "convergence_time_s",
-    "within_3sigma_fraction",
+    "within_3sigma_pre_fault",
+    "within_3sigma_post_fault",
+    "nees_x4_post_fault",
     "detector_s_per_sample",
 )
 RUN_COLUMNS = ID_COLUMNS + PARAMETER_COLUMNS + METRIC_COLUMNS

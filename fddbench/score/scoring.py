@@ -11,8 +11,15 @@ from ..sim.trial import Trial
 from . import metrics as m
 
 
-def score_run(trial: Trial, out: DetectorOutput, seconds: float, epsilon: float = 0.02) -> dict[str, Any]:
-    """Metrics of one detector on one trial (see DESIGN.md, "Metrics").
+def score_run(
+    trial: Trial,
+    out: DetectorOutput,
+    seconds: float,
+    epsilon: float = 0.02,
+    merge_gap_s: float = m.DEFAULT_MERGE_GAP_S,
+    post_window_s: float = m.DEFAULT_POST_WINDOW_S,
+) -> dict[str, Any]:
+    """Metrics of one detector on one trial (README, "Results", defines each column).
 
     Parameters
     ----------
@@ -24,21 +31,19 @@ def score_run(trial: Trial, out: DetectorOutput, seconds: float, epsilon: float 
         Wall time of ``run`` [s]; reported per sample.
     epsilon : float
         Band for the convergence time of the estimate.
+    merge_gap_s : float
+        Alarm onsets closer than this [s] to the previous alarm sample are one episode.
+    post_window_s : float
+        Length [s] of the post-fault window of the consistency metrics.
     """
     t = trial.observations.t
     t_f = trial.fault_time
     n = len(t)
     Ts = trial.observations.sample_period
-    delay = m.detection_delay(t, out.alarm, t_f)
     row: dict[str, Any] = {
         "duration_s": n * Ts,
         "pre_fault_s": (n * Ts) if t_f is None else float(np.sum(t < t_f - 1e-9)) * Ts,
-        "detected": None if t_f is None else delay is not None,
-        "detection_time_s": m.detection_time(t, out.alarm, t_f),
-        "detection_delay_s": delay,
-        "false_alarms": m.false_alarms(t, out.alarm, t_f),
-        "false_alarm_fraction": m.false_alarm_fraction(t, out.alarm, t_f),
-        "true_detection_fraction": m.true_detection_fraction(t, out.alarm, t_f),
+        **m.detection_metrics(t, out.alarm, t_f, merge_gap_s),
         "detector_s_per_sample": seconds / n,
     }
     if out.estimate is not None:
@@ -47,7 +52,7 @@ def score_run(trial: Trial, out: DetectorOutput, seconds: float, epsilon: float 
         row["rmse_pre_fault"], row["rmse_post_fault"] = pre, post
         row["convergence_time_s"] = m.convergence_time(t, out.estimate, t_f, epsilon)
         if out.variance is not None:
-            row["within_3sigma_fraction"] = m.within_3_sigma(out.estimate, out.variance, truth)
+            row.update(m.consistency(t, out.estimate, out.variance, truth, t_f, post_window_s))
     return row
 
 

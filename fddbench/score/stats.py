@@ -1,29 +1,24 @@
-"""Intervals for campaign aggregates: binomial (Wilson, Clopper-Pearson), Poisson, bootstrap."""
+"""Intervals for campaign aggregates: binomial (Wilson), Poisson, clustered rates, bootstrap, McNemar."""
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 from scipy import stats
 
-Z95 = 1.959963984540054
 
-
-def wilson_interval(k: int, n: int, z: float = Z95) -> tuple[float, float]:
-    """Wilson score interval of a binomial proportion k / n (95 % by default).
+def wilson_interval(k: int, n: int, level: float = 0.95) -> tuple[float, float]:
+    """Wilson score interval of a binomial proportion k / n (``scipy.stats.binomtest``).
 
     Zero successes in n trials gives (0, ~z^2 / (n + z^2)), an upper bound, never a point at 0.
     """
     if n == 0:
         return (math.nan, math.nan)
-    p = k / n
-    denom = 1.0 + z * z / n
-    centre = (p + z * z / (2 * n)) / denom
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
-    lo = 0.0 if k == 0 else max(0.0, centre - half)
-    hi = 1.0 if k == n else min(1.0, centre + half)
-    return (lo, hi)
+    ci = stats.binomtest(int(k), int(n)).proportion_ci(confidence_level=level, method="wilson")
+    return (float(ci.low), float(ci.high))
 
 
 def clopper_pearson_interval(k: int, n: int, level: float = 0.95) -> tuple[float, float]:
@@ -47,18 +42,86 @@ def poisson_rate_interval(count: int, exposure: float, level: float = 0.95) -> t
 
 
 def bootstrap_interval(
-    values: np.ndarray, statistic, n_boot: int = 2000, level: float = 0.95, seed: int = 0
+    values: np.ndarray,
+    statistic: Callable[..., Any],
+    n_boot: int = 2000,
+    level: float = 0.95,
+    seed: int = 0,
 ) -> tuple[float, float]:
-    """Percentile bootstrap interval of ``statistic(values)``; seeded so summaries are reproducible."""
+    """Percentile bootstrap interval of ``statistic(values)`` (``scipy.stats.bootstrap``, seeded).
+
+    The seed makes summaries reproducible; NaNs are dropped; fewer than 2 values give NaNs.
+    """
     v = np.asarray(values, dtype=float)
     v = v[~np.isnan(v)]
     if v.size < 2:
         return (math.nan, math.nan)
-    rng = np.random.default_rng(seed)
-    idx = rng.integers(0, v.size, size=(n_boot, v.size))
-    boots = np.apply_along_axis(statistic, 1, v[idx])
-    a = (1.0 - level) / 2
-    return (float(np.quantile(boots, a)), float(np.quantile(boots, 1 - a)))
+    if np.all(v == v[0]):  # a degenerate sample: every resample gives the same statistic
+        x = float(statistic(v))
+        return (x, x)
+    res = stats.bootstrap(
+        (v,),
+        statistic,
+        n_resamples=n_boot,
+        confidence_level=level,
+        method="percentile",
+        vectorized=False,
+        rng=np.random.default_rng(seed),
+    )
+    return (float(res.confidence_interval.low), float(res.confidence_interval.high))
+
+
+def _ratio_of_sums(c: np.ndarray, e: np.ndarray, axis: int = -1) -> np.ndarray:
+    return np.sum(c, axis=axis) / np.sum(e, axis=axis)
+
+
+def clustered_rate_interval(
+    counts: np.ndarray, exposures: np.ndarray, level: float = 0.95, n_boot: int = 2000, seed: int = 0
+) -> tuple[float, float]:
+    """Interval of ``sum(counts) / sum(exposures)`` for events that cluster within runs.
+
+    False-alarm episodes are not independent events: a run that alarms tends to alarm again, so
+    the exact Poisson interval on the pooled count is too narrow. This is the union of two
+    intervals that respect the clustering:
+
+    - quasi-Poisson: the exact Poisson interval of the count deflated by the Pearson dispersion
+      ``phi = sum((c_i - mu_i)^2 / mu_i) / (N - 1)`` (floored at 1), i.e. of ``C / phi`` events
+      over ``E / phi`` exposure;
+    - a seeded cluster bootstrap (BCa, ``scipy.stats.bootstrap``) resampling whole runs.
+
+    Zero events give the exact Poisson upper bound (~3.7 / exposure at 95 %): a bound on
+    independent events; clustered episodes can only be bounded through the false-alarm-run rate.
+    """
+    c = np.asarray(counts, dtype=float)
+    e = np.asarray(exposures, dtype=float)
+    total_c, total_e = float(c.sum()), float(e.sum())
+    if c.size == 0 or total_e <= 0:
+        return (math.nan, math.nan)
+    phi = 1.0
+    if c.size >= 2 and total_c > 0:
+        mu = total_c / total_e * e
+        pos = mu > 0
+        phi = max(1.0, float(np.sum((c[pos] - mu[pos]) ** 2 / mu[pos])) / (c.size - 1))
+    a = 1.0 - level
+    lo = 0.0 if total_c == 0 else float(stats.chi2.ppf(a / 2, 2 * total_c / phi)) / 2
+    hi = float(stats.chi2.ppf(1 - a / 2, 2 * total_c / phi + 2)) / 2
+    lo, hi = lo * phi / total_e, hi * phi / total_e
+    if c.size >= 2 and np.count_nonzero(c) >= 2:
+        with np.errstate(all="ignore"):
+            res = stats.bootstrap(
+                (c, e),
+                _ratio_of_sums,
+                paired=True,
+                vectorized=True,
+                n_resamples=n_boot,
+                confidence_level=level,
+                method="BCa",
+                rng=np.random.default_rng(seed),
+            )
+        b_lo, b_hi = float(res.confidence_interval.low), float(res.confidence_interval.high)
+        if math.isfinite(b_lo) and math.isfinite(b_hi):
+            lo, hi = min(lo, b_lo), max(hi, b_hi)
+    return (lo, hi)
 
 
 def p95(values: np.ndarray) -> float:
@@ -75,7 +138,7 @@ def mcnemar_exact(b: int, c: int) -> float:
     n = b + c
     if n == 0:
         return 1.0
-    return float(min(1.0, 2.0 * stats.binom.cdf(min(b, c), n, 0.5)))
+    return float(stats.binomtest(min(b, c), n, 0.5).pvalue)
 
 
 def paired_bootstrap(

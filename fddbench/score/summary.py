@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from .stats import bootstrap_interval, p95, poisson_rate_interval, wilson_interval
+from .stats import bootstrap_interval, clustered_rate_interval, p95, wilson_interval
 
 SUMMARY_COLUMNS = (
     "scenario",
@@ -27,7 +27,8 @@ SUMMARY_COLUMNS = (
     "false_alarm_rate",
     "false_alarm_rate_lo",
     "false_alarm_rate_hi",
-    "false_alarms",
+    "false_alarm_episodes",
+    "alarm_onsets_pre_fault",
     "pre_fault_hours",
     "false_alarms_per_hour",
     "false_alarms_per_hour_lo",
@@ -44,7 +45,9 @@ SUMMARY_COLUMNS = (
     "rmse_pre_fault_mean",
     "rmse_post_fault_mean",
     "convergence_time_median_s",
-    "within_3sigma_mean",
+    "within_3sigma_pre_fault_mean",
+    "within_3sigma_post_fault_mean",
+    "nees_x4_post_fault_mean",
     "detector_s_per_sample_mean",
 )
 
@@ -58,17 +61,20 @@ def summarise_group(g: pd.DataFrame) -> dict[str, Any]:
     """Aggregates of one (scenario, contender) group of run rows.
 
     Rates use Wilson 95 % intervals over ok runs (zero in N is an upper bound ~3/N, not zero);
-    false alarms per flight hour use an exact Poisson interval over the pre-fault time; delay
-    statistics use seeded percentile-bootstrap intervals over the detected runs.
+    false-alarm episodes per pre-fault flight hour use an interval that resamples whole runs
+    (episodes cluster within runs; see :func:`clustered_rate_interval`); delay statistics use
+    seeded percentile-bootstrap intervals over the detected runs.
     """
     first = g.iloc[0]
     ok = g[g["status"] == "ok"]
     fault = ok[ok["fault_time_s"].notna()]
     detected = fault[fault["detected"].astype(str).str.lower() == "true"]
     delays = pd.to_numeric(detected["detection_delay_s"], errors="coerce").dropna().to_numpy()
-    fa_runs = int((pd.to_numeric(ok["false_alarms"], errors="coerce") > 0).sum())
-    fa_total = int(pd.to_numeric(ok["false_alarms"], errors="coerce").fillna(0).sum())
-    hours = float(pd.to_numeric(ok["pre_fault_s"], errors="coerce").fillna(0).sum()) / 3600.0
+    episodes = pd.to_numeric(ok["false_alarm_episodes"], errors="coerce").fillna(0).to_numpy()
+    run_hours = pd.to_numeric(ok["pre_fault_s"], errors="coerce").fillna(0).to_numpy() / 3600.0
+    fa_runs = int((episodes > 0).sum())
+    fa_total = int(episodes.sum())
+    hours = float(run_hours.sum())
     row: dict[str, Any] = {
         "scenario": first["scenario"],
         "contender": first["contender"],
@@ -80,7 +86,10 @@ def summarise_group(g: pd.DataFrame) -> dict[str, Any]:
         "fault_runs": len(fault),
         "detected_runs": len(detected),
         "false_alarm_runs": fa_runs,
-        "false_alarms": fa_total,
+        "false_alarm_episodes": fa_total,
+        "alarm_onsets_pre_fault": int(
+            pd.to_numeric(ok["alarm_onsets_pre_fault"], errors="coerce").fillna(0).sum()
+        ),
         "pre_fault_hours": hours,
     }
     if len(fault):
@@ -90,7 +99,7 @@ def summarise_group(g: pd.DataFrame) -> dict[str, Any]:
         lo, hi = wilson_interval(fa_runs, len(ok))
         row.update(false_alarm_rate=fa_runs / len(ok), false_alarm_rate_lo=lo, false_alarm_rate_hi=hi)
     if hours > 0:
-        lo, hi = poisson_rate_interval(fa_total, hours)
+        lo, hi = clustered_rate_interval(episodes, run_hours)
         row.update(
             false_alarms_per_hour=fa_total / hours, false_alarms_per_hour_lo=lo, false_alarms_per_hour_hi=hi
         )
@@ -104,7 +113,9 @@ def summarise_group(g: pd.DataFrame) -> dict[str, Any]:
         rmse_pre_fault_mean=_mean(ok["rmse_pre_fault"]),
         rmse_post_fault_mean=_mean(ok["rmse_post_fault"]),
         convergence_time_median_s=float(np.median(conv)) if len(conv) else math.nan,
-        within_3sigma_mean=_mean(ok["within_3sigma_fraction"]),
+        within_3sigma_pre_fault_mean=_mean(ok["within_3sigma_pre_fault"]),
+        within_3sigma_post_fault_mean=_mean(fault["within_3sigma_post_fault"]) if len(fault) else math.nan,
+        nees_x4_post_fault_mean=_mean(fault["nees_x4_post_fault"]) if len(fault) else math.nan,
         detector_s_per_sample_mean=_mean(ok["detector_s_per_sample"]),
     )
     return row

@@ -81,6 +81,22 @@ class FccSpec:
 
 
 @dataclass(frozen=True)
+class ScoringSpec:
+    """How this scenario's runs are scored (the ``[scoring]`` table).
+
+    Attributes
+    ----------
+    merge_gap_s : float
+        Alarm onsets less than this [s] after the previous alarm sample belong to one episode.
+    post_window_s : float
+        Length [s] of the window after the fault onset for the consistency metrics.
+    """
+
+    merge_gap_s: float = 1.0
+    post_window_s: float = 2.0
+
+
+@dataclass(frozen=True)
 class Scenario:
     """A validated scenario. Construct with :func:`load_scenario`."""
 
@@ -98,6 +114,7 @@ class Scenario:
     turbulence: TurbulenceSpec
     fault: Fault
     uncertainty: dict[str, Distribution] = field(default_factory=dict)
+    scoring: ScoringSpec = field(default_factory=ScoringSpec)
     text: str = ""
 
     @property
@@ -275,6 +292,7 @@ def parse_scenario(
         if name not in UNCERTAIN_PARAMETERS:
             raise unc_t.fail(name, "unknown uncertain parameter", ", ".join(UNCERTAIN_PARAMETERS))
         uncertainty[name] = parse_distribution(unc_t, name, min=0.0)
+    scoring = parse_scoring(top.table("scoring", {}))
     top.check_unknown()
     return Scenario(
         id=sid,
@@ -291,6 +309,7 @@ def parse_scenario(
         turbulence=turbulence,
         fault=fault,
         uncertainty=uncertainty,
+        scoring=scoring,
         text=text,
     )
 
@@ -345,6 +364,17 @@ def _parse_sensor(t: Table) -> SensorSpec:
     )
     if spec.quantisation_bits > 32:
         raise t.fail("quantisation_bits", f"{spec.quantisation_bits} bits", "0 (off) to 32")
+    t.check_unknown()
+    return spec
+
+
+def parse_scoring(t: Table, base: ScoringSpec | None = None) -> ScoringSpec:
+    """A ``[scoring]`` table (of a scenario or a leaderboard suite) over ``base``'s values."""
+    d = base or ScoringSpec()
+    spec = ScoringSpec(
+        merge_gap_s=t.number("merge_gap_s", d.merge_gap_s, min=0.0),
+        post_window_s=t.number("post_window_s", d.post_window_s, min=0.0, strict_min=True),
+    )
     t.check_unknown()
     return spec
 

@@ -9,6 +9,7 @@ ever used), and re-scores the evaluation runs with it, keeping the contender's p
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -48,23 +49,20 @@ def persistence_samples(params: dict[str, Any], sample_period: float) -> int:
 
 
 def rescore(
-    row: dict[str, Any], indicator: np.ndarray, Ts: float, threshold: float, samples: int
+    row: dict[str, Any],
+    indicator: np.ndarray,
+    Ts: float,
+    threshold: float,
+    samples: int,
+    merge_gap_s: float = m.DEFAULT_MERGE_GAP_S,
 ) -> dict[str, Any]:
     """A copy of ``row`` whose detection metrics use ``indicator > threshold`` (with persistence)."""
     t = np.arange(len(indicator)) * Ts
     t_f = row.get("fault_time_s")
     t_f = None if t_f is None or (isinstance(t_f, float) and math.isnan(t_f)) else float(t_f)
     alarm = persistent(np.asarray(indicator) > threshold, samples)
-    delay = m.detection_delay(t, alarm, t_f)
     out = dict(row)
-    out.update(
-        detected=None if t_f is None else delay is not None,
-        detection_time_s=m.detection_time(t, alarm, t_f),
-        detection_delay_s=delay,
-        false_alarms=m.false_alarms(t, alarm, t_f),
-        false_alarm_fraction=m.false_alarm_fraction(t, alarm, t_f),
-        true_detection_fraction=m.true_detection_fraction(t, alarm, t_f),
-    )
+    out.update(m.detection_metrics(t, alarm, t_f, merge_gap_s))
     return out
 
 
@@ -73,11 +71,14 @@ def tradeoff_curve(
     indicators: dict[tuple, tuple[np.ndarray, float]],
     samples: int,
     levels: int = 40,
+    merge_gaps: dict[str, float] | None = None,
 ) -> list[dict[str, float]]:
     """Detection delay and rates against the threshold (a DET-style curve) for one contender.
 
-    Thresholds span the runs' persistent maxima; each point re-scores every run.
+    Thresholds span the runs' persistent maxima; each point re-scores every run (with its
+    scenario's merge gap from ``merge_gaps``, default 1 s).
     """
+    gaps = merge_gaps or {}
     keyed = [
         (r, *indicators[(r["scenario"], r["contender"], int(r["run"]))])
         for r in rows
@@ -90,15 +91,82 @@ def tradeoff_curve(
     grid = np.unique(np.quantile(finite, np.linspace(0.0, 1.0, levels))) if finite.size else []
     out = []
     for thr in grid:
-        scored = [rescore(r, x, Ts, float(thr), samples) for r, x, Ts in keyed]
+        scored = [
+            rescore(r, x, Ts, float(thr), samples, gaps.get(r["scenario"], m.DEFAULT_MERGE_GAP_S))
+            for r, x, Ts in keyed
+        ]
         fault = [s for s in scored if s["detected"] is not None]
         delays = [s["detection_delay_s"] for s in fault if s["detection_delay_s"] is not None]
         out.append(
             {
                 "threshold": float(thr),
-                "false_alarm_rate": float(np.mean([s["false_alarms"] > 0 for s in scored])),
+                "false_alarm_rate": float(np.mean([s["false_alarm_episodes"] > 0 for s in scored])),
                 "detection_rate": float(np.mean([s["detected"] for s in fault])) if fault else math.nan,
                 "delay_median_s": float(np.median(delays)) if delays else math.nan,
             }
         )
     return out
+
+
+class CalibrationError(ValueError):
+    """A contender's threshold cannot be calibrated (no successful fault-free run)."""
+
+
+def calibrate_contenders(
+    contenders: Sequence[Any],
+    evaluation: Any,
+    calibration: Any,
+    far: float,
+    suffix: str | None = None,
+) -> tuple[list[dict[str, Any]], dict[str, dict[str, Any]]]:
+    """Calibrate every contender's threshold to ``far`` and re-score its evaluation runs.
+
+    Parameters
+    ----------
+    contenders : sequence of Contender
+        The contenders of both campaigns.
+    evaluation, calibration : CampaignResult
+        Campaigns run with ``keep_indicators=True``; the calibration one on fault-free runs whose
+        indices are disjoint from the evaluation's.
+    far : float
+        False-alarm budget: share of fault-free calibration runs allowed to raise an alarm.
+    suffix : str, optional
+        Appended to each contender's label in the re-scored rows (default ``@far=<far>``).
+
+    Returns
+    -------
+    rows : list of dict
+        The evaluation's ok rows re-scored at the calibrated thresholds, under the new labels.
+    record : dict
+        Per contender: threshold, persistence samples, new label, number of calibration runs.
+
+    Raises
+    ------
+    CalibrationError
+        When a contender has no successful calibration run.
+    """
+    suffix = f"@far={far:g}" if suffix is None else suffix
+    gaps = {sid: v["merge_gap_s"] for sid, v in evaluation.manifest.get("scoring", {}).items()}
+    rows: list[dict[str, Any]] = []
+    record: dict[str, dict[str, Any]] = {}
+    for c in contenders:
+        own = [(x, ts) for (_, name, _), (x, ts) in calibration.indicators.items() if name == c.name]
+        if not own:
+            raise CalibrationError(
+                f"{c.name}: no successful fault-free calibration run to set a threshold from"
+            )
+        samples = persistence_samples(c.make().params(), own[0][1])
+        thr = calibrate_threshold([x for x, _ in own], samples, far)
+        label = c.name + suffix
+        runs = evaluation.runs
+        for r in runs[(runs["contender"] == c.name) & (runs["status"] == "ok")].to_dict("records"):
+            x, ts = evaluation.indicators[(r["scenario"], r["contender"], int(r["run"]))]
+            gap = gaps.get(r["scenario"], m.DEFAULT_MERGE_GAP_S)
+            rows.append({**rescore(r, x, ts, thr, samples, gap), "contender": label})
+        record[c.name] = {
+            "threshold": thr,
+            "persistence_samples": samples,
+            "calibrated_label": label,
+            "calibration_runs": len(own),
+        }
+    return rows, record

@@ -7,6 +7,7 @@ that still lacks a row for it, so comparisons are paired and resuming recomputes
 from __future__ import annotations
 
 import io
+import math
 import os
 import platform
 import signal
@@ -123,6 +124,8 @@ class Task:
     contenders: tuple[Contender, ...]
     time_limit_s: float = DEFAULT_TIME_LIMIT_S
     keep_indicator: bool = False
+    merge_gap_s: float | None = None
+    post_window_s: float | None = None
 
 
 class RunTimeout(Exception):
@@ -161,6 +164,8 @@ def execute_task(task: Task) -> list[dict[str, Any]]:
     """Simulate the task's trial once and score every contender on it; errors become rows."""
     scenario = task.scenario.load()
     base = {"scenario": scenario.id, "run": task.run, "seed": task.seed, "fault_kind": scenario.fault.kind}
+    merge_gap = scenario.scoring.merge_gap_s if task.merge_gap_s is None else task.merge_gap_s
+    window = scenario.scoring.post_window_s if task.post_window_s is None else task.post_window_s
     rows = []
     try:
         trial = simulate(scenario, run=task.run, seed=task.seed)
@@ -185,7 +190,7 @@ def execute_task(task: Task) -> list[dict[str, Any]]:
             )
             out = validate_output(out, trial.observations.n_samples)
             epsilon = float(det.params().get("epsilon", 0.02))
-            row.update(score_run(trial, out, elapsed, epsilon))
+            row.update(score_run(trial, out, elapsed, epsilon, merge_gap, window))
             row["status"], row["message"] = "ok", ""
             if task.keep_indicator:
                 # Not a CSV column: threshold calibration re-scores runs from the raw indicator.
@@ -266,6 +271,7 @@ def _identity(manifest: dict[str, Any]) -> dict[str, Any]:
         "seed": manifest["seed"],
         "scenarios": [(s["id"], s["sha256"]) for s in manifest["scenarios"]],
         "contenders": [(c["label"], c["detector"], c["tuning"], c["params"]) for c in manifest["contenders"]],
+        "scoring": manifest.get("scoring"),
     }
 
 
@@ -290,6 +296,8 @@ def run_campaign(
     command_line: str | None = None,
     first_run: int = 0,
     keep_indicators: bool = False,
+    merge_gap_s: float | None = None,
+    post_window_s: float | None = None,
 ) -> CampaignResult:
     """Run a Monte Carlo campaign and return its run rows (also written to ``out``).
 
@@ -322,6 +330,11 @@ def run_campaign(
         indices past the evaluation's, so their seeds are disjoint).
     keep_indicators : bool
         Keep each computed run's indicator series in ``CampaignResult.indicators``.
+    merge_gap_s : float, optional
+        Alarm-episode merge gap [s] for every scenario (default: each scenario's
+        ``[scoring] merge_gap_s``, itself 1 s by default).
+    post_window_s : float, optional
+        Post-fault consistency window [s] for every scenario (default: each scenario's, 2 s).
 
     Returns
     -------
@@ -334,6 +347,10 @@ def run_campaign(
         raise InputError("--detector", "", f"contender labels must be unique, got {names}")
     if runs < 1:
         raise InputError("--runs", "", f"runs must be >= 1, got {runs}")
+    if merge_gap_s is not None and not (math.isfinite(merge_gap_s) and merge_gap_s >= 0):
+        raise InputError("--merge-gap", "", f"expected a finite number of seconds >= 0, got {merge_gap_s}")
+    if post_window_s is not None and not (math.isfinite(post_window_s) and post_window_s > 0):
+        raise InputError("post_window_s", "", f"expected a finite number of seconds > 0, got {post_window_s}")
     for c in contenders:
         c.make()  # unknown detector, tuning or key: one-line error before anything runs
     scen = [load_scenario(s) for s in scenarios]
@@ -354,6 +371,13 @@ def run_campaign(
         "scenarios": [{"id": s.id, "source": s.source, "sha256": s.sha256, "text": s.text} for s in scen],
         "contenders": [_contender_record(c) for c in contenders],
         "time_limit_s": time_limit_s,
+        "scoring": {
+            s.id: {
+                "merge_gap_s": s.scoring.merge_gap_s if merge_gap_s is None else merge_gap_s,
+                "post_window_s": s.scoring.post_window_s if post_window_s is None else post_window_s,
+            }
+            for s in scen
+        },
         "columns": list(RUN_COLUMNS),
         "complete": False,
     }
@@ -372,7 +396,9 @@ def run_campaign(
         for run in range(first_run, first_run + runs):
             missing = tuple(c for c in contenders if (s.id, c.name, run) not in done)
             if missing:
-                tasks.append(Task(ref, run, seed, missing, time_limit_s, keep_indicators))
+                tasks.append(
+                    Task(ref, run, seed, missing, time_limit_s, keep_indicators, merge_gap_s, post_window_s)
+                )
 
     new_rows: list[dict[str, Any]] = []
     indicators: dict[tuple[str, str, int], tuple[Any, float]] = {}
@@ -431,7 +457,7 @@ def _prepare_out(out_dir: Path, manifest: dict[str, Any], resume: bool, force: b
 
         old = json.loads(mpath.read_text())
         a, b = _identity(old), _identity(manifest)
-        for key in ("seed", "scenarios", "contenders"):
+        for key in ("seed", "scenarios", "contenders", "scoring"):
             if a[key] != b[key]:
                 raise InputError(
                     str(mpath),

@@ -16,6 +16,10 @@ from ..score.stats import mcnemar_exact, paired_bootstrap
 from .campaign import Contender
 
 NSD = "no significant difference at 95 %"
+#: False-alarm-run rates whose point estimates differ by more than this are "different" even
+#: when the McNemar test on few runs cannot tell them apart.
+FA_MARGIN = 0.02
+CALIBRATE_HINT = "compare at equal false-alarm rate with --calibrate-far"
 COMPARE_COLUMNS = (
     "scenario",
     "contender",
@@ -57,14 +61,15 @@ def _verdict_rate(b: int, c: int, p: float, higher_is_better: bool) -> str:
 
 
 def paired_differences(
-    runs: pd.DataFrame, baseline: str, contender: str, scenario: str
+    runs: pd.DataFrame, baseline: str, contender: str, scenario: str, calibrated: bool = False
 ) -> list[dict[str, Any]]:
     """Detection, false-alarm and delay differences of ``contender`` vs ``baseline`` on one scenario.
 
     Pairs are the runs (same index, same seed) where both have ``status == ok``. Detection and
     false-alarm-run differences use the exact McNemar test on the discordant pairs; the delay
     difference is the mean of per-run differences over runs detected by both, with a seeded
-    bootstrap 95 % interval.
+    bootstrap 95 % interval. When the false-alarm rates differ, detection and delay verdicts
+    say so ("trade-off"), since the two then work at different thresholds.
     """
     sel = runs[runs["scenario"] == scenario]
     a = sel[(sel["contender"] == contender) & (sel["status"] == "ok")].set_index("run")
@@ -116,7 +121,8 @@ def paired_differences(
                 "verdict": verdict,
             }
         )
-    fa, fb = (a["false_alarms"].to_numpy(float) > 0), (b["false_alarms"].to_numpy(float) > 0)
+    fa = a["false_alarm_episodes"].to_numpy(float) > 0
+    fb = b["false_alarm_episodes"].to_numpy(float) > 0
     n_b, n_c = int(np.sum(fa & ~fb)), int(np.sum(~fa & fb))
     p = mcnemar_exact(n_b, n_c)
     out.append(
@@ -130,15 +136,46 @@ def paired_differences(
             "verdict": _verdict_rate(n_b, n_c, p, higher_is_better=False),
         }
     )
-    return out
+    return _mark_tradeoffs(out, calibrated)
 
 
-def compare_frame(runs: pd.DataFrame, contenders: list[str], scenarios: list[str]) -> pd.DataFrame:
-    """Every contender after the first against the first (the baseline), per scenario."""
+def _mark_tradeoffs(rows: list[dict[str, Any]], calibrated: bool) -> list[dict[str, Any]]:
+    """Detection and delay verdicts say "trade-off" when the false-alarm rates differ.
+
+    The rates differ when McNemar's test says so or their point estimates are more than
+    :data:`FA_MARGIN` apart. Being faster with more false alarms (or slower with fewer) is then
+    an operating point, not a better detector.
+    """
+    fa = rows[-1]
+    diff = fa["difference"]
+    if not isinstance(diff, float | int) or math.isnan(diff):
+        return rows
+    if not (fa["p_value"] < 0.05 or abs(diff) > FA_MARGIN) or diff == 0:
+        return rows
+    more = diff > 0
+    hint = "false-alarm rates differ on these runs" if calibrated else CALIBRATE_HINT
+    fa_words = "more false alarms" if more else "fewer false alarms"
+    for r in rows[:-1]:
+        v = r["verdict"]
+        what = "detection" if r["metric"] == "detection_rate" else "delay"
+        if (v == "better" and more) or (v == "worse" and not more):
+            r["verdict"] = f"trade-off: {v} {what} but {fa_words} ({hint})"
+        elif v == NSD:
+            r["verdict"] = f"{NSD}, at different false-alarm rates ({hint})"
+    return rows
+
+
+def compare_frame(
+    runs: pd.DataFrame, contenders: list[str], scenarios: list[str], calibrated: bool = False
+) -> pd.DataFrame:
+    """Every contender after the first against the first (the baseline), per scenario.
+
+    ``calibrated`` marks contenders re-scored at a common false-alarm budget (``--calibrate-far``).
+    """
     rows = []
     for s in scenarios:
         for c in contenders[1:]:
-            rows += paired_differences(runs, contenders[0], c, s)
+            rows += paired_differences(runs, contenders[0], c, s, calibrated)
     return pd.DataFrame(rows).reindex(columns=list(COMPARE_COLUMNS))
 
 
@@ -211,6 +248,7 @@ def format_compare(cmp: pd.DataFrame) -> str:
             f"{r['scenario']:<24} {r['contender']:<26} {r['metric']:<18} {diff:>11} {ci:<22} {r['verdict']}"
         )
     lines.append(
-        f"baseline: {cmp['baseline'].iloc[0]}; differences are contender - baseline on the same runs"
+        f"baseline: {', '.join(dict.fromkeys(cmp['baseline']))}; differences are contender - baseline "
+        "on the same runs"
     )
     return "\n".join(lines)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 from .test_cli_simulate import fddbench
 
 
@@ -28,6 +30,35 @@ def test_check_detector_passes_for_builtin() -> None:
         "shapes-and-finite",
     ):
         assert name in res.stdout
+
+
+def test_check_detector_fault_free_check_is_a_rate_over_runs() -> None:
+    res = fddbench("check-detector", "aekf", "--runs", "5")
+    assert res.returncode == 0, res.stdout + res.stderr
+    line = next(ln for ln in res.stdout.splitlines() if "fault-free-alarms" in ln)
+    assert "of 5 fault-free runs" in line and "at 95 %" in line and line.startswith("PASS")
+    assert "fault-free runs" in res.stderr  # the progress line
+
+
+def test_check_detector_warns_on_a_noisy_plugin_and_fails_a_stuck_alarm(tmp_path) -> None:
+    noisy = str(Path(__file__).resolve().parents[1] / "fixtures" / "noisy_detector.py") + ":FastNoisy"
+    res = fddbench("check-detector", noisy, "--runs", "4", "--quiet")
+    assert res.returncode == 0, res.stdout + res.stderr
+    assert "WARN  fault-free-alarms" in res.stdout and "4 of 4 fault-free runs" in res.stdout
+    path = tmp_path / "stuck.py"
+    path.write_text(
+        "import numpy as np\n"
+        "from dataclasses import dataclass\n"
+        "from fddbench.detector import Detector, DetectorOutput\n"
+        "@dataclass(frozen=True)\nclass T:\n    k: float = 1.0\n"
+        "class Stuck(Detector):\n    id='stuck'\n    summary='always on'\n    Tuning=T\n"
+        "    def run(self, obs, model):\n"
+        "        n = obs.n_samples\n"
+        "        return DetectorOutput(alarm=np.ones(n, bool), indicator=np.ones(n))\n"
+    )
+    res = fddbench("check-detector", f"{path}:Stuck", "--runs", "3", "--quiet")
+    assert res.returncode == 1
+    assert "FAIL  fault-free-alarms" in res.stdout and "never turns off" in res.stdout
 
 
 def test_check_detector_bad_set_is_exit_2_one_line() -> None:

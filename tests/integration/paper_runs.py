@@ -9,7 +9,7 @@ import numpy as np
 from fddbench import load_scenario, simulate
 from fddbench.detect.registry import make_detector
 from fddbench.detector import NominalModel
-from fddbench.score.metrics import detection_time, false_alarms
+from fddbench.score.metrics import consistency, detection_time, false_alarm_episodes
 
 RUNS = 20
 SEED = 7
@@ -33,9 +33,10 @@ def paper_runs(scenario_id: str, detector: str, tuning: str | None = None) -> li
             {
                 "t_f": t_f,
                 "detection": detection_time(t, out.alarm, t_f),
-                "false_alarms": false_alarms(t, out.alarm, t_f),
+                "false_alarms": false_alarm_episodes(t, out.alarm, t_f),
                 "pre_std": float(np.std(out.estimate[pre])),
                 "inside_3sigma": np.abs(err) <= 3.0 * np.sqrt(out.variance),
+                **consistency(t, out.estimate, out.variance, trial.truth.x[:, 3], t_f),
                 "theta_pre_max": float(np.max(out.traces["theta"][pre])) if "theta" in out.traces else None,
                 "theta_post_max": float(np.max(out.traces["theta"][post]))
                 if "theta" in out.traces and post.any()

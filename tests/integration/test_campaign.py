@@ -14,7 +14,7 @@ import pandas as pd
 import pytest
 
 from fddbench.errors import InputError
-from fddbench.score.results import RUN_COLUMNS, TIMING_COLUMNS, read_runs_frame
+from fddbench.score.results import RUN_COLUMNS, SCHEMA_VERSION, TIMING_COLUMNS, read_runs_frame
 from fddbench.study.campaign import Contender, run_campaign
 
 FIXTURES = Path(__file__).resolve().parents[1] / "fixtures" / "broken_detectors.py"
@@ -33,7 +33,11 @@ def test_rows_do_not_depend_on_jobs_and_match_the_files(tmp_path: Path) -> None:
     assert list(parallel.runs.columns) == list(RUN_COLUMNS)
     assert len(serial.runs) == 2 * 4 * 2 and set(serial.runs["status"]) == {"ok"}
     manifest = json.loads((tmp_path / "p" / "manifest.json").read_text())
-    assert manifest["complete"] and manifest["seed"] == 3 and manifest["fddbench_schema_version"] == 1
+    assert (
+        manifest["complete"]
+        and manifest["seed"] == 3
+        and manifest["fddbench_schema_version"] == SCHEMA_VERSION == 2
+    )
     assert {c["label"] for c in manifest["contenders"]} == {"ekf", "aekf"}
     assert manifest["scenarios"][0]["text"].startswith('id = "addsafe-disconnection"')
     summary = pd.read_csv(tmp_path / "p" / "summary.csv")
@@ -126,3 +130,16 @@ def test_dask_cluster_gives_the_local_rows(tmp_path: Path) -> None:
                               out=tmp_path / "d")  # fmt: skip
     _same_rows(local.runs, remote.runs)
     assert (tmp_path / "d" / "summary.csv").exists()
+
+
+def test_merge_gap_is_a_scoring_setting_recorded_and_checked_on_resume(tmp_path: Path) -> None:
+    common = dict(scenarios=["addsafe-nominal"], runs=6, seed=7, jobs=1)
+    merged = run_campaign(["ekf"], out=tmp_path / "m", **common)
+    raw = run_campaign(["ekf"], merge_gap_s=0.0, **common)
+    a, b = merged.runs["false_alarm_episodes"], raw.runs["false_alarm_episodes"]
+    # Every onset is an episode without merging; merging can only reduce the count.
+    assert (b == merged.runs["alarm_onsets_pre_fault"]).all() and (a <= b).all()
+    assert merged.manifest["scoring"]["addsafe-nominal"] == {"merge_gap_s": 1.0, "post_window_s": 2.0}
+    assert raw.manifest["scoring"]["addsafe-nominal"]["merge_gap_s"] == 0.0
+    with pytest.raises(InputError, match="scoring"):
+        run_campaign(["ekf"], merge_gap_s=0.5, out=tmp_path / "m", resume=True, **common)

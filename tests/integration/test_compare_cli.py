@@ -35,9 +35,10 @@ def test_compare_detects_a_clearly_worse_tuning(tmp_path: Path) -> None:
     )
     assert res.returncode == 0, res.stderr
     cmp = pd.read_csv(tmp_path / "c" / "compare.csv").set_index(["contender", "metric"])
-    assert cmp.loc[("rigid", "detection_rate"), "verdict"] == "worse"
+    # It never alarms, so it also has fewer false alarms than ekf: worse, but at another threshold.
+    assert cmp.loc[("rigid", "detection_rate"), "verdict"].startswith("trade-off: worse detection but fewer")
     assert set(cmp.loc["ekf-again", "verdict"]) == {"no significant difference at 95 %"}
-    assert "worse" in res.stdout and (tmp_path / "c" / "runs.csv").exists()
+    assert "trade-off" in res.stdout and (tmp_path / "c" / "runs.csv").exists()
 
 
 def test_calibration_never_uses_an_evaluation_seed(tmp_path: Path) -> None:
@@ -71,9 +72,42 @@ def test_calibration_never_uses_an_evaluation_seed(tmp_path: Path) -> None:
     calibrated = pd.read_csv(tmp_path / "k" / "calibrated_runs.csv")
     assert set(calibrated["contender"]) == {"aekf@far=0.1", "ekf@far=0.1"}
     assert set(calibrated["run"]) == evaluation
+    cmp = pd.read_csv(tmp_path / "k" / "compare.csv")
+    # Verdicts at equal false-alarm rate: calibrated contender against the calibrated baseline.
+    assert set(cmp.loc[cmp["contender"] == "ekf@far=0.1", "baseline"]) == {"aekf@far=0.1"}
     trade = pd.read_csv(tmp_path / "k" / "tradeoff.csv")
     assert {"threshold", "false_alarm_rate", "detection_rate", "delay_median_s"} <= set(trade.columns)
     assert (tmp_path / "k" / "figures" / "tradeoff.png").exists()
+
+
+def test_compare_names_the_tradeoff_of_a_noisy_contender(tmp_path: Path) -> None:
+    noisy = str(Path(__file__).resolve().parents[1] / "fixtures" / "noisy_detector.py") + ":FastNoisy"
+    res = fddbench(
+        "compare",
+        "-d",
+        "aekf",
+        "-d",
+        noisy,
+        "--label",
+        "aekf",
+        "--label",
+        "noisy",
+        "--scenario",
+        "addsafe-disconnection",
+        "--runs",
+        "10",
+        "--out",
+        str(tmp_path / "t"),
+        "--quiet",
+    )
+    assert res.returncode == 0, res.stderr
+    cmp = pd.read_csv(tmp_path / "t" / "compare.csv").set_index(["contender", "metric"])
+    assert cmp.loc[("noisy", "false_alarm_rate"), "difference"] > 0.5
+    for metric in ("detection_rate", "detection_delay_s"):
+        verdict = cmp.loc[("noisy", metric), "verdict"]
+        assert "--calibrate-far" in verdict and ("trade-off" in verdict or "different false-alarm" in verdict)
+        assert verdict not in ("better", "no significant difference at 95 %")
+    assert "--calibrate-far" in res.stdout
 
 
 def test_compare_result_folders_and_refuse_unpaired(tmp_path: Path) -> None:

@@ -4,17 +4,25 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import pandas as pd
 import pytest
 
 from fddbench.errors import InputError
 from fddbench.study.leaderboard import GENERATED_BY, check, diff_results, generate, load_suite
+
+FIXTURES = Path(__file__).resolve().parents[1] / "fixtures"
 
 SUITE = """
 description = "tiny suite for tests"
 scenarios = ["addsafe-disconnection", "addsafe-nominal"]
 runs = 3
 seed = 1
-contenders = [{ detector = "ekf" }, { detector = "aekf", tuning = "paper" }]
+calibration_runs = 4
+false_alarm_budget = 0.25
+tradeoff_budgets = [0.25, 0.5]
+contenders = [
+    { detector = "ekf" }, { detector = "ekf", tuning = "paper" }, { detector = "aekf", tuning = "paper" },
+]
 """
 
 
@@ -29,15 +37,24 @@ def test_generate_then_check_is_clean_and_edits_are_caught(suite_dir: Path) -> N
     generate(suite, suite_dir, jobs=1)
     csv_text = (suite_dir / "results.csv").read_text()
     readme = (suite_dir / "README.md").read_text()
-    assert csv_text.startswith(f"# {GENERATED_BY}") and GENERATED_BY in readme.splitlines()[0]
+    assert GENERATED_BY in readme.splitlines()[0] and GENERATED_BY not in csv_text
     assert "## Overall" in readme and "## addsafe-nominal" in readme and "`aekf=paper`" in readme
+    # Plain CSV: pandas reads it with no options; the "generated" note is in results.json.
+    frame = pd.read_csv(suite_dir / "results.csv")
+    assert {"rank", "contender", "aliases", "detection_rate_at_budget", "threshold_at_budget"} <= set(frame)
+    assert (suite_dir / "results.json").exists()
+    # ekf and ekf=paper resolve to the same parameters: one row per scenario, with its alias.
+    assert frame["contender"].tolist().count("ekf") == 3 and "ekf=paper" not in set(frame["contender"])
+    assert set(frame.loc[frame["contender"] == "ekf", "aliases"]) == {"ekf=paper"}
+    assert "`ekf` (= `ekf=paper`)" in readme
+    # Fault-free scenarios are not ranked.
+    assert frame.loc[frame["scenario"] == "addsafe-nominal", "rank"].isna().all()
     assert check(suite, suite_dir, jobs=2) == []
     lines = csv_text.splitlines()
-    cells = lines[2].split(",")
-    cells[7] = "0.123"  # detection_rate of the first ranked row
-    (suite_dir / "results.csv").write_text(
-        "\n".join([lines[0], lines[1], ",".join(cells), *lines[3:]]) + "\n"
-    )
+    col = lines[0].split(",").index("detection_rate")
+    cells = lines[1].split(",")
+    cells[col] = "0.123"
+    (suite_dir / "results.csv").write_text("\n".join([lines[0], ",".join(cells), *lines[2:]]) + "\n")
     problems = check(suite, suite_dir, jobs=1)
     assert any("detection_rate: committed '0.123'" in p for p in problems), problems
 
@@ -55,9 +72,58 @@ def test_readme_keeps_its_date_while_inputs_are_unchanged(suite_dir: Path) -> No
 
 
 def test_diff_results_names_rows_and_cells() -> None:
-    a = "# x\nrank,scenario,contender,detection_rate\n1,s,c,0.5\n"
-    b = "# x\nrank,scenario,contender,detection_rate\n1,s,c,0.6\n1,s,d,0.1\n"
-    assert diff_results(a, b) == ["s / c / detection_rate: committed '0.5', now '0.6'", "s / d: new row"]
+    a = "rank,scenario,contender,detection_rate\n1,s,c,0.5\n"
+    b = "rank,scenario,contender,detection_rate\n1,s,c,0.6\n1,s,d,0.1\n"
+    assert diff_results(a, b) == ["s / d: new row", "s / c / detection_rate: committed '0.5', now '0.6'"]
+
+
+FRESH = "rank,scenario,contender,detection_rate\n1,s,a,0.9\n2,s,b,0.5\n"
+
+
+@pytest.mark.parametrize(
+    ("committed", "expected"),
+    [
+        # A duplicate placed before the real row.
+        ("rank,scenario,contender,detection_rate\n1,s,a,1.0\n1,s,a,0.9\n2,s,b,0.5\n", "duplicate row"),
+        # An extra column.
+        ("rank,scenario,contender,detection_rate,x\n1,s,a,0.9,1\n2,s,b,0.5,1\n", "extra columns ['x']"),
+        # A missing column.
+        ("rank,scenario,contender\n1,s,a\n2,s,b\n", "missing columns ['detection_rate']"),
+        # Reordered rows.
+        ("rank,scenario,contender,detection_rate\n2,s,b,0.5\n1,s,a,0.9\n", "row order differs"),
+        # Reordered columns.
+        ("scenario,rank,contender,detection_rate\ns,1,a,0.9\ns,2,b,0.5\n", "different order"),
+        # CRLF line endings.
+        (FRESH.replace("\n", "\r\n"), "CRLF"),
+    ],
+)
+def test_check_is_strict(committed: str, expected: str) -> None:
+    problems = diff_results(committed, FRESH)
+    assert any(expected in p for p in problems), problems
+    assert diff_results(FRESH, FRESH) == []
+
+
+def test_fast_but_noisy_contender_does_not_rank_first_at_the_budget(tmp_path: Path) -> None:
+    noisy = f"{FIXTURES / 'noisy_detector.py'}:FastNoisy"
+    (tmp_path / "suite.toml").write_text(
+        'description = "fast-but-noisy"\n'
+        'scenarios = ["addsafe-disconnection"]\n'
+        "runs = 8\nseed = 3\ncalibration_runs = 10\nfalse_alarm_budget = 0.1\n"
+        f'contenders = [{{ detector = "{noisy}", label = "noisy" }}, {{ detector = "aekf" }}]\n'
+    )
+    suite = load_suite(tmp_path / "suite.toml")
+    generate(suite, tmp_path, jobs=2)
+    frame = pd.read_csv(tmp_path / "results.csv").set_index(["scenario", "contender"])
+    row_noisy, row_aekf = (
+        frame.loc[("addsafe-disconnection", "noisy")],
+        frame.loc[("addsafe-disconnection", "aekf")],
+    )
+    # Natively the noisy contender "detects" everything and has many false-alarm runs ...
+    assert row_noisy["detection_rate"] >= 0.85
+    assert row_noisy["false_alarm_rate"] > 0.5
+    # ... at the budget it is worse and ranks below aekf.
+    assert row_noisy["detection_rate_at_budget"] < row_aekf["detection_rate_at_budget"]
+    assert row_aekf["rank"] == 1 and row_noisy["rank"] == 2
 
 
 @pytest.mark.parametrize(

@@ -42,9 +42,17 @@ def test_claim3_ekf_with_aekf_q_does_not_reach_the_band_within_5s() -> None:
     assert np.all(np.isnan(d) | (d > 5.0)), d
 
 
-def test_claim4_aekf_error_inside_3_sigma() -> None:
-    inside = np.concatenate([r["inside_3sigma"] for r in paper_runs(DISC, "aekf")])
-    assert inside.mean() >= 0.95, inside.mean()
+def test_claim4_aekf_error_inside_3_sigma_is_judged_after_the_fault() -> None:
+    # Fig. 4: the error stays inside +-3 sigma. Pooled over the run this reads ~0.95, but the
+    # pre-fault half is ~1 by construction; the claim is about the transient after the fault.
+    rows = paper_runs(DISC, "aekf")
+    pre = np.mean([r["within_3sigma_pre_fault"] for r in rows])
+    post = np.mean([r["within_3sigma_post_fault"] for r in rows])
+    assert pre >= 0.99, pre
+    # Measured: ~0.61 in [t_f, t_f + 2 s] (NEES ~40): the A-EKF is overconfident during the
+    # transient, so the paper's claim does not hold on this plant (detectors/README.md). If this
+    # assertion fails, the filter now meets the claim: update the README and this test.
+    assert post < 0.9, post
 
 
 def test_claim5_theta_near_1_before_rises_after_and_returns() -> None:

@@ -20,7 +20,8 @@ def _runs(
 ) -> list[dict]:
     return [
         {"scenario": scenario, "contender": name, "run": i, "status": "ok", "fault_time_s": 10.0,
-         "detected": "true" if d else "false", "detection_delay_s": dl if d else math.nan, "false_alarms": f}
+         "detected": "true" if d else "false", "detection_delay_s": dl if d else math.nan,
+         "false_alarm_episodes": f}
         for i, (d, dl, f) in enumerate(zip(detected, delays, fa, strict=True))
     ]  # fmt: skip
 
@@ -41,13 +42,35 @@ def test_paired_differences_on_constructed_runs() -> None:
     cmp = compare_frame(pd.DataFrame(base + better + worse), ["a", "b", "c"], ["s"]).set_index(
         ["contender", "metric"]
     )
-    assert cmp.loc[("b", "detection_delay_s"), "verdict"] == "better"
+    # Faster, but with more false alarms: an operating point, not a better detector.
+    assert cmp.loc[("b", "detection_delay_s"), "verdict"].startswith("trade-off: better delay but more false")
+    assert "--calibrate-far" in cmp.loc[("b", "detection_delay_s"), "verdict"]
     assert cmp.loc[("b", "detection_delay_s"), "ci_hi"] < 0
-    assert cmp.loc[("b", "detection_rate"), "verdict"] == NSD
+    assert cmp.loc[("b", "detection_rate"), "verdict"].startswith(NSD + ", at different false-alarm rates")
     assert cmp.loc[("b", "false_alarm_rate"), "verdict"] == "worse"
     assert np.isclose(cmp.loc[("b", "false_alarm_rate"), "p_value"], mcnemar_exact(12, 0))
     assert cmp.loc[("c", "detection_rate"), "verdict"] == "worse"
     assert np.isclose(cmp.loc[("c", "detection_rate"), "difference"], -12 / 30)
+
+
+def test_tradeoff_verdict_needs_opposite_directions_and_a_margin() -> None:
+    n = 30
+    base = _runs("a", [True] * n, [1.0] * n, [1] * 6 + [0] * 24)
+    # Faster and with fewer false alarms: better, no trade-off.
+    both = _runs("b", [True] * n, [0.5 + 0.01 * i for i in range(n)], [0] * n)
+    # Faster with one more false-alarm run of 30 (0.033 > FA_MARGIN, not significant): trade-off.
+    slight = _runs("c", [True] * n, [0.5 + 0.01 * i for i in range(n)], [1] * 7 + [0] * 23)
+    # Same false-alarm runs: a plain verdict.
+    same = _runs("d", [True] * n, [0.5 + 0.01 * i for i in range(n)], [1] * 6 + [0] * 24)
+    cmp = compare_frame(pd.DataFrame(base + both + slight + same), ["a", "b", "c", "d"], ["s"])
+    cmp = cmp.set_index(["contender", "metric"])
+    assert cmp.loc[("b", "detection_delay_s"), "verdict"] == "better"
+    assert cmp.loc[("c", "false_alarm_rate"), "verdict"] == NSD
+    assert cmp.loc[("c", "detection_delay_s"), "verdict"].startswith("trade-off: better delay but more false")
+    assert cmp.loc[("d", "detection_delay_s"), "verdict"] == "better"
+    calibrated = compare_frame(pd.DataFrame(base + slight), ["a", "c"], ["s"], calibrated=True)
+    verdict = calibrated.set_index("metric").loc["detection_delay_s", "verdict"]
+    assert verdict.startswith("trade-off") and "--calibrate-far" not in verdict
 
 
 def test_identical_contenders_are_not_significantly_different() -> None:
@@ -110,4 +133,4 @@ def test_rescore_uses_the_calibrated_threshold() -> None:
     ind[150:] = 1.0
     row = {"scenario": "s", "contender": "x", "run": 0, "fault_time_s": 1.0, "detected": False}
     out = rescore(row, ind, 0.01, 0.5, 1)
-    assert out["detected"] and np.isclose(out["detection_delay_s"], 0.5) and out["false_alarms"] == 0
+    assert out["detected"] and np.isclose(out["detection_delay_s"], 0.5) and out["false_alarm_episodes"] == 0

@@ -32,8 +32,8 @@ PLUGIN_NAMES = [
 FORBIDDEN = {
     "sim": ("study", "cli", "score", "detect"),
     "plant": ("study", "cli", "score", "detect", "sim"),
-    "score": ("study", "cli"),
-    "detect": ("study", "cli", "score"),
+    "score": ("study", "cli", "detect"),
+    "detect": ("study", "cli"),
     "estimation": ("study", "cli", "score", "detect"),
 }
 

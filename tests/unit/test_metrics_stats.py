@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -10,6 +11,7 @@ from fddbench.score import metrics as m
 from fddbench.score.stats import (
     bootstrap_interval,
     clopper_pearson_interval,
+    clustered_rate_interval,
     poisson_rate_interval,
     wilson_interval,
 )
@@ -36,7 +38,11 @@ def test_delay_non_negative_and_none_when_fault_free(alarm, t_f) -> None:
 @settings(max_examples=200, deadline=None)
 def test_shifting_alarms_later_never_shortens_the_delay(alarm, t_f, shift) -> None:
     # Delay the post-fault alarms by `shift` samples; the pre-fault part is left as it was.
+    # An alarm within the merge gap before t_f would join post-fault onsets to a pre-fault
+    # (false-alarm) episode, which shifting can split: that case has its own test below.
     k = int(np.searchsorted(T, t_f - 1e-9))
+    alarm = alarm.copy()
+    alarm[(T >= t_f - m.DEFAULT_MERGE_GAP_S - 1e-9) & (T < t_f - 1e-9)] = False
     post = alarm[k:]
     later = alarm.copy()
     later[k:] = np.concatenate([np.zeros(min(shift, len(post)), bool), post[: max(0, len(post) - shift)]])
@@ -72,6 +78,84 @@ def test_metric_examples() -> None:
     assert m.convergence_time(T, np.ones(200), 10.0) is None
     pre, post = m.estimate_rmse(T, est, np.where(T >= 10.0, 0.0, 1.0), 10.0)
     assert pre == 0.0 and np.isclose(post, np.sqrt((20 + 80 * 0.01**2) / 100))
+
+
+def test_episodes_merge_onsets_closer_than_the_gap() -> None:
+    alarm = np.zeros(200, bool)
+    alarm[[5, 6, 9, 20, 21, 40]] = True  # gaps after the last alarm sample: 0.3 s, 1.1 s, 1.9 s
+    assert m.alarm_episodes(T, alarm, 1.0).tolist() == [[5, 9], [20, 21], [40, 40]]
+    assert m.alarm_episodes(T, alarm, 0.0).tolist() == [[5, 6], [9, 9], [20, 21], [40, 40]]
+    assert m.alarm_episodes(T, alarm, 2.0).tolist() == [[5, 40]]
+    assert m.false_alarm_episodes(T, alarm, None, 1.0) == 3
+    assert m.false_alarms(T, alarm, None) == 4  # raw onsets are kept as their own column
+    row = m.detection_metrics(T, alarm, None, 1.0)
+    assert row["false_alarm_episodes"] == 3 and row["alarm_onsets_pre_fault"] == 4
+    assert row["detected"] is None
+    assert m.alarm_episodes(T, np.zeros(200, bool)).shape == (0, 2)
+    assert m.alarm_episodes(T, np.ones(200, bool)).tolist() == [[0, 199]]
+
+
+def test_an_episode_that_starts_before_the_fault_is_not_a_detection() -> None:
+    alarm = np.zeros(200, bool)
+    alarm[95:110] = True  # 9.5 s to 10.9 s: on at t_f = 10 s, but started before it
+    row = m.detection_metrics(T, alarm, 10.0)
+    assert row["detected"] is False and row["detection_delay_s"] is None
+    assert row["false_alarm_episodes"] == 1
+    alarm[130:140] = True  # 2 s after the first episode ended: a new episode, the detection
+    row = m.detection_metrics(T, alarm, 10.0)
+    assert row["detected"] is True and np.isclose(row["detection_delay_s"], 3.0)
+    alarm[112:114] = True  # 0.2 s after the pre-fault episode: merged into it, no detection there
+    assert np.isclose(m.detection_delay(T, alarm, 10.0), 3.0)
+    assert np.isclose(m.detection_delay(T, alarm, 10.0, merge_gap_s=0.0), 1.2)
+    # Starting exactly at t_f is a detection with zero delay.
+    exact = np.zeros(200, bool)
+    exact[100:105] = True
+    assert m.detection_delay(T, exact, 10.0) == 0.0
+
+
+def test_consistency_before_and_after_the_fault() -> None:
+    truth = np.where(T >= 10.0, 0.0, 1.0)
+    est = np.where(T >= 10.0, 0.5, 1.0)  # wrong by 0.5 after the fault until 11 s, then right
+    est[T >= 11.0] = 0.0
+    var = np.full(200, 0.01)  # 3 sigma = 0.3
+    c = m.consistency(T, est, var, truth, 10.0, post_window_s=2.0)
+    assert c["within_3sigma_pre_fault"] == 1.0
+    assert np.isclose(c["within_3sigma_post_fault"], 11 / 21)  # samples 10.0 .. 12.0 s, 10 outside
+    assert np.isclose(c["nees_x4_post_fault"], 10 * 0.25 / 0.01 / 21)
+    free = m.consistency(T, est, var, truth, None)
+    assert free["within_3sigma_post_fault"] is None and free["nees_x4_post_fault"] is None
+
+
+@pytest.mark.parametrize(
+    ("name", "draw", "mean_per_run"),
+    [
+        # 8 % of runs alarm, with 1 + Poisson(1.5) episodes each (like a sensitive EKF).
+        ("zero-inflated", lambda rng, n: np.where(rng.random(n) < 0.08, 1 + rng.poisson(1.5, n), 0), 0.2),
+        # Negative binomial, strongly overdispersed (shape 0.05) and mildly (0.3).
+        ("nb-0.05", lambda rng, n: rng.poisson(rng.gamma(0.05, 2.2 / 0.05, n)), 2.2),
+        ("nb-0.3", lambda rng, n: rng.poisson(rng.gamma(0.3, 0.5 / 0.3, n)), 0.5),
+    ],
+)
+def test_clustered_rate_interval_covers_overdispersed_counts(name, draw, mean_per_run) -> None:
+    rng = np.random.default_rng(11)
+    runs, hours = 100, 20.0 / 3600.0
+    true_rate = mean_per_run / hours
+    covered_cluster = covered_poisson = 0
+    trials = 200
+    for i in range(trials):
+        counts = draw(rng, runs)
+        exposure = np.full(runs, hours)
+        lo, hi = clustered_rate_interval(counts, exposure, seed=i)
+        covered_cluster += lo <= true_rate <= hi
+        plo, phi = poisson_rate_interval(int(counts.sum()), exposure.sum())
+        covered_poisson += plo <= true_rate <= phi
+    assert covered_cluster / trials >= 0.90, name
+    assert covered_poisson / trials < 0.85, name  # the independence interval is too narrow here
+
+
+def test_clustered_rate_interval_zero_events_is_an_upper_bound() -> None:
+    lo, hi = clustered_rate_interval(np.zeros(100), np.full(100, 20 / 3600))
+    assert lo == 0.0 and np.isclose(hi, 3.688879 / (100 * 20 / 3600), rtol=1e-5)
 
 
 def test_zero_in_n_is_an_upper_bound_near_3_over_n() -> None:

@@ -19,6 +19,9 @@ CASES = [
     # (changes, drop, key in message, fragment of the message)
     ({"sensor": {"position_noise_mm": 1e-5}}, [], "sensor.position_noise_mm", "unknown key"),
     ({"colour": "red"}, [], "colour", "unknown key"),
+    ({"scoring": {"merge_gap_s": -1.0}}, [], "scoring.merge_gap_s", "out of range"),
+    ({"scoring": {"post_window_s": 0.0}}, [], "scoring.post_window_s", "out of range"),
+    ({"scoring": {"gap": 1.0}}, [], "scoring.gap", "unknown key"),
     ({"sensor": {"position_noise_m": "small"}}, [], "sensor.position_noise_m", "expected a number"),
     (
         {"sensor": {"quantisation_bits": 12.5}},
