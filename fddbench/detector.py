@@ -18,7 +18,7 @@ This module is the whole plugin API and stays stable: a plugin imports from here
 from __future__ import annotations
 
 import dataclasses
-import tomllib
+import math
 import typing
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
@@ -248,6 +248,14 @@ def _type_name(tp: Any) -> str:
     return getattr(tp, "__name__", str(tp))
 
 
+def _finite(value: Any, source: str, key: str) -> Any:
+    """``value`` unchanged, unless it is (or holds) a NaN or an infinity."""
+    items = value if isinstance(value, tuple) else (value,)
+    if any(isinstance(v, float) and not math.isfinite(v) for v in items):
+        raise InputError(source, key, f"expected a finite number, got {value!r}")
+    return value
+
+
 def coerce_value(tuning_cls: type, key: str, value: Any, source: str) -> Any:
     """Check/convert ``value`` for field ``key``; strings (from ``--set``) are parsed."""
     fields_ = tuning_fields(tuning_cls)
@@ -263,10 +271,10 @@ def coerce_value(tuning_cls: type, key: str, value: Any, source: str) -> Any:
                 return value.lower() in ("true", "1", "yes")
             if origin is tuple:
                 parts = [p for p in value.strip("()[]").split(",") if p.strip()]
-                return tuple(float(p) for p in parts)
-            return tp(value)
+                return _finite(tuple(float(p) for p in parts), source, key)
+            return _finite(tp(value), source, key)
         if tp is float and isinstance(value, int | float) and not isinstance(value, bool):
-            return float(value)
+            return _finite(float(value), source, key)
         if tp is int and isinstance(value, int) and not isinstance(value, bool):
             return value
         if tp is bool and isinstance(value, bool):
@@ -274,7 +282,7 @@ def coerce_value(tuning_cls: type, key: str, value: Any, source: str) -> Any:
         if tp is str and isinstance(value, str):
             return value
         if origin is tuple and isinstance(value, list | tuple):
-            return tuple(float(v) for v in value)
+            return _finite(tuple(float(v) for v in value), source, key)
     except (TypeError, ValueError):
         pass
     raise InputError(source, key, f"expected {_type_name(tp)}, got {value!r}")
@@ -295,10 +303,9 @@ def make_tuning(tuning_cls: type, values: dict[str, Any], source: str) -> Any:
 
 def read_tuning_file(path: Path) -> tuple[str | None, str, dict[str, Any]]:
     """Read a tuning TOML: ``(detector id or None, description, params)``."""
-    try:
-        data = tomllib.loads(path.read_text())
-    except (OSError, tomllib.TOMLDecodeError) as exc:
-        raise InputError(str(path), "", f"cannot read tuning file: {exc}") from None
+    from .sim.tables import read_toml_file
+
+    _, data = read_toml_file(path, "tuning file")
     unknown = set(data) - {"detector", "description", "params"}
     if unknown:
         raise InputError(str(path), sorted(unknown)[0], "unknown key", "detector, description, params")

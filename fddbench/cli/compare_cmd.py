@@ -180,11 +180,12 @@ def sweep_command(
     force: bool = typer.Option(False, "--force", help="Overwrite a non-empty --out."),
     plot: bool = typer.Option(False, "--plot", help="Write the Pareto-front figure."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar."),
+    max_grid: int = typer.Option(1000, "--max-grid", min=1, help="Largest number of grid points allowed."),
 ) -> None:
     """Run the Cartesian product of tuning values; mark the Pareto front of (delay p50, FA rate)."""
     from ..study.sweep import grid_contenders, sweep_frame
 
-    contenders, keys = grid_contenders(detector, tuning, grid)
+    contenders, keys = grid_contenders(detector, tuning, grid, max_grid)
     out = out or default_out(["sweep", detector])
     res = run_campaign(
         contenders,

@@ -5,7 +5,8 @@ from __future__ import annotations
 import typer
 
 from ..detect.checks import DEFAULT_FAULT_FREE_RUNS, run_checks
-from ..detect.registry import list_tunings, load_detector_class, make_detector, registered, tuning_files
+from ..detect.registry import list_tunings, load_detector_class, registered, tuning_files
+from ..detect.sandbox import DetectorRef, describe
 from ..detector import read_tuning_file
 from .app import app
 from .list_cmd import list_app
@@ -46,10 +47,11 @@ def check_detector(
 ) -> None:
     """Run the contract checks on a detector and report each; exit 1 if any fails."""
     overrides = parse_sets(set_)
-    make_detector(detector, tuning, overrides)  # bad id / tuning / key: one-line error, exit 2
+    ref = DetectorRef(detector, tuning, tuple(sorted(overrides.items())))
+    describe(ref)  # bad id / tuning / key or a raising constructor: one-line error, exit 2
     progress = Progress("fault-free runs", quiet)
     try:
-        results = run_checks(lambda: make_detector(detector, tuning, overrides), None, runs, progress)
+        results = run_checks(ref, None, runs, progress)
     finally:
         progress.close()
     for r in results:

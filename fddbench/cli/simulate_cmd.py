@@ -9,6 +9,7 @@ import numpy as np
 import pandas as pd
 import typer
 
+from ..errors import InputError
 from ..sim.scenario import load_scenario
 from ..sim.simulate import simulate
 from .app import app
@@ -38,6 +39,8 @@ def simulate_command(
     out: Path = typer.Option(Path("trace.csv"), help="CSV file to write; a .json goes beside it."),
 ) -> None:
     """Simulate one run and write its observations and truth."""
+    if out.is_dir():
+        raise InputError(str(out), "", "--out is a folder, expected a CSV file name", "e.g. --out trace.csv")
     sc = load_scenario(scenario)
     trial = simulate(sc, run=run, seed=seed)
     o, x = trial.observations, trial.truth.x
@@ -59,8 +62,11 @@ def simulate_command(
         },
         columns=list(TRACE_COLUMNS),
     )
-    out.parent.mkdir(parents=True, exist_ok=True)
-    frame.to_csv(out, index=False, float_format="%.10g")
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        frame.to_csv(out, index=False, float_format="%.10g")
+    except OSError as exc:
+        raise InputError(str(out), "", f"cannot write: {exc.strerror or exc}") from None
     meta = {
         "scenario": sc.id,
         "scenario_source": sc.source,
@@ -71,5 +77,8 @@ def simulate_command(
         "fault_time_s": trial.fault_time,
         "parameters": trial.parameters,
     }
-    out.with_suffix(".json").write_text(json.dumps(meta, indent=2) + "\n")
+    try:
+        out.with_suffix(".json").write_text(json.dumps(meta, indent=2) + "\n")
+    except OSError as exc:
+        raise InputError(str(out.with_suffix(".json")), "", f"cannot write: {exc.strerror or exc}") from None
     typer.echo(f"wrote {out} ({len(frame)} samples) and {out.with_suffix('.json')}")

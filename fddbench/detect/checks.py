@@ -17,6 +17,7 @@ from ..score.stats import wilson_interval
 from ..sim.scenario import load_scenario
 from ..sim.simulate import simulate
 from ..sim.trial import Observations
+from .sandbox import DetectorRef, SandboxedDetector, SandboxedFactory
 
 #: Fault-free runs of the false-alarm check (``check-detector --runs``).
 DEFAULT_FAULT_FREE_RUNS = 20
@@ -88,8 +89,12 @@ def check_constructs(factory: Callable[[], Detector]) -> str:
     params = det.params()
     if not isinstance(params, dict):
         raise AssertionError(f"params() returned {type(params).__name__}, expected dict")
-    tuning = getattr(det, "tuning", None)
-    if dataclasses.is_dataclass(tuning) and params != dataclasses.asdict(tuning):
+    if isinstance(det, SandboxedDetector):
+        matches = det.box.start().get("params_match_tuning", True)
+    else:
+        tuning = getattr(det, "tuning", None)
+        matches = not dataclasses.is_dataclass(tuning) or params == dataclasses.asdict(tuning)
+    if not matches:
         raise AssertionError("params() differs from the tuning it runs with")
     return f"params: {params}"
 
@@ -141,10 +146,14 @@ def check_causal(factory: Callable[[], Detector]) -> str:
 
 def check_picklable(factory: Callable[[], Detector]) -> str:
     """Survives pickling (needed by process pools and Dask workers) and runs the same after."""
-    det = factory()
-    clone = pickle.loads(pickle.dumps(det))
     obs, model = _trial("addsafe-disconnection", 0)
-    problem = _describe_mismatch(det.run(obs, model), clone.run(obs, model))
+    det = factory()
+    before = det.run(obs, model)
+    if isinstance(det, SandboxedDetector):
+        after = det.pickled().run(obs, model)
+    else:
+        after = pickle.loads(pickle.dumps(det)).run(obs, model)
+    problem = _describe_mismatch(before, after)
     if problem:
         raise AssertionError(f"unpickled copy gives different output: {problem}")
     return "pickles and runs identically"
@@ -198,15 +207,24 @@ CHECKS: dict[str, Callable[[Callable[[], Detector]], str]] = {
 
 
 def run_checks(
-    factory: Callable[[], Detector],
+    target: Callable[[], Detector] | DetectorRef,
     names: list[str] | None = None,
     fault_free_runs: int = DEFAULT_FAULT_FREE_RUNS,
     progress: Callable[[int, int], None] | None = None,
 ) -> list[CheckResult]:
     """Run the named checks (all by default); a check that raises fails with its message.
 
-    ``fault_free_runs`` and ``progress`` go to the fault-free-alarms check, the only long one.
+    ``target`` is a :class:`DetectorRef` (the detector runs in its sandbox, as in a campaign:
+    what ``check-detector`` does) or a factory of detectors run in this process (a plugin's own
+    unit tests). ``fault_free_runs`` and ``progress`` go to the fault-free-alarms check.
     """
+    if isinstance(target, DetectorRef):
+        factory = SandboxedFactory(target)
+        try:
+            return run_checks(factory, names, fault_free_runs, progress)
+        finally:
+            factory.close()
+    factory = target
     results = []
     for name in names or list(CHECKS):
         fn = CHECKS[name]

@@ -92,17 +92,40 @@ def is_path_ref(ref: str) -> bool:
 
 
 def load_detector_class(ref: str) -> type[Detector]:
-    """Class of a registered id or of ``path/to/file.py:ClassName``."""
+    """Class of a registered id or of ``path/to/file.py:ClassName``.
+
+    Raises
+    ------
+    InputError
+        Unknown id, missing file or class, an import that fails, or a class that is not a
+        :class:`~fddbench.detector.Detector`.
+    """
     if is_path_ref(ref):
         if ":" not in ref:
             raise InputError("--detector", ref, "a file plugin needs its class", "path/to/file.py:ClassName")
-        return _load_from_path(ref)
-    specs = registered()
-    if ref not in specs:
+        cls = _load_from_path(ref)
+    else:
+        specs = registered()
+        if ref not in specs:
+            raise InputError(
+                "--detector",
+                "",
+                f"unknown detector {ref!r}",
+                ", ".join(specs) + " or path/to/file.py:ClassName",
+            )
+        try:
+            cls = specs[ref].load()
+        except Exception as exc:
+            problem = f"cannot import plugin {specs[ref].target}: {type(exc).__name__}: {exc}"
+            raise InputError("--detector", ref, problem) from None
+    if not (isinstance(cls, type) and issubclass(cls, Detector)):
         raise InputError(
-            "--detector", "", f"unknown detector {ref!r}", ", ".join(specs) + " or path/to/file.py:ClassName"
+            "--detector",
+            ref,
+            f"{getattr(cls, '__name__', cls)!s} is not a detector",
+            "a fddbench.detector.Detector subclass",
         )
-    return specs[ref].load()
+    return cls
 
 
 def tuning_files(detector_id: str) -> dict[str, Path]:
@@ -168,4 +191,9 @@ def make_detector(
                 make_tuning(cls.Tuning, {k: v}, source)  # raises with the allowed keys
             merged[k] = v
         tuning_obj = make_tuning(cls.Tuning, merged, source)
-    return cls(tuning_obj)
+    try:
+        return cls(tuning_obj)
+    except InputError:
+        raise
+    except Exception as exc:
+        raise InputError("--detector", ref, f"the constructor raised {type(exc).__name__}: {exc}") from None

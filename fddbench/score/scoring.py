@@ -6,7 +6,7 @@ from typing import Any
 
 import numpy as np
 
-from ..detector import DetectorOutput, output_problem
+from ..detector import DetectorOutput
 from ..sim.trial import Trial
 from . import metrics as m
 
@@ -54,12 +54,3 @@ def score_run(
         if out.variance is not None:
             row.update(m.consistency(t, out.estimate, out.variance, truth, t_f, post_window_s))
     return row
-
-
-def validate_output(out: object, n: int) -> DetectorOutput:
-    """Raise ValueError with a clear message when an output cannot be scored."""
-    problem = output_problem(out, n)
-    if problem:
-        raise ValueError(problem)
-    out.alarm = np.asarray(out.alarm, dtype=bool)
-    return out

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import hashlib
 import math
-import tomllib
 from dataclasses import dataclass, field, replace
 from importlib import resources
 from pathlib import Path
@@ -26,7 +25,7 @@ from ..plant.params import (
 from .distributions import Distribution, parse_distribution
 from .faults import Fault, parse_fault
 from .profiles import CommandProfile, parse_profile
-from .tables import Table
+from .tables import Table, read_toml_file
 
 #: Parameters a scenario may make uncertain; each draw is a multiplicative factor on the nominal.
 UNCERTAIN_PARAMETERS = (
@@ -47,6 +46,10 @@ UNCERTAIN_PARAMETERS = (
     "turbulence_sigma",
 )
 TURBULENCE_KINDS = ("none", "gauss-markov")
+#: Resource guards: a scenario that would run for hours or exhaust memory is refused up front.
+MIN_INTEGRATOR_DT_S = 1e-6
+MAX_SAMPLES_PER_RUN = 1_000_000
+MAX_INTEGRATOR_STEPS = 20_000_000
 # RK4's stability region reaches |lambda h| ~ 2.8 on the real and imaginary axes; keep a margin.
 RK4_STABLE_LAMBDA_H = 2.5
 
@@ -204,9 +207,7 @@ def resolve_scenario(id_or_path: str | Path) -> Path:
         return known[s]
     p = Path(s)
     if p.suffix == ".toml" or p.exists():
-        if not p.is_file():
-            raise ScenarioError(s, "", "scenario file not found")
-        return p
+        return p  # reading it names what is wrong (missing, a folder, unreadable, not UTF-8)
     raise ScenarioError(
         "--scenario", "", f"unknown scenario {s!r}", ", ".join(sorted(known)) + " or a .toml path"
     )
@@ -230,11 +231,7 @@ def load_scenario(id_or_path: str | Path) -> Scenario:
         One-line message naming file, key and allowed values.
     """
     path = resolve_scenario(id_or_path)
-    text = path.read_text()
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(str(path), "", f"invalid TOML: {exc}") from None
+    text, data = read_toml_file(path, "scenario file", ScenarioError)
     return parse_scenario(data, str(path), path.parent, text, default_id=path.stem)
 
 
@@ -247,7 +244,19 @@ def parse_scenario(
     description = top.string("description")
     duration = top.number("duration_s", min=0.0, strict_min=True)
     fs = top.number("sample_rate_hz", 100.0, min=0.0, strict_min=True)
-    dt = top.number("integrator_dt_s", 1e-4, min=0.0, strict_min=True)
+    dt = top.number("integrator_dt_s", 1e-4, min=MIN_INTEGRATOR_DT_S)
+    if duration * fs > MAX_SAMPLES_PER_RUN:
+        raise top.fail(
+            "duration_s",
+            f"{duration:g} s at {fs:g} Hz is {duration * fs:.3g} samples per run",
+            f"at most {MAX_SAMPLES_PER_RUN:.0e} samples (duration_s * sample_rate_hz)",
+        )
+    if duration / dt > MAX_INTEGRATOR_STEPS:
+        raise top.fail(
+            "integrator_dt_s",
+            f"{duration / dt:.3g} integrator steps per run",
+            f"at most {MAX_INTEGRATOR_STEPS:.0e} (duration_s / integrator_dt_s)",
+        )
 
     ratio = (1.0 / fs) / dt
     if abs(ratio - round(ratio)) > 1e-6 * ratio or round(ratio) < 1:

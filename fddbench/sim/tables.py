@@ -2,12 +2,41 @@
 
 from __future__ import annotations
 
+import math
+import tomllib
 from collections.abc import Iterable
+from pathlib import Path
 from typing import Any
 
 from ..errors import InputError
 
 _MISSING = object()
+
+
+def read_text_file(path: Path, what: str, error: type = InputError) -> str:
+    """Text of a UTF-8 file; missing, unreadable, a folder or not UTF-8 is one line naming it."""
+    path = Path(path)
+    try:
+        return path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise error(str(path), "", f"{what} not found") from None
+    except IsADirectoryError:
+        raise error(str(path), "", f"{what} is a folder, expected a file") from None
+    except PermissionError:
+        raise error(str(path), "", f"cannot read the {what}: permission denied") from None
+    except UnicodeDecodeError as exc:
+        raise error(str(path), "", f"{what} is not UTF-8 text (byte {exc.start})") from None
+    except OSError as exc:
+        raise error(str(path), "", f"cannot read the {what}: {exc.strerror or exc}") from None
+
+
+def read_toml_file(path: Path, what: str, error: type = InputError) -> tuple[str, dict[str, Any]]:
+    """``(text, table)`` of a TOML file, every failure one line naming the file."""
+    text = read_text_file(path, what, error)
+    try:
+        return text, tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise error(str(path), "", f"invalid TOML: {exc}") from None
 
 
 class Table:
@@ -64,6 +93,8 @@ class Table:
         if isinstance(v, bool) or not isinstance(v, int | float):
             raise self.fail(name, f"expected a number, got {type(v).__name__} {v!r}")
         v = float(v)
+        if not math.isfinite(v):
+            raise self.fail(name, f"expected a finite number, got {v!r}")
         low_bad = min is not None and (v <= min if strict_min else v < min)
         if low_bad or (max is not None and v > max):
             lo = "-inf" if min is None else f"{min:g}"
@@ -102,6 +133,8 @@ class Table:
         v = self.raw(name, default)
         if not isinstance(v, list) or any(isinstance(e, bool) or not isinstance(e, int | float) for e in v):
             raise self.fail(name, f"expected a list of numbers, got {v!r}")
+        if not all(math.isfinite(e) for e in v):
+            raise self.fail(name, f"expected finite numbers, got {v!r}")
         return [float(e) for e in v]
 
     def table(self, name: str, default: Any = _MISSING) -> Table:

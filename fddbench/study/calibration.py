@@ -155,7 +155,7 @@ def calibrate_contenders(
             raise CalibrationError(
                 f"{c.name}: no successful fault-free calibration run to set a threshold from"
             )
-        samples = persistence_samples(c.make().params(), own[0][1])
+        samples = persistence_samples(c.describe()["params"], own[0][1])
         thr = calibrate_threshold([x for x, _ in own], samples, far)
         label = c.name + suffix
         runs = evaluation.runs

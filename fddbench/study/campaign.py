@@ -6,18 +6,18 @@ that still lacks a row for it, so comparisons are paired and resuming recomputes
 
 from __future__ import annotations
 
+import csv
 import io
+import json
 import math
 import os
 import platform
-import signal
 import subprocess
 import sys
-import threading
-import time
 import tomllib
 from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from functools import lru_cache
@@ -27,7 +27,8 @@ from typing import Any
 
 import pandas as pd
 
-from ..detect.registry import load_detector_class, make_detector, resolve_tuning
+from ..detect.registry import make_detector
+from ..detect.sandbox import DetectorRef, describe, sandbox_for, trial_payload, watch_parent
 from ..detector import NominalModel
 from ..errors import InputError
 from ..score.results import (
@@ -40,10 +41,11 @@ from ..score.results import (
     write_csv_atomic,
     write_json_atomic,
 )
-from ..score.scoring import score_run, validate_output
+from ..score.scoring import score_run
 from ..score.summary import SUMMARY_COLUMNS, summarise
 from ..sim.scenario import Scenario, load_scenario, parse_scenario
 from ..sim.simulate import simulate
+from ..sim.tables import read_text_file
 
 DEFAULT_SCENARIOS = ("addsafe-disconnection", "addsafe-nominal")
 DEFAULT_RUNS = 50
@@ -78,8 +80,23 @@ class Contender:
         return self.tuning or "default"
 
     def make(self):
-        """Construct the detector."""
+        """Construct the detector in this process (trusted code paths only: figures, tests)."""
         return make_detector(self.detector, self.tuning, dict(self.overrides))
+
+    @property
+    def ref(self) -> DetectorRef:
+        """What a sandbox builds for this contender."""
+        return DetectorRef(self.detector, self.tuning, self.overrides)
+
+    def describe(self) -> dict[str, Any]:
+        """Parameters, tuning source and code identity, reported by the contender's sandbox.
+
+        Raises
+        ------
+        SandboxError
+            (an InputError) when the detector cannot be built.
+        """
+        return describe(self.ref)
 
 
 @dataclass(frozen=True)
@@ -109,11 +126,6 @@ def _parse_cached(text: str, source: str, base_dir: str, sid: str) -> Scenario:
     return parse_scenario(tomllib.loads(text), source, Path(base_dir), text, default_id=sid)
 
 
-@lru_cache(maxsize=64)
-def _detector_cached(contender: Contender):
-    return contender.make()
-
-
 @dataclass(frozen=True)
 class Task:
     """One (scenario, run) and the contenders to score on it."""
@@ -128,40 +140,12 @@ class Task:
     post_window_s: float | None = None
 
 
-class RunTimeout(Exception):
-    """A detector ran past the per-run time limit."""
-
-
-def _run_with_limit(fn: Callable[[], Any], limit_s: float) -> tuple[Any, float]:
-    """Call ``fn``; in the main thread an interval timer interrupts it at ``limit_s``.
-
-    Elsewhere (Dask worker threads) the limit is checked after the call returns.
-    """
-    use_timer = (
-        limit_s > 0 and threading.current_thread() is threading.main_thread() and hasattr(signal, "setitimer")
-    )
-    if use_timer:
-
-        def on_alarm(signum, frame):
-            raise RunTimeout(f"detector ran past the {limit_s:g} s time limit")
-
-        previous = signal.signal(signal.SIGALRM, on_alarm)
-        signal.setitimer(signal.ITIMER_REAL, limit_s)
-    t0 = time.perf_counter()
-    try:
-        result = fn()
-    finally:
-        if use_timer:
-            signal.setitimer(signal.ITIMER_REAL, 0)
-            signal.signal(signal.SIGALRM, previous)
-    elapsed = time.perf_counter() - t0
-    if limit_s > 0 and elapsed > limit_s:
-        raise RunTimeout(f"detector ran past the {limit_s:g} s time limit ({elapsed:.1f} s)")
-    return result, elapsed
-
-
 def execute_task(task: Task) -> list[dict[str, Any]]:
-    """Simulate the task's trial once and score every contender on it; errors become rows."""
+    """Simulate the task's trial once and score every contender on it; failures become rows.
+
+    Each contender runs in its own sandboxed process (:mod:`fddbench.detect.sandbox`) that
+    receives only the observations and the nominal model; this process keeps the truth.
+    """
     scenario = task.scenario.load()
     base = {"scenario": scenario.id, "run": task.run, "seed": task.seed, "fault_kind": scenario.fault.kind}
     merge_gap = scenario.scoring.merge_gap_s if task.merge_gap_s is None else task.merge_gap_s
@@ -171,6 +155,7 @@ def execute_task(task: Task) -> list[dict[str, Any]]:
         trial = simulate(scenario, run=task.run, seed=task.seed)
         params = trial.parameters
         model = NominalModel.from_scenario(scenario, trial.observations)
+        payload = trial_payload(trial.observations, model)
     except Exception as exc:  # a broken scenario or plant must not stop the campaign
         return [
             {
@@ -181,25 +166,21 @@ def execute_task(task: Task) -> list[dict[str, Any]]:
             }
             for c in task.contenders
         ]
-    for c in task.contenders:
+    n = trial.observations.n_samples
+    # Every contender gets the trial before any is waited for: their children run side by side.
+    boxes = [sandbox_for(c.ref) for c in task.contenders]
+    failed = [box.submit(payload, scoring_only=True) for box in boxes]
+    for c, box, early in zip(task.contenders, boxes, failed, strict=True):
         row = {**base, **params, **_ids(c)}
-        try:
-            det = _detector_cached(c)
-            out, elapsed = _run_with_limit(
-                lambda det=det: det.run(trial.observations, model), task.time_limit_s
-            )
-            out = validate_output(out, trial.observations.n_samples)
-            epsilon = float(det.params().get("epsilon", 0.02))
-            row.update(score_run(trial, out, elapsed, epsilon, merge_gap, window))
-            row["status"], row["message"] = "ok", ""
+        outcome = early or box.collect(n, task.time_limit_s)
+        row["status"], row["message"] = outcome.status, outcome.message
+        if outcome.status == "ok":
+            epsilon = float((box.info or {}).get("params", {}).get("epsilon", 0.02))
+            row.update(score_run(trial, outcome.output, outcome.seconds, epsilon, merge_gap, window))
             if task.keep_indicator:
                 # Not a CSV column: threshold calibration re-scores runs from the raw indicator.
-                row["_indicator"] = out.indicator.astype(float)
+                row["_indicator"] = outcome.output.indicator.astype(float)
                 row["_sample_period_s"] = trial.observations.sample_period
-        except RunTimeout as exc:
-            row["status"], row["message"] = "timeout", str(exc)
-        except Exception as exc:  # any plugin failure is that run's error
-            row["status"], row["message"] = "error", f"{type(exc).__name__}: {exc}".replace("\n", " ")
         rows.append(row)
     return rows
 
@@ -252,16 +233,16 @@ def _versions() -> dict[str, str]:
 
 
 def _contender_record(c: Contender) -> dict[str, Any]:
-    cls = load_detector_class(c.detector)
-    _, values, source = resolve_tuning(cls, c.tuning)
+    info = c.describe()
     return {
         "label": c.name,
         "detector": c.detector,
         "tuning": c.tuning_name,
-        "tuning_source": source,
-        "tuning_file_values": values,
+        "tuning_source": info["tuning_source"],
+        "tuning_file_values": info["tuning_file_values"],
         "overrides": dict(c.overrides),
-        "params": c.make().params(),
+        "params": info["params"],
+        "code": info["code"],
     }
 
 
@@ -271,7 +252,9 @@ def _identity(manifest: dict[str, Any]) -> dict[str, Any]:
         "seed": manifest["seed"],
         "scenarios": [(s["id"], s["sha256"]) for s in manifest["scenarios"]],
         "contenders": [(c["label"], c["detector"], c["tuning"], c["params"]) for c in manifest["contenders"]],
+        "code": [(c["label"], c.get("code", {}).get("sha256")) for c in manifest["contenders"]],
         "scoring": manifest.get("scoring"),
+        "first_run": manifest.get("first_run", 0),
     }
 
 
@@ -352,7 +335,7 @@ def run_campaign(
     if post_window_s is not None and not (math.isfinite(post_window_s) and post_window_s > 0):
         raise InputError("post_window_s", "", f"expected a finite number of seconds > 0, got {post_window_s}")
     for c in contenders:
-        c.make()  # unknown detector, tuning or key: one-line error before anything runs
+        c.describe()  # unknown detector, tuning, key or a raising constructor: one line, before any run
     scen = [load_scenario(s) for s in scenarios]
     sids = [s.id for s in scen]
     if len(set(sids)) != len(sids):
@@ -410,7 +393,10 @@ def run_campaign(
                     key = (r["scenario"], r["contender"], int(r["run"]))
                     indicators[key] = (r.pop("_indicator"), r.pop("_sample_period_s"))
             if writer is not None:
-                writer.write(rows)
+                try:
+                    writer.write(rows)
+                except OSError as exc:
+                    raise _write_error(out_dir / "runs.csv", exc) from None
             new_rows.extend(rows)
             if progress is not None:
                 progress(i, len(tasks))
@@ -427,7 +413,10 @@ def run_campaign(
             keyed[key] = r
     final = [keyed[k] for k in sorted(keyed, key=lambda k: (order_s[k[0]], k[2], order_c[k[1]]))]
     if out_dir is not None:
-        write_csv_atomic(out_dir / "runs.csv", final, RUN_COLUMNS)
+        try:
+            write_csv_atomic(out_dir / "runs.csv", final, RUN_COLUMNS)
+        except OSError as exc:
+            raise _write_error(out_dir / "runs.csv", exc) from None
         frame = read_runs_frame(out_dir / "runs.csv")
     else:
         # Through the same CSV text as on disk, so the API's rows equal the CLI's.
@@ -439,13 +428,31 @@ def run_campaign(
     manifest["rows"] = len(frame)
     manifest["failed_rows"] = failed
     if out_dir is not None:
-        write_csv_atomic(out_dir / "summary.csv", summary.to_dict("records"), SUMMARY_COLUMNS)
-        write_json_atomic(out_dir / "manifest.json", manifest)
+        try:
+            write_csv_atomic(out_dir / "summary.csv", summary.to_dict("records"), SUMMARY_COLUMNS)
+            write_json_atomic(out_dir / "manifest.json", manifest)
+        except OSError as exc:
+            raise _write_error(out_dir, exc) from None
     return CampaignResult(frame, summary, out_dir, failed, len(tasks), manifest, indicators)
 
 
+def _write_error(path: Path, exc: OSError) -> InputError:
+    """One line for a failed write (disk full, permissions): what was written stays."""
+    return InputError(
+        str(path),
+        "",
+        f"cannot write: {exc.strerror or exc}; the rows already written are kept",
+        "free space or fix permissions, then run the same command with --resume",
+    )
+
+
 def _prepare_out(out_dir: Path, manifest: dict[str, Any], resume: bool, force: bool) -> list[dict[str, str]]:
-    """Check the output folder; return the rows already there when resuming."""
+    """Check the output folder; return the rows already there when resuming.
+
+    Resume refuses (one line, naming what differs) a campaign whose seed, scenarios, contenders
+    (labels, tunings, resolved parameters, code hashes), scoring settings or first run differ,
+    and a smaller ``runs``: rows are never deleted.
+    """
     if out_dir.exists() and not out_dir.is_dir():
         raise InputError(str(out_dir), "", "--out exists and is not a folder")
     non_empty = out_dir.exists() and any(out_dir.iterdir())
@@ -453,35 +460,101 @@ def _prepare_out(out_dir: Path, manifest: dict[str, Any], resume: bool, force: b
         mpath = out_dir / "manifest.json"
         if not mpath.exists():
             raise InputError(str(mpath), "", "nothing to resume: no manifest.json in --out")
-        import json
-
-        old = json.loads(mpath.read_text())
-        a, b = _identity(old), _identity(manifest)
-        for key in ("seed", "scenarios", "contenders", "scoring"):
+        try:
+            old = json.loads(read_text_file(mpath, "manifest"))
+            a = _identity(old)
+        except (ValueError, KeyError, TypeError) as exc:
+            raise InputError(
+                str(mpath), "", f"corrupt manifest, cannot resume ({type(exc).__name__})"
+            ) from None
+        b = _identity(manifest)
+        for key in ("seed", "first_run", "scenarios", "contenders", "code", "scoring"):
             if a[key] != b[key]:
+                what = "contender code (a plugin file or package changed)" if key == "code" else key
                 raise InputError(
                     str(mpath),
                     key,
-                    f"--resume with a different {key} than the campaign in this folder "
+                    f"--resume with a different {what} than the campaign in this folder "
                     f"(there: {_short(a[key])}; now: {_short(b[key])})",
-                    "the same --detector/--tuning/--set, --scenario and --seed, or a new --out",
+                    "the same --detector/--tuning/--set, --scenario, --seed and plugin code, or a new --out",
                 )
-        return read_rows(out_dir / "runs.csv")
+        if manifest["runs"] < old.get("runs", 0):
+            raise InputError(
+                "--runs",
+                str(manifest["runs"]),
+                f"smaller than the {old['runs']} runs of the campaign in {out_dir} "
+                "(resume never deletes rows)",
+                f">= {old['runs']}",
+            )
+        return _existing_rows(out_dir / "runs.csv", manifest)
     if non_empty and not force:
         raise InputError(
             str(out_dir), "", "--out is not empty", "--resume to continue it or --force to overwrite"
         )
-    out_dir.mkdir(parents=True, exist_ok=True)
-    if force:
-        for name in ("runs.csv", "summary.csv", "manifest.json"):
-            (out_dir / name).unlink(missing_ok=True)
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        if force:
+            for name in ("runs.csv", "summary.csv", "manifest.json"):
+                (out_dir / name).unlink(missing_ok=True)
+        probe = out_dir / ".fddbench-write-test"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as exc:
+        raise InputError(str(out_dir), "", f"cannot write the output folder: {exc.strerror or exc}") from None
     return []
 
 
+def _existing_rows(path: Path, manifest: dict[str, Any]) -> list[dict[str, str]]:
+    """Rows of a ``runs.csv`` being resumed; a corrupt one is refused, never silently dropped."""
+    try:
+        rows = read_rows(path)
+    except (OSError, UnicodeDecodeError, csv.Error) as exc:
+        raise InputError(str(path), "", f"cannot read the rows to resume: {exc}") from None
+    columns = manifest["columns"]
+    labels = {c["label"] for c in manifest["contenders"]}
+    scenarios = {s["id"] for s in manifest["scenarios"]}
+    for i, r in enumerate(rows, start=2):
+        if None in r or None in r.values() or list(r) != columns:
+            raise InputError(str(path), f"line {i}", "corrupt row (wrong number of cells or header)")
+        try:
+            int(r["run"])
+        except ValueError:
+            raise InputError(
+                str(path), f"line {i}", f"corrupt row: run {r['run']!r} is not an integer"
+            ) from None
+        if r["contender"] not in labels or r["scenario"] not in scenarios:
+            raise InputError(str(path), f"line {i}", "row of a contender or scenario not in the manifest")
+        if r["seed"] != str(manifest["seed"]):
+            raise InputError(
+                str(path),
+                f"line {i}",
+                f"row computed with seed {r['seed']}, the manifest says {manifest['seed']}",
+            )
+    return rows
+
+
 def _short(v: Any) -> str:
+    if isinstance(v, list) and v and isinstance(v[0], list | tuple) and len(v[0]) == 2:
+        return ", ".join(f"{e[0]} {str(e[1])[:12]}" for e in v)  # (label, code hash)
     if isinstance(v, list):
         return ", ".join(str(e[0]) if isinstance(e, (list, tuple)) else str(e) for e in v)
     return str(v)
+
+
+def _worker_init() -> None:
+    """Campaign workers exit with the main process (even after ``kill -9`` of it)."""
+    watch_parent()
+
+
+def _crashed_rows(task: Task, message: str) -> list[dict[str, Any]]:
+    base = {"scenario": task.scenario.id, "run": task.run, "seed": task.seed}
+    return [{**base, **_ids(c), "status": "crashed", "message": message} for c in task.contenders]
+
+
+#: A campaign worker that dies (not a detector: those are sandboxed) is replaced this often.
+MAX_POOL_RESTARTS = 3
+#: Seconds to reach a Dask scheduler before giving up with one line.
+SCHEDULER_TIMEOUT_S = 10
 
 
 def _execute(tasks: list[Task], jobs: int | None, scheduler: str | None) -> Iterable[list[dict[str, Any]]]:
@@ -489,28 +562,64 @@ def _execute(tasks: list[Task], jobs: int | None, scheduler: str | None) -> Iter
     if not tasks:
         return
     if scheduler:
-        try:
-            from distributed import Client
-            from distributed import as_completed as dask_completed
-        except ImportError:  # pragma: no cover - depends on the environment
-            raise InputError(
-                "--scheduler", "", "Dask is not installed", "pip install 'fddbench[dask]'"
-            ) from None
-        with Client(scheduler, timeout="30s") as client:
-            futures = client.map(execute_task, tasks, pure=False)
-            for fut in dask_completed(futures):
-                yield fut.result()
+        yield from _execute_dask(tasks, scheduler)
         return
-    jobs = jobs or os.cpu_count() or 1
-    if jobs <= 1 or len(tasks) == 1:
+    jobs = min(jobs or os.cpu_count() or 1, len(tasks))  # never more workers than tasks
+    if jobs <= 1:
         for t in tasks:
             yield execute_task(t)
         return
     ctx = get_context("fork") if sys.platform.startswith("linux") else None
-    with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
-        futures = [pool.submit(execute_task, t) for t in tasks]
-        for fut in as_completed(futures):
-            yield fut.result()
+    pending = list(tasks)
+    restarts = 0
+    while pending:
+        broken = False
+        with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_worker_init) as pool:
+            futures = {pool.submit(execute_task, t): t for t in pending}
+            for fut in as_completed(futures):
+                try:
+                    rows = fut.result()
+                except BrokenProcessPool:
+                    broken = True
+                    continue
+                pending.remove(futures[fut])
+                yield rows
+        if broken:
+            restarts += 1
+            if restarts > MAX_POOL_RESTARTS:
+                for t in pending:
+                    yield _crashed_rows(t, "campaign worker process died repeatedly on this run")
+                return
+
+
+def _execute_dask(tasks: list[Task], scheduler: str) -> Iterable[list[dict[str, Any]]]:
+    try:
+        from distributed import Client
+        from distributed import as_completed as dask_completed
+    except ImportError:  # pragma: no cover - depends on the environment
+        raise InputError("--scheduler", "", "Dask is not installed", "pip install 'fddbench[dask]'") from None
+    if not scheduler.startswith(("tcp://", "tls://", "inproc://", "ucx://", "ws://", "wss://")):
+        raise InputError("--scheduler", scheduler, "not a scheduler address", "tcp://HOST:PORT")
+    try:
+        client = Client(scheduler, timeout=f"{SCHEDULER_TIMEOUT_S}s")
+    except (OSError, TimeoutError) as exc:
+        raise InputError(
+            "--scheduler",
+            scheduler,
+            f"cannot reach the Dask scheduler within {SCHEDULER_TIMEOUT_S} s ({exc})",
+        ) from None
+    except ValueError as exc:
+        raise InputError(
+            "--scheduler", scheduler, f"bad scheduler address ({exc})", "tcp://HOST:PORT"
+        ) from None
+    with client:
+        futures = client.map(execute_task, tasks, pure=False)
+        index = {f.key: t for f, t in zip(futures, tasks, strict=True)}
+        for fut in dask_completed(futures):
+            try:
+                yield fut.result()
+            except Exception as exc:  # a Dask worker that died on this task
+                yield _crashed_rows(index[fut.key], f"Dask task failed: {type(exc).__name__}: {exc}")
 
 
 def parse_tuning_args(items: Iterable[str]) -> dict[str, str]:

@@ -15,7 +15,6 @@ import json
 import math
 import re
 import tempfile
-import tomllib
 from dataclasses import dataclass
 from datetime import date
 from pathlib import Path
@@ -28,7 +27,7 @@ from ..detect.registry import list_tunings, registered
 from ..errors import InputError
 from ..score.summary import summarise_group
 from ..sim.scenario import load_scenario
-from ..sim.tables import Table
+from ..sim.tables import Table, read_toml_file
 from .calibration import CalibrationError, calibrate_contenders
 from .campaign import Contender, run_campaign
 
@@ -118,13 +117,7 @@ def load_suite(path: Path) -> Suite:
     ``{detector = ..., tuning = ...}`` tables.
     """
     path = Path(path)
-    if not path.is_file():
-        raise InputError(str(path), "", "suite file not found")
-    text = path.read_text()
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError(str(path), "", f"invalid TOML: {exc}") from None
+    text, data = read_toml_file(path, "suite file")
     allowed = {
         "description",
         "scenarios",
@@ -198,7 +191,7 @@ def load_suite(path: Path) -> Suite:
 def inputs_hash(suite: Suite) -> str:
     """Hash of everything that should change the numbers: suite, scenarios, tunings, version."""
     scen = [load_scenario(s).text for s in suite.scenarios]
-    params = [(c.name, c.make().params()) for c in suite.contenders]
+    params = [(c.name, c.describe()["params"], c.describe()["code"]) for c in suite.contenders]
     blob = json.dumps([suite.text, scen, params, __version__], sort_keys=True, default=str)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
@@ -217,7 +210,7 @@ def unique_contenders(contenders: tuple[Contender, ...]) -> list[tuple[Contender
     """Contenders whose detector and resolved parameters are identical, run once: (first, aliases)."""
     groups: dict[str, tuple[Contender, list[str]]] = {}
     for c in contenders:
-        key = json.dumps([c.detector, c.make().params()], sort_keys=True, default=str)
+        key = json.dumps([c.detector, c.describe()["params"]], sort_keys=True, default=str)
         if key in groups:
             groups[key][1].append(c.name)
         else:

@@ -16,7 +16,9 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
+from ..detect.sandbox import sandbox_for, trial_payload
 from ..detector import DetectorOutput, NominalModel
+from ..errors import InputError
 from ..score.metrics import detection_time
 from ..score.results import read_runs_frame
 from ..sim.scenario import load_scenario
@@ -45,10 +47,14 @@ def run_detectors(scenario: str, run: int, seed: int, contenders: list[Contender
     trial = simulate(sc, run=run, seed=seed)
     model = NominalModel.from_scenario(sc, trial.observations)
     outputs, params = {}, {}
+    payload = trial_payload(trial.observations, model)
     for c in contenders:
-        det = c.make()
-        outputs[c.name] = det.run(trial.observations, model)
-        params[c.name] = det.params()
+        # In the sandbox, like a campaign: the plugin never shares a process with the truth.
+        params[c.name] = c.describe()["params"]
+        outcome = sandbox_for(c.ref).run(payload, trial.observations.n_samples)
+        if outcome.output is None:
+            raise InputError("--detector", c.name, f"run {run} {outcome.status}: {outcome.message}")
+        outputs[c.name] = outcome.output
     return RunOutputs(sc.id, run, seed, trial, outputs, params)
 
 

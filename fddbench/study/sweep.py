@@ -9,7 +9,7 @@ import re
 import numpy as np
 import pandas as pd
 
-from ..detect.registry import make_detector
+from ..detect.sandbox import DetectorRef, describe
 from ..errors import InputError
 from .campaign import Contender
 
@@ -43,16 +43,39 @@ def parse_grid_item(item: str) -> tuple[str, list[str]]:
     return key, values
 
 
-def grid_contenders(detector: str, tuning: str | None, grid: list[str]) -> tuple[list[Contender], list[str]]:
-    """One contender per grid point, each validated against the tuning before anything runs."""
+#: Grid points a sweep may have unless ``max_points`` (``--max-grid``) says otherwise.
+MAX_GRID_POINTS = 1000
+
+
+def grid_contenders(
+    detector: str, tuning: str | None, grid: list[str], max_points: int = MAX_GRID_POINTS
+) -> tuple[list[Contender], list[str]]:
+    """One contender per grid point, each validated against the tuning before anything runs.
+
+    Raises
+    ------
+    InputError
+        For a bad key or value, or more than ``max_points`` points (counted before any is built).
+    """
     items = [parse_grid_item(g) for g in grid]
     keys = [k for k, _ in items]
     if len(set(keys)) != len(keys):
         raise InputError("--grid", ",".join(keys), "a key is given twice")
+    size = math.prod(len(v) for _, v in items)
+    if size > max_points:
+        raise InputError(
+            "--grid",
+            " x ".join(str(len(v)) for _, v in items),
+            f"{size} grid points",
+            f"<= {max_points} (--max-grid)",
+        )
+    # Each value alone, against the tuning, in the detector's sandbox: one line for a bad one.
+    for key, values in items:
+        for v in values:
+            describe(DetectorRef(detector, tuning, ((key, v),), "--grid"))
     contenders = []
     for combo in itertools.product(*[v for _, v in items]):
         overrides = tuple(zip(keys, combo, strict=True))
-        make_detector(detector, tuning, dict(overrides), source="--grid")  # bad key or value: one line
         label = (
             f"{detector}"
             + (f"={tuning}" if tuning else "")

@@ -1,0 +1,741 @@
+"""The detector sandbox: every detector runs in a process of its own that never holds the truth.
+
+The process that simulates a trial (the *supervisor*) never imports or runs plugin code. Each
+contender gets a long-lived child process, forked from a clean fork server (so its memory and
+call stack hold no ``Trial``, truth, sampled parameter or seed), which
+
+- builds the detector from its reference, tuning and overrides, and reports its parameters and
+  code identity (or the one-line error of a bad reference, tuning or constructor);
+- receives, per run, its own copy of the ``Observations`` and the ``NominalModel`` (a detector
+  that changes them in place gets an error row), and sends back the output's arrays as raw
+  bytes described by a JSON header (no pickle: the supervisor never unpickles anything a
+  plugin produced).
+
+The supervisor enforces the time limit by killing the child, never by a signal into compiled
+code. A child that dies (segfault, ``os._exit``, the OOM killer) is that run's ``crashed`` row;
+the next run starts a new child. ``SystemExit`` and ``KeyboardInterrupt`` from a plugin are
+that run's ``error`` row. Children exit when their supervisor dies.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import inspect
+import json
+import os
+import pickle
+import signal
+import struct
+import sys
+import threading
+import time
+import zlib
+from dataclasses import dataclass
+from multiprocessing.connection import Connection
+from typing import Any
+
+import numpy as np
+
+from ..detector import DetectorOutput, NominalModel, Observations, output_problem
+from ..errors import InputError
+
+#: How often a child checks that its supervisor is alive [s].
+WATCHDOG_PERIOD_S = 0.5
+#: Largest message a child may send (a 20 s run at 100 Hz is ~1 MB of outputs).
+MAX_MESSAGE_BYTES = 1 << 30
+_PRELOAD = ["numpy", "fddbench.detector", "fddbench.detect.registry"]
+
+
+@dataclass(frozen=True)
+class DetectorRef:
+    """What a sandbox builds: a detector id or file reference, a tuning and ``key=value`` overrides."""
+
+    detector: str
+    tuning: str | None = None
+    overrides: tuple[tuple[str, Any], ...] = ()
+    source: str = "--set"  # where the overrides came from, for error messages
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """Result of one sandboxed run: ``status`` is ``ok``, ``error``, ``timeout`` or ``crashed``."""
+
+    status: str
+    output: DetectorOutput | None
+    message: str
+    seconds: float
+
+
+class SandboxError(InputError):
+    """The detector cannot be built (bad reference, tuning, key, or its constructor raised)."""
+
+
+# ---------------------------------------------------------------------------------------------
+# The child
+
+
+def _start_watchdog(gone: Any, cleanup: Any = None) -> None:
+    def loop() -> None:
+        while not gone():
+            time.sleep(WATCHDOG_PERIOD_S)
+        if cleanup is not None:
+            cleanup()
+        os._exit(3)
+
+    threading.Thread(target=loop, name="fddbench-watchdog", daemon=True).start()
+
+
+def watch_parent(cleanup: Any = None) -> None:
+    """Exit this process soon after its parent exits (a daemon thread watches the parent pid).
+
+    Used by campaign workers and the zygote, so that killing the main process (``kill -9`` or
+    SIGTERM) leaves no process behind. A dead parent is seen as a change of ``getppid()``
+    (re-parenting happens at exit), not by signalling the pid: an exited but unreaped parent
+    would still answer.
+    """
+    parent = os.getppid()
+    _start_watchdog(lambda: os.getppid() != parent, cleanup)
+
+
+def watch_peer(fd: int) -> None:
+    """Exit this process soon after the other end of socket ``fd`` is closed (its supervisor exited)."""
+    import select
+
+    poller = select.poll()
+    poller.register(fd, select.POLLRDHUP | select.POLLHUP)
+    _start_watchdog(lambda: any(ev & (select.POLLRDHUP | select.POLLHUP) for _, ev in poller.poll(0)))
+
+
+def _code_identity(obj: Any) -> dict[str, str]:
+    """Hash of the module file that defines the detector class, and its distribution version."""
+    cls = type(obj)
+    out = {"class": f"{cls.__module__}:{cls.__qualname__}"}
+    try:
+        path = inspect.getsourcefile(cls)
+        if path:
+            with open(path, "rb") as fh:
+                out["sha256"] = hashlib.sha256(fh.read()).hexdigest()
+    except (OSError, TypeError):
+        out["sha256"] = "unknown"
+    top = cls.__module__.split(".")[0]
+    try:
+        from importlib.metadata import packages_distributions, version
+
+        dists = packages_distributions().get(top, [])
+        if dists:
+            out["distribution"] = f"{dists[0]} {version(dists[0])}"
+    except Exception:  # metadata is informative only
+        pass
+    return out
+
+
+_DTYPES = {"bool": np.bool_, "float64": np.float64}
+
+
+def _pack(header: dict[str, Any], arrays: dict[str, np.ndarray] | None = None) -> bytes:
+    """A JSON header (array names, dtypes, shapes) and the raw array bytes, length-prefixed.
+
+    Only ``bool`` and ``float64`` arrays travel, so the supervisor parses a reply with
+    ``json`` and ``numpy.frombuffer``: no pickle, nothing a plugin could make it execute.
+    """
+    arrays = arrays or {}
+    layout = [[k, str(v.dtype), list(v.shape)] for k, v in arrays.items()]
+    head = json.dumps({**header, "_arrays": layout}, default=str).encode()
+    return b"".join(
+        [struct.pack("<I", len(head)), head, *(np.ascontiguousarray(v).data for v in arrays.values())]
+    )
+
+
+def _unpack(data: bytes) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+    (n,) = struct.unpack_from("<I", data, 0)
+    header = json.loads(data[4 : 4 + n].decode())
+    pos, arrays = 4 + n, {}
+    for name, dtype, shape in header.pop("_arrays", []):
+        dt = np.dtype(_DTYPES[dtype])
+        count = int(np.prod(shape)) if shape else 1
+        arrays[str(name)] = np.frombuffer(data, dtype=dt, count=count, offset=pos).reshape(shape)
+        pos += count * dt.itemsize
+    if pos != len(data):
+        raise ValueError("reply length does not match its header")
+    return header, arrays
+
+
+def _one_line(exc: BaseException) -> str:
+    return f"{type(exc).__name__}: {exc}".replace("\n", " ").strip()
+
+
+def _output_arrays(out: Any, scoring_only: bool) -> dict[str, np.ndarray]:
+    """The output as bool / float64 arrays (the supervisor checks shapes and values)."""
+    if not isinstance(out, DetectorOutput):
+        raise TypeError(f"run() returned {type(out).__name__}, expected DetectorOutput")
+    arrays = {"alarm": np.asarray(out.alarm, dtype=bool), "indicator": np.asarray(out.indicator, dtype=float)}
+    names = (
+        ("estimate", "variance") if scoring_only else ("estimate", "variance", "states", "state_variances")
+    )
+    for name in names:
+        if getattr(out, name) is not None:
+            arrays[name] = np.asarray(getattr(out, name), dtype=float)
+    if not scoring_only:
+        for k, v in out.traces.items():
+            arrays[f"trace.{k}"] = np.asarray(v, dtype=float)
+    return arrays
+
+
+def _digest(obs: Observations, model: NominalModel) -> list[int]:
+    """Checksums of the inputs, to tell a detector that changed them (a contract violation)."""
+    return [
+        zlib.adler32(np.ascontiguousarray(a).data) for a in (*vars(obs).values(), model.gain, model.ch_const)
+    ]
+
+
+def _serve(conn: Any, ref: DetectorRef) -> None:
+    """Child main loop: build the detector, then answer requests until told to stop."""
+    watch_peer(conn.fileno())
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the supervisor's to handle
+    from .registry import load_detector_class, make_detector, resolve_tuning
+
+    def build() -> Any:
+        return make_detector(ref.detector, ref.tuning, dict(ref.overrides), source=ref.source)
+
+    try:
+        det = build()
+        cls = load_detector_class(ref.detector)
+        _, values, source = resolve_tuning(cls, ref.tuning)
+        if not hasattr(det, "run") or not callable(det.run):
+            raise TypeError(f"{type(det).__name__} has no run(observations, model) method")
+        params = det.params()
+        if not isinstance(params, dict):
+            raise TypeError(f"params() returned {type(params).__name__}, expected dict")
+        import dataclasses
+
+        tuning = getattr(det, "tuning", None)
+        matches = not dataclasses.is_dataclass(tuning) or params == dataclasses.asdict(tuning)
+        info = {
+            "ok": True,
+            "params": params,
+            "tuning_source": source,
+            "tuning_file_values": values,
+            "code": _code_identity(det),
+            "id": str(getattr(cls, "id", "")),
+            "params_match_tuning": matches,
+        }
+    except InputError as exc:
+        info = {"ok": False, "error": [exc.source, exc.key, exc.problem, exc.allowed]}
+    except BaseException as exc:  # constructor or import of a plugin: its own one-line error
+        info = {
+            "ok": False,
+            "error": [ref.detector, "", f"cannot build the detector: {_one_line(exc)}", None],
+        }
+    conn.send_bytes(_pack(info))
+    if not info["ok"]:
+        return
+    while True:
+        try:
+            request = conn.recv_bytes()
+        except (EOFError, OSError):
+            return
+        kind, payload = request[:1], request[1:]
+        try:
+            if kind in (b"r", b"s"):
+                obs, model = pickle.loads(payload)  # this child's own copy
+                before = _digest(obs, model)
+                t0 = time.perf_counter()
+                out = det.run(obs, model)
+                seconds = time.perf_counter() - t0
+                if _digest(obs, model) != before:
+                    raise RuntimeError("the detector modified its observations or model in place")
+                reply = _pack({"status": "ok", "seconds": seconds}, _output_arrays(out, kind == b"s"))
+            elif kind == b"f":  # a fresh instance
+                det = build()
+                reply = _pack({"status": "ok"})
+            elif kind == b"p":  # replace the instance by its pickled copy
+                det = pickle.loads(pickle.dumps(det))
+                reply = _pack({"status": "ok"})
+            else:
+                return
+        except BaseException as exc:  # SystemExit and KeyboardInterrupt included: the run's error
+            reply = _pack({"status": "error", "message": _one_line(exc)})
+        conn.send_bytes(reply)
+
+
+# ---------------------------------------------------------------------------------------------
+# The zygote: a clean interpreter that forks the children
+
+
+def _warm_builtin_kernels() -> None:
+    """Load the built-in filters' compiled kernels once, so every child inherits them.
+
+    Otherwise each new child would spend its first run loading numba's cache (~0.5 s), which
+    would count against the time limit. Runs on a short synthetic trial (fixed seed, not a
+    campaign's) that is dropped before any child is forked.
+    """
+    import gc
+
+    try:
+        from ..sim.scenario import load_scenario
+        from ..sim.simulate import simulate
+        from .registry import make_detector
+
+        sc = load_scenario("addsafe-disconnection")
+        trial = simulate(sc, run=0, seed=0)
+        obs = trial.observations.head(50)
+        model = NominalModel.from_scenario(sc, trial.observations).head(50)
+        for ref in ("ekf", "aekf"):
+            make_detector(ref).run(obs, model)
+        del trial, obs, model, sc
+    except Exception:  # warming is an optimisation; a child loads what it needs anyway
+        pass
+    gc.collect()
+
+
+def zygote_main(path: str) -> None:
+    """Serve fork requests on the unix socket ``path`` until the process that started it exits.
+
+    Every supervisor process connects once. ``s`` + a pickled ``DetectorRef`` with one file
+    descriptor (the child's end of its pipe) forks a child and answers its pid;
+    ``w<pid>`` (``w!<pid>``: waiting for it) answers its exit code, ``null`` while it runs. This
+    process imports numpy and the plugin API only, so what a child inherits holds no trial.
+    """
+    import selectors
+    import socket
+
+    for name in _PRELOAD:
+        __import__(name)
+    _warm_builtin_kernels()
+    listener = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+    listener.bind(path)
+    listener.listen(64)
+
+    def remove_socket() -> None:
+        for f in (lambda: os.unlink(path), lambda: os.rmdir(os.path.dirname(path))):
+            try:
+                f()
+            except OSError:
+                pass
+
+    watch_parent(remove_socket)
+    sel = selectors.DefaultSelector()
+    sel.register(listener, selectors.EVENT_READ)
+    running: set[int] = set()
+    codes: dict[int, int] = {}
+
+    def reap(pid: int, block: bool) -> None:
+        try:
+            done, status = os.waitpid(pid, 0 if block else os.WNOHANG)
+        except ChildProcessError:
+            done, status = pid, 0
+        if done:
+            running.discard(pid)
+            codes[pid] = os.waitstatus_to_exitcode(status)
+
+    while True:
+        for key, _ in sel.select():
+            sock = key.fileobj
+            if sock is listener:
+                client, _ = listener.accept()
+                sel.register(client, selectors.EVENT_READ)
+                continue
+            try:
+                msg, fds, _, _ = socket.recv_fds(sock, 1 << 16, 1)
+            except OSError:
+                msg, fds = b"", []
+            if not msg:
+                sel.unregister(sock)
+                sock.close()
+                continue
+            if msg[:1] == b"w":
+                block = msg[1:2] == b"!"
+                pid = int(msg[2:] if block else msg[1:])
+                if pid in running:
+                    reap(pid, block)
+                sock.sendall(json.dumps(codes.get(pid)).encode())
+                continue
+            for pid in list(running):
+                reap(pid, False)
+            ref = pickle.loads(msg[1:])
+            pid = os.fork()
+            if pid == 0:  # the child: drop every socket of the zygote
+                for k in list(sel.get_map().values()):
+                    k.fileobj.close()
+                code = 0
+                try:
+                    _serve(Connection(fds[0]), ref)
+                except BaseException:
+                    code = 1
+                os._exit(code)
+            os.close(fds[0])
+            running.add(pid)
+            sock.sendall(str(pid).encode())
+
+
+class _Zygote:
+    """A supervisor's connection to the zygote (one zygote per campaign's main process)."""
+
+    _server: tuple[str, Any, int] | None = None  # (socket path, process, pid of its starter)
+
+    def __init__(self) -> None:
+        import socket
+
+        path = self._ensure_server()
+        self.sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+        self.sock.connect(path)
+        self.owner = os.getpid()
+        self.lock = threading.Lock()
+
+    @classmethod
+    def _ensure_server(cls) -> str:
+        import subprocess
+        import tempfile
+
+        server = cls._server
+        alive = server is not None and (server[2] != os.getpid() or server[1].poll() is None)
+        if server is not None and alive and os.path.exists(server[0]):
+            return server[0]
+        path = os.path.join(tempfile.mkdtemp(prefix="fddbench-sandbox-"), "zygote")
+        code = f"from fddbench.detect.sandbox import zygote_main; zygote_main({path!r})"
+        proc = subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.DEVNULL)
+        deadline = time.monotonic() + 60
+        while not os.path.exists(path):
+            if proc.poll() is not None or time.monotonic() > deadline:
+                raise RuntimeError(f"the detector sandbox did not start (exit code {proc.poll()})")
+            time.sleep(0.01)
+        cls._server = (path, proc, os.getpid())
+        return path
+
+    def fork(self, ref: DetectorRef, child_fd: int) -> int:
+        import socket
+
+        with self.lock:
+            socket.send_fds(self.sock, [b"s" + pickle.dumps(ref)], [child_fd])
+            return int(self.sock.recv(64))
+
+    def exit_code(self, pid: int, wait: bool = False) -> int | None:
+        with self.lock:
+            self.sock.sendall(b"w" + (b"!" if wait else b"") + str(pid).encode())
+            return json.loads(self.sock.recv(64))
+
+
+_ZYGOTE: _Zygote | None = None
+_LOCK = threading.Lock()
+
+
+def _zygote() -> _Zygote:
+    global _ZYGOTE
+    with _LOCK:
+        if _ZYGOTE is None:
+            _ZYGOTE = _Zygote()
+        return _ZYGOTE
+
+
+# ---------------------------------------------------------------------------------------------
+# The supervisor's side
+
+
+def _plugin_file_hash(ref: str) -> str | None:
+    """Hash of a file plugin's source (read, not imported), so an edited file gets a new child."""
+    path, sep, _ = ref.rpartition(":")
+    if not sep or not path.endswith(".py"):
+        return None
+    try:
+        with open(path, "rb") as fh:
+            return hashlib.sha256(fh.read()).hexdigest()
+    except OSError:
+        return None
+
+
+def _describe_exit(code: int | None) -> str:
+    if code is None:
+        return "process did not exit"
+    if code < 0:
+        try:
+            return f"killed by signal {signal.Signals(-code).name}"
+        except ValueError:
+            return f"killed by signal {-code}"
+    return f"exited with code {code}"
+
+
+class Sandbox:
+    """A detector in a child process; :meth:`run` sends it one trial's observations.
+
+    Parameters
+    ----------
+    ref : DetectorRef
+        What to build in the child.
+    """
+
+    def __init__(self, ref: DetectorRef) -> None:
+        self.ref = ref
+        self.info: dict[str, Any] | None = None
+        self._pid: int | None = None
+        self._zygote: _Zygote | None = None
+        self._conn: Any = None
+        self._source: str | None = None
+        self._sent = 0.0
+
+    def start(self) -> dict[str, Any]:
+        """Start the child (unless it runs) and return what it reported about the detector.
+
+        Raises
+        ------
+        SandboxError
+            When the detector cannot be built; the message names the plugin.
+        """
+        source = _plugin_file_hash(self.ref.detector)
+        if self._pid is not None and self.info is not None and source == self._source:
+            return self.info
+        self._stop()
+        self._source = source
+        import socket
+
+        mine, theirs = socket.socketpair()
+        self._zygote = _zygote()
+        self._pid = self._zygote.fork(self.ref, theirs.fileno())
+        theirs.close()
+        self._conn = Connection(mine.detach())
+        got = self._receive(None)
+        if got is None:
+            code = self._stop()
+            raise SandboxError(
+                self.ref.detector, "", f"detector process {_describe_exit(code)} while starting"
+            )
+        info = got[0]
+        if not info.get("ok"):
+            self._stop()
+            source, key, problem, allowed = (None if v is None else str(v) for v in info["error"])
+            raise SandboxError(source or self.ref.detector, key or "", problem or "error", allowed)
+        self.info = info
+        return info
+
+    def close(self) -> None:
+        """Stop the child."""
+        self._stop()
+
+    def _alive(self) -> bool:
+        return (
+            self._pid is not None and self._zygote is not None and self._zygote.exit_code(self._pid) is None
+        )
+
+    def _stop(self) -> int | None:
+        """Kill the child if it still runs; return its exit code (negative: the signal)."""
+        pid, self._pid, self.info = self._pid, None, None
+        if self._conn is not None:
+            self._conn.close()
+            self._conn = None
+        if pid is None or self._zygote is None:
+            return None
+        if self._zygote.exit_code(pid) is None:
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+        return self._zygote.exit_code(pid, wait=True)
+
+    def _receive(self, timeout: float | None) -> tuple[dict[str, Any], dict[str, np.ndarray]] | None:
+        """Next message; None when the child died or sent garbage; TimeoutError past ``timeout``."""
+        conn = self._conn
+        deadline = None if timeout is None else time.monotonic() + timeout
+        while True:
+            wait = 0.5 if deadline is None else max(0.0, min(0.5, deadline - time.monotonic()))
+            try:
+                if conn.poll(wait):
+                    return _unpack(conn.recv_bytes(MAX_MESSAGE_BYTES))
+            except (EOFError, OSError):
+                return None
+            except Exception:  # a malformed message: the child is broken
+                return None
+            if deadline is not None and time.monotonic() >= deadline:
+                raise TimeoutError
+            if not self._alive():
+                return None
+
+    def submit(self, payload: bytes, scoring_only: bool = False) -> Outcome | None:
+        """Send one trial (see :func:`trial_payload`) without waiting; an Outcome if that failed.
+
+        ``scoring_only`` asks for what scoring needs (alarm, indicator, estimate, variance),
+        not the state estimates and traces that figures use.
+        """
+        self._sent = time.perf_counter()
+        try:
+            self.start()
+        except SandboxError as exc:
+            return Outcome("error", None, str(exc), 0.0)
+        try:
+            self._conn.send_bytes((b"s" if scoring_only else b"r") + payload)
+        except (OSError, ValueError):
+            code = self._stop()
+            return Outcome("crashed", None, f"detector process {_describe_exit(code)}", 0.0)
+        return None
+
+    def collect(self, n_samples: int, time_limit_s: float = 0.0) -> Outcome:
+        """The outcome of the trial sent by :meth:`submit`; the time limit counts from the send.
+
+        ``Outcome.seconds`` is the time the child spent in the detector's ``run``.
+        """
+        remaining = None
+        if time_limit_s > 0:
+            remaining = max(0.0, time_limit_s - (time.perf_counter() - self._sent))
+        try:
+            got = self._receive(remaining)
+        except TimeoutError:
+            self._stop()
+            msg = f"detector ran past the {time_limit_s:g} s time limit"
+            return Outcome("timeout", None, msg, time.perf_counter() - self._sent)
+        elapsed = time.perf_counter() - self._sent
+        if got is None:
+            code = self._stop()
+            return Outcome("crashed", None, f"detector process {_describe_exit(code)}", elapsed)
+        header, arrays = got
+        if header.get("status") != "ok":
+            return Outcome("error", None, str(header.get("message", "unknown error")), elapsed)
+        try:
+            out = _output_from_arrays(arrays, n_samples)
+            seconds = float(header.get("seconds", elapsed))
+        except (ValueError, TypeError) as exc:
+            return Outcome("error", None, str(exc), elapsed)
+        return Outcome("ok", out, "", seconds)
+
+    def run(self, payload: bytes, n_samples: int, time_limit_s: float = 0.0) -> Outcome:
+        """Send one trial and wait for its outcome; the plugin's faults are outcomes, not exceptions."""
+        return self.submit(payload) or self.collect(n_samples, time_limit_s)
+
+    def request(self, kind: bytes) -> None:
+        """``b"f"``: build a fresh instance in the child; ``b"p"``: replace it by its pickled copy."""
+        self.start()
+        self._conn.send_bytes(kind)
+        got = self._receive(None)
+        if got is None:
+            code = self._stop()
+            raise RuntimeError(f"detector process {_describe_exit(code)}")
+        if got[0].get("status") != "ok":
+            raise RuntimeError(got[0].get("message", "unknown error"))
+
+
+def _output_from_arrays(arrays: dict[str, np.ndarray], n: int) -> DetectorOutput:
+    if "alarm" not in arrays or "indicator" not in arrays:
+        raise ValueError("output lacks alarm or indicator")
+    traces = {k[len("trace.") :]: v for k, v in arrays.items() if k.startswith("trace.")}
+    out = DetectorOutput(
+        alarm=arrays["alarm"].astype(bool),
+        indicator=arrays["indicator"],
+        estimate=arrays.get("estimate"),
+        variance=arrays.get("variance"),
+        states=arrays.get("states"),
+        state_variances=arrays.get("state_variances"),
+        traces=traces,
+    )
+    problem = output_problem(out, n)
+    if problem:
+        raise ValueError(problem)
+    return out
+
+
+def trial_payload(observations: Observations, model: NominalModel) -> bytes:
+    """What a detector receives, serialised once per trial; each child unpickles its own copy."""
+    return pickle.dumps((observations, model), protocol=pickle.HIGHEST_PROTOCOL)
+
+
+# One sandbox per detector reference and thread, kept while used: children start once per
+# campaign worker, not once per run. The least recently used are stopped beyond the cap, so a
+# sweep over many grid points does not keep a process per point.
+_SANDBOXES: dict[tuple[DetectorRef, int], Sandbox] = {}
+MAX_SANDBOXES = 16
+
+
+def sandbox_for(ref: DetectorRef) -> Sandbox:
+    """The calling thread's sandbox for ``ref`` (started on first use)."""
+    key = (ref, threading.get_ident())
+    evicted = []
+    with _LOCK:
+        sb = _SANDBOXES.pop(key, None) or Sandbox(ref)
+        _SANDBOXES[key] = sb  # most recently used last
+        while len(_SANDBOXES) > MAX_SANDBOXES:
+            evicted.append(_SANDBOXES.pop(next(iter(_SANDBOXES))))
+    for old in evicted:
+        old.close()
+    return sb
+
+
+def describe(ref: DetectorRef) -> dict[str, Any]:
+    """Parameters, tuning source and code identity of ``ref``, reported by its sandbox.
+
+    Raises
+    ------
+    SandboxError
+        One line naming the plugin when it cannot be built.
+    """
+    return sandbox_for(ref).start()
+
+
+def _after_fork_in_child() -> None:
+    """A forked process starts with no sandbox and no zygote connection of its own.
+
+    Without this a campaign worker would talk to its parent's children over inherited sockets.
+    """
+    global _ZYGOTE, _LOCK
+    for sb in _SANDBOXES.values():
+        if sb._conn is not None:
+            sb._conn.close()
+    _SANDBOXES.clear()
+    if _ZYGOTE is not None:
+        _ZYGOTE.sock.close()
+    _ZYGOTE = None
+    _LOCK = threading.Lock()
+
+
+os.register_at_fork(after_in_child=_after_fork_in_child)
+
+
+def close_all() -> None:
+    """Stop every child of this process."""
+    with _LOCK:
+        boxes = list(_SANDBOXES.values())
+        _SANDBOXES.clear()
+    for sb in boxes:
+        sb.close()
+
+
+class SandboxedDetector:
+    """A detector-like handle on a sandbox, for the contract checks (``check-detector``).
+
+    ``run`` sends the trial to the child and returns its output (a failed run raises
+    ``RuntimeError`` naming the status); ``params`` is what the child reported. Handles made by
+    one :class:`SandboxedFactory` share one child; each new handle rebuilds the detector there.
+    """
+
+    def __init__(self, box: Sandbox, time_limit_s: float) -> None:
+        self.box, self.time_limit_s = box, time_limit_s
+
+    def run(self, observations: Observations, model: NominalModel) -> DetectorOutput:
+        """Run in the child; raise when the run did not succeed."""
+        outcome = self.box.run(trial_payload(observations, model), observations.n_samples, self.time_limit_s)
+        if outcome.output is None:
+            raise RuntimeError(f"{outcome.status}: {outcome.message}")
+        return outcome.output
+
+    def params(self) -> dict[str, Any]:
+        """The parameters the child reported."""
+        return dict(self.box.start()["params"])
+
+    def pickled(self) -> SandboxedDetector:
+        """This detector replaced, in its child, by a pickled and unpickled copy of itself."""
+        self.box.request(b"p")
+        return self
+
+
+class SandboxedFactory:
+    """``factory()`` gives a fresh detector built in one shared child (see :class:`SandboxedDetector`)."""
+
+    def __init__(self, ref: DetectorRef, time_limit_s: float = 60.0) -> None:
+        self.box = Sandbox(ref)
+        self.time_limit_s = time_limit_s
+        self._made = 0
+
+    def __call__(self) -> SandboxedDetector:
+        if self._made:
+            self.box.request(b"f")
+        self._made += 1
+        return SandboxedDetector(self.box, self.time_limit_s)
+
+    def close(self) -> None:
+        """Stop the child."""
+        self.box.close()

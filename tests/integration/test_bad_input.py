@@ -1,0 +1,234 @@
+"""Bad input as a careless user types it: one line naming what is wrong, exit code 2, no row lost."""
+
+from __future__ import annotations
+
+import errno
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+import fddbench.study.campaign as campaign
+from fddbench.errors import InputError
+from fddbench.score.results import RowWriter
+from fddbench.study.campaign import Contender, run_campaign
+
+NOMINAL = ["addsafe-nominal"]
+
+
+def _cli(*args: str, **kw) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "fddbench", *args], capture_output=True, text=True, check=False, **kw
+    )
+
+
+def _one_line_exit_2(res: subprocess.CompletedProcess, *fragments: str) -> None:
+    assert res.returncode == 2, (res.returncode, res.stdout, res.stderr)
+    assert "Traceback" not in res.stderr
+    assert len(res.stderr.strip().splitlines()) == 1, res.stderr
+    for f in fragments:
+        assert f in res.stderr, res.stderr
+
+
+@pytest.mark.parametrize(
+    ("changes", "key"),
+    [
+        ({"uncertainty": {"E": {"dist": "normal", "mean": 1.0, "std": float("nan")}}}, "uncertainty.E.std"),
+        ({"duration_s": float("inf")}, "duration_s"),
+        ({"sensor": {"position_noise_m": float("nan")}}, "sensor.position_noise_m"),
+        ({"command": {"amplitudes_m": [1e-3, float("nan"), 0.0, 0.0]}}, "command.amplitudes_m"),
+    ],
+)
+def test_non_finite_numbers_in_a_scenario(scenario_file, changes: dict, key: str) -> None:
+    path = scenario_file("addsafe-disconnection", changes)
+    res = _cli("simulate", "--scenario", str(path), "--out", str(path.with_suffix(".csv")))
+    _one_line_exit_2(res, str(path), key, "finite")
+
+
+@pytest.mark.parametrize("value", ["nan", "inf", "-inf"])
+def test_non_finite_tuning_override(tmp_path: Path, value: str) -> None:
+    res = _cli(
+        "run", "-d", "ekf", "--set", f"ekf.epsilon={value}", "--runs", "1", "--out", str(tmp_path / "o")
+    )
+    _one_line_exit_2(res, "epsilon", "finite")
+    assert not (tmp_path / "o" / "runs.csv").exists()
+
+
+def test_non_finite_value_in_a_tuning_file(tmp_path: Path) -> None:
+    path = tmp_path / "t.toml"
+    path.write_text('detector = "ekf"\n[params]\nepsilon = nan\n')
+    res = _cli("run", "-d", "ekf", "--tuning", f"ekf={path}", "--runs", "1", "--out", str(tmp_path / "o"))
+    _one_line_exit_2(res, str(path), "epsilon", "finite")
+
+
+def test_file_errors_name_the_path(tmp_path: Path) -> None:
+    latin = tmp_path / "latin.toml"
+    latin.write_bytes('description = "caf\xe9"\n'.encode("latin-1"))
+    _one_line_exit_2(
+        _cli("simulate", "--scenario", str(latin), "--out", str(tmp_path / "a.csv")), "not UTF-8"
+    )
+    folder = tmp_path / "folder.toml"
+    folder.mkdir()
+    _one_line_exit_2(
+        _cli("simulate", "--scenario", str(folder), "--out", str(tmp_path / "b.csv")), "is a folder"
+    )
+    missing = tmp_path / "missing.toml"
+    _one_line_exit_2(
+        _cli("simulate", "--scenario", str(missing), "--out", str(tmp_path / "c.csv")), "not found"
+    )
+    tuning = tmp_path / "bad-tuning.toml"
+    tuning.write_bytes(b"\xff\xfe[params]\n")
+    res = _cli("run", "-d", "ekf", "--tuning", f"ekf={tuning}", "--runs", "1", "--out", str(tmp_path / "t"))
+    _one_line_exit_2(res, str(tuning), "not UTF-8")
+
+
+def test_out_paths_that_cannot_be_folders_or_files(tmp_path: Path) -> None:
+    a_file = tmp_path / "file.txt"
+    a_file.write_text("x")
+    res = _cli("run", "-d", "ekf", "--runs", "1", "-s", "addsafe-nominal", "--out", str(a_file / "sub"))
+    _one_line_exit_2(res, "cannot write the output folder")
+    res = _cli("run", "-d", "ekf", "--runs", "1", "-s", "addsafe-nominal", "--out", str(a_file))
+    _one_line_exit_2(res, "not a folder")
+    res = _cli("simulate", "--out", str(tmp_path))
+    _one_line_exit_2(res, "is a folder")
+
+
+def _campaign(out: Path, runs: int = 4, **kw) -> campaign.CampaignResult:
+    return run_campaign(["ekf"], NOMINAL, runs=runs, seed=5, jobs=1, out=out, **kw)
+
+
+def test_resume_refuses_fewer_runs_and_keeps_every_row(tmp_path: Path) -> None:
+    out = tmp_path / "r"
+    _campaign(out, runs=6)
+    before = (out / "runs.csv").read_text()
+    with pytest.raises(InputError, match="smaller than the 6 runs"):
+        _campaign(out, runs=2, resume=True)
+    assert (out / "runs.csv").read_text() == before
+    res = _cli("run", "-d", "ekf", "-s", "addsafe-nominal", "--runs", "2", "--seed", "5", "--jobs", "1",
+               "--out", str(out), "--resume")  # fmt: skip
+    _one_line_exit_2(res, "--runs", "never deletes rows")
+    assert (out / "runs.csv").read_text() == before
+    assert len(_campaign(out, runs=8, resume=True).runs) == 8  # more runs extend it
+
+
+def test_resume_refuses_a_changed_plugin_file(tmp_path: Path) -> None:
+    plugin = tmp_path / "plug.py"
+    src = (Path(__file__).resolve().parents[1] / "fixtures" / "hostile_detectors.py").read_text()
+    plugin.write_text(src)
+    det = Contender(f"{plugin}:Mutates", label="m")
+    run_campaign([det], NOMINAL, runs=2, seed=5, jobs=1, out=tmp_path / "p")
+    plugin.write_text(src + "\n# edited\n")
+    with pytest.raises(InputError, match="contender code"):
+        run_campaign([Contender(f"{plugin}:Mutates", label="m")], NOMINAL, runs=2, seed=5, jobs=1,
+                     out=tmp_path / "p", resume=True)  # fmt: skip
+
+
+def test_resume_refuses_a_seed_changed_in_manifest_and_command_line(tmp_path: Path) -> None:
+    out = tmp_path / "s"
+    _campaign(out, runs=3)
+    manifest = json.loads((out / "manifest.json").read_text())
+    manifest["seed"] = 9
+    (out / "manifest.json").write_text(json.dumps(manifest))
+    with pytest.raises(InputError, match="computed with seed 5"):
+        run_campaign(["ekf"], NOMINAL, runs=3, seed=9, jobs=1, out=out, resume=True)
+
+
+@pytest.mark.parametrize(
+    ("mangle", "fragment"),
+    [
+        (lambda t: t + "addsafe-nominal,ekf,ekf\n", "corrupt row"),
+        (lambda t: t.replace(",0,5,", ",zero,5,", 1), "not an integer"),
+    ],
+)
+def test_resume_refuses_corrupt_rows(tmp_path: Path, mangle, fragment: str) -> None:
+    out = tmp_path / "c"
+    _campaign(out, runs=3)
+    (out / "runs.csv").write_text(mangle((out / "runs.csv").read_text()))
+    with pytest.raises(InputError, match=fragment):
+        _campaign(out, runs=3, resume=True)
+
+
+def test_resume_refuses_a_corrupt_manifest(tmp_path: Path) -> None:
+    out = tmp_path / "m"
+    _campaign(out, runs=2)
+    (out / "manifest.json").write_text("{ not json")
+    res = _cli(
+        "run",
+        "-d",
+        "ekf",
+        "-s",
+        "addsafe-nominal",
+        "--runs",
+        "2",
+        "--seed",
+        "5",
+        "--out",
+        str(out),
+        "--resume",
+    )
+    _one_line_exit_2(res, "corrupt manifest")
+
+
+def test_disk_full_keeps_the_rows_written(tmp_path: Path, monkeypatch) -> None:
+    out = tmp_path / "d"
+    real = RowWriter.write
+    calls = {"n": 0}
+
+    def write(self, rows):
+        calls["n"] += 1
+        if calls["n"] > 2:
+            raise OSError(errno.ENOSPC, "No space left on device")
+        real(self, rows)
+
+    monkeypatch.setattr(RowWriter, "write", write)
+    with pytest.raises(InputError, match=r"No space left on device.*rows already written are kept"):
+        _campaign(out, runs=5)
+    assert len(pd.read_csv(out / "runs.csv")) == 2
+    monkeypatch.setattr(RowWriter, "write", real)
+    res = _campaign(out, runs=5, resume=True)
+    assert res.computed_tasks == 3 and len(res.runs) == 5
+
+
+def test_unreachable_or_bad_scheduler_is_one_line_within_10_s(tmp_path: Path) -> None:
+    t0 = time.perf_counter()
+    res = _cli(
+        "run", "-d", "ekf", "--runs", "1", "--scheduler", "tcp://127.0.0.1:9", "--out", str(tmp_path / "a")
+    )
+    assert time.perf_counter() - t0 < 25  # 10 s to connect, plus start-up
+    _one_line_exit_2(res, "--scheduler", "cannot reach")
+    res = _cli("run", "-d", "ekf", "--runs", "1", "--scheduler", "nonsense", "--out", str(tmp_path / "b"))
+    _one_line_exit_2(res, "not a scheduler address")
+
+
+def test_jobs_are_capped_at_the_number_of_tasks(monkeypatch) -> None:
+    seen = []
+    real = campaign.ProcessPoolExecutor
+
+    def pool(*args, **kw):
+        seen.append(kw["max_workers"])
+        return real(*args, **kw)
+
+    monkeypatch.setattr(campaign, "ProcessPoolExecutor", pool)
+    run_campaign(["ekf"], NOMINAL, runs=3, seed=1, jobs=1000)
+    assert seen == [3]
+
+
+def test_sweep_grid_size_limit(tmp_path: Path) -> None:
+    t0 = time.perf_counter()
+    grid = ["--grid", "epsilon=linspace(0.01,0.05,10000)", "--grid", "r_scale=linspace(1,2,10000)"]
+    res = _cli("sweep", "-d", "ekf", *grid, "--out", str(tmp_path / "g"))
+    _one_line_exit_2(res, "100000000 grid points", "--max-grid")
+    assert time.perf_counter() - t0 < 20 and not (tmp_path / "g").exists()
+
+
+def test_integrator_step_floor_and_sample_limit(scenario_file) -> None:
+    path = scenario_file("addsafe-disconnection", {"integrator_dt_s": 1e-9, "sample_rate_hz": 1e3})
+    res = _cli("simulate", "--scenario", str(path), "--out", str(path.with_suffix(".csv")))
+    _one_line_exit_2(res, "integrator_dt_s", "1e-06")
+    path = scenario_file("addsafe-disconnection", {"duration_s": 1e5})
+    res = _cli("simulate", "--scenario", str(path), "--out", str(path.with_suffix(".csv")))
+    _one_line_exit_2(res, "duration_s", "samples")

@@ -1,0 +1,163 @@
+"""The detector sandbox, as a hostile contributor or a careless user would hit it.
+
+Each test runs the campaign (API or CLI) with a plugin from ``tests/fixtures/`` and checks the
+exit code, the one-line message and that no honest contender's row is lost or changed.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from fddbench.detect.sandbox import DetectorRef, SandboxError, describe
+from fddbench.study.campaign import Contender, run_campaign
+
+HOSTILE = Path(__file__).resolve().parents[1] / "fixtures" / "hostile_detectors.py"
+SCEN = ["addsafe-disconnection"]
+
+
+def _cli(*args: str, **kw) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "fddbench", *args], capture_output=True, text=True, check=False, **kw
+    )
+
+
+def _hostile(name: str, label: str, **tuning: str) -> Contender:
+    return Contender(f"{HOSTILE}:{name}", overrides=tuple(tuning.items()), label=label)
+
+
+def test_time_limit_on_a_compiled_detector_is_a_timeout_row_not_a_segfault(tmp_path: Path) -> None:
+    for jobs in ("1", "2"):
+        res = _cli("run", "-d", "aekf", "-s", "addsafe-disconnection", "--runs", "3", "--jobs", jobs,
+                   "--time-limit", "0.001", "--out", str(tmp_path / jobs), "--quiet")  # fmt: skip
+        assert res.returncode == 1, res.stderr  # failed runs, not a crash (139) or a traceback
+        assert "Traceback" not in res.stderr
+        rows = pd.read_csv(tmp_path / jobs / "runs.csv")
+        assert len(rows) == 3 and set(rows["status"]) == {"timeout"}
+        assert rows["message"].str.contains("0.001 s time limit").all()
+
+
+@pytest.mark.parametrize("jobs", [1, 2])
+def test_crashing_plugins_are_rows_and_honest_rows_are_kept(jobs: int) -> None:
+    contenders = [
+        _hostile("ExitsProcess", "exits"),
+        _hostile("Segfaults", "segv"),
+        _hostile("RaisesSystemExit", "sysexit"),
+        _hostile("Hangs", "hangs"),
+        Contender("aekf"),
+    ]
+    alone = run_campaign(["aekf"], SCEN, runs=3, seed=4, jobs=1)
+    res = run_campaign(contenders, SCEN, runs=3, seed=4, jobs=jobs, time_limit_s=1.0)
+    by = {c: g.reset_index(drop=True) for c, g in res.runs.groupby("contender")}
+    assert set(by["exits"]["status"]) == {"crashed"} and by["exits"]["message"].str.contains("code 7").all()
+    assert set(by["segv"]["status"]) == {"crashed"} and by["segv"]["message"].str.contains("SIGSEGV").all()
+    assert (
+        set(by["sysexit"]["status"]) == {"error"}
+        and by["sysexit"]["message"].str.contains("SystemExit").all()
+    )
+    assert set(by["hangs"]["status"]) == {"timeout"}
+    cols = ["run", "status", "detected", "detection_delay_s", "false_alarm_episodes", "rmse_post_fault"]
+    pd.testing.assert_frame_equal(
+        by["aekf"][cols], alone.runs[cols].reset_index(drop=True), check_dtype=False
+    )
+
+
+def test_crashing_plugin_on_a_dask_cluster_is_a_row(tmp_path: Path) -> None:
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+    ) as cluster:
+        res = run_campaign(
+            [_hostile("Segfaults", "segv"), _hostile("Hangs", "hangs"), Contender("ekf")],
+            SCEN,
+            runs=2,
+            seed=4,
+            scheduler=cluster.scheduler_address,
+            time_limit_s=1.0,
+        )
+    by = {c: set(g["status"]) for c, g in res.runs.groupby("contender")}
+    assert by == {"segv": {"crashed"}, "hangs": {"timeout"}, "ekf": {"ok"}}
+
+
+def test_a_mutating_plugin_cannot_change_another_contenders_rows() -> None:
+    alone = run_campaign(["aekf"], SCEN, runs=3, seed=5, jobs=1)
+    res = run_campaign([_hostile("Mutates", "mutates"), Contender("aekf")], SCEN, runs=3, seed=5, jobs=1)
+    aekf = res.runs[res.runs["contender"] == "aekf"].reset_index(drop=True)
+    cols = ["run", "detected", "detection_delay_s", "false_alarm_episodes"]
+    pd.testing.assert_frame_equal(aekf[cols], alone.runs[cols].reset_index(drop=True), check_dtype=False)
+    mut = res.runs[res.runs["contender"] == "mutates"]
+    assert set(mut["status"]) == {"error"} and mut["message"].str.contains("modified its observations").all()
+
+
+def test_a_stack_walking_plugin_cannot_find_the_truth() -> None:
+    res = run_campaign([_hostile("StackWalker", "walker")], SCEN, runs=3, seed=6, jobs=1)
+    assert set(res.runs["status"]) == {"ok"}
+    # Had it found a Trial (or anything holding the fault time), it would alarm at the fault.
+    assert not res.runs["detected"].astype(bool).any()
+    assert (res.runs["false_alarm_episodes"] == 0).all()
+
+
+def test_check_detector_runs_in_the_sandbox() -> None:
+    res = _cli("check-detector", f"{HOSTILE}:Mutates", "--runs", "2", "--quiet")
+    assert res.returncode == 1 and "modified its observations" in res.stdout
+    res = _cli("check-detector", f"{HOSTILE}:Segfaults", "--runs", "2", "--quiet")
+    assert res.returncode == 1 and "SIGSEGV" in res.stdout and "Traceback" not in res.stderr
+
+
+@pytest.mark.parametrize(
+    ("cls", "fragment"),
+    [
+        ("FailsToConstruct", "constructor raised RuntimeError: cannot be built"),
+        ("NotADetector", "is not a detector"),
+    ],
+)
+def test_plugins_that_cannot_be_built_are_one_line_exit_2(tmp_path: Path, cls: str, fragment: str) -> None:
+    with pytest.raises(SandboxError, match=fragment):
+        describe(DetectorRef(f"{HOSTILE}:{cls}"))
+    res = _cli("run", "-d", f"{HOSTILE}:{cls}", "--runs", "1", "--out", str(tmp_path / "o"))
+    assert res.returncode == 2 and fragment in res.stderr and len(res.stderr.strip().splitlines()) == 1
+
+
+def test_workers_die_with_the_main_process(tmp_path: Path) -> None:
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "fddbench", "run", "-d", "ekf", "-d", "aekf", "--runs", "400", "--jobs", "2",
+         "--out", str(tmp_path / "k"), "--quiet"],
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    )  # fmt: skip
+    deadline = time.time() + 60
+    runs = tmp_path / "k" / "runs.csv"
+    while time.time() < deadline and not (runs.exists() and runs.read_text().count("\n") > 4):
+        time.sleep(0.1)
+    children = _descendants(proc.pid)
+    assert children, "the campaign started no worker"
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    deadline = time.time() + 10
+    while time.time() < deadline and any(_alive(p) for p in children):
+        time.sleep(0.2)
+    assert not [p for p in children if _alive(p)]
+
+
+def _descendants(pid: int) -> list[int]:
+    out = subprocess.run(["ps", "-e", "-o", "pid=,ppid="], capture_output=True, text=True, check=True).stdout
+    parent = {int(a): int(b) for a, b in (line.split() for line in out.splitlines())}
+    found, frontier = [], {pid}
+    while frontier:
+        frontier = {p for p, pp in parent.items() if pp in frontier}
+        found += frontier
+    return found
+
+
+def _alive(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/stat") as fh:
+            return fh.read().split()[2] != "Z"
+    except FileNotFoundError:
+        return False
