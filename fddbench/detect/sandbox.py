@@ -266,23 +266,32 @@ def _warm_builtin_kernels() -> None:
     """Load the built-in filters' compiled kernels once, so every child inherits them.
 
     Otherwise each new child would spend its first run loading numba's cache (~0.5 s), which
-    would count against the time limit. Runs on a short synthetic trial (fixed seed, not a
-    campaign's) that is dropped before any child is forked.
+    would count against the time limit. Runs on 50 made-up samples (no simulation, no trial).
     """
     import gc
 
     try:
         from ..sim.scenario import load_scenario
-        from ..sim.simulate import simulate
         from .registry import make_detector
 
         sc = load_scenario("addsafe-disconnection")
-        trial = simulate(sc, run=0, seed=0)
-        obs = trial.observations.head(50)
-        model = NominalModel.from_scenario(sc, trial.observations).head(50)
+        n, fp = 50, sc.flight
+        t = np.arange(n) * sc.sample_period_s
+        cmd = 2e-3 * np.sin(2 * np.pi * t)
+        obs = Observations(
+            t=t,
+            x_cmd=cmd,
+            u=np.clip(200.0 * cmd, -1, 1),
+            y=0.9 * cmd,
+            qbar=np.full(n, 0.5 * fp.rho * fp.V**2),
+            alpha=np.full(n, fp.alpha),
+            p=np.full(n, fp.p),
+            V=np.full(n, fp.V),
+        )
+        model = NominalModel.from_scenario(sc, obs)
         for ref in ("ekf", "aekf"):
             make_detector(ref).run(obs, model)
-        del trial, obs, model, sc
+        del obs, model, sc
     except Exception:  # warming is an optimisation; a child loads what it needs anyway
         pass
     gc.collect()

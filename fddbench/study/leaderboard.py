@@ -189,7 +189,7 @@ def load_suite(path: Path) -> Suite:
 
 
 def inputs_hash(suite: Suite) -> str:
-    """Hash of everything that should change the numbers: suite, scenarios, tunings, version."""
+    """Hash of everything that should change the numbers: suite, scenarios, tunings, code, version."""
     scen = [load_scenario(s).text for s in suite.scenarios]
     params = [(c.name, c.describe()["params"], c.describe()["code"]) for c in suite.contenders]
     blob = json.dumps([suite.text, scen, params, __version__], sort_keys=True, default=str)
@@ -421,7 +421,7 @@ def render_readme(suite: Suite, rows: list[dict[str, str]], digest: str, changed
         f"- fddbench {__version__}; suite `leaderboard/suite.toml`: {suite.runs} runs per scenario, "
         f"master seed {suite.seed}, {len(suite.contenders)} contenders (detector=tuning); contenders "
         "whose resolved parameters are identical run once and are listed with their aliases.",
-        f"- Inputs last changed: {changed} (inputs hash `{digest}`: suite, scenarios, tunings, version).",
+        f"- Inputs last changed: {changed} (inputs hash `{digest}`: suite, scenarios, tunings, detector code, version).",
         f"- **False-alarm budget {b}**: for each contender the harness sets the threshold on its "
         f"`indicator` so that at most a share {b} of {suite.calibration_runs} fault-free runs of "
         f"`{suite.calibration_scenario}` (run indices {suite.runs}.."
@@ -433,8 +433,9 @@ def render_readme(suite: Suite, rows: list[dict[str, str]], digest: str, changed
         "before the fault, and an episode that starts before the fault is a false alarm, not a "
         "detection.",
         f"- {RANK_RULE.capitalize()}.",
-        "- Intervals are 95 %: Wilson for rates, a cluster bootstrap over whole runs (never narrower "
-        "than exact Poisson) for false-alarm episodes per flight hour, bootstrap for delays. Zero "
+        "- Intervals are 95 %: Wilson for rates; for false-alarm episodes per flight hour the union "
+        "of a quasi-Poisson interval and a cluster bootstrap over whole runs (episodes cluster "
+        "within runs); bootstrap for delays. Zero "
         "false alarms in N runs is an interval up to ~3/N, not a perfect score. Definitions: the "
         'main README, "Results".',
         "- Scores are computed by CI from the code; contributors submit detectors, not numbers. "

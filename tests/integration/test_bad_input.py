@@ -193,6 +193,7 @@ def test_disk_full_keeps_the_rows_written(tmp_path: Path, monkeypatch) -> None:
     assert res.computed_tasks == 3 and len(res.runs) == 5
 
 
+@pytest.mark.slow
 def test_unreachable_or_bad_scheduler_is_one_line_within_10_s(tmp_path: Path) -> None:
     t0 = time.perf_counter()
     res = _cli(

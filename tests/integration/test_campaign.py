@@ -95,6 +95,7 @@ def test_cli_failed_runs_exit_1_unknown_detector_exit_2(tmp_path: Path) -> None:
     assert res.returncode == 2 and "aekf-q" in res.stderr and "Traceback" not in res.stderr
 
 
+@pytest.mark.slow
 def test_resume_after_kill_9_gives_the_uninterrupted_rows(tmp_path: Path) -> None:
     args = ["run", "--detector", "ekf", "--detector", "aekf", "--scenario", "addsafe-disconnection",
             "--runs", "60", "--seed", "5", "--jobs", "1", "--quiet"]  # fmt: skip

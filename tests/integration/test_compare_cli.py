@@ -6,6 +6,7 @@ import json
 from pathlib import Path
 
 import pandas as pd
+import pytest
 
 from ..cli.test_cli_simulate import fddbench
 
@@ -110,6 +111,7 @@ def test_compare_names_the_tradeoff_of_a_noisy_contender(tmp_path: Path) -> None
     assert "--calibrate-far" in res.stdout
 
 
+@pytest.mark.slow
 def test_compare_result_folders_and_refuse_unpaired(tmp_path: Path) -> None:
     common = ["--scenario", "addsafe-nominal", "--runs", "3", "--quiet"]
     for name, det, seed in (("a", "ekf", "1"), ("b", "aekf", "1"), ("c", "aekf", "2")):
@@ -123,6 +125,7 @@ def test_compare_result_folders_and_refuse_unpaired(tmp_path: Path) -> None:
     assert res.returncode == 2 and "master seed differ" in res.stderr
 
 
+@pytest.mark.slow
 def test_sweep_writes_grid_rows_with_pareto_flags(tmp_path: Path) -> None:
     res = fddbench(
         "sweep",

@@ -26,6 +26,7 @@ def installed():
         _run(sys.executable, "-m", "pip", "uninstall", "--quiet", "-y", "fddbench-cusum-example")
 
 
+@pytest.mark.slow
 def test_external_plugin_is_listed_checked_and_runs(installed, tmp_path: Path) -> None:
     fdd = [sys.executable, "-m", "fddbench"]
     res = _run(*fdd, "list", "detectors")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from scipy.integrate import solve_ivp
 
 from fddbench import draw, load_scenario, simulate
@@ -10,6 +11,7 @@ from fddbench.plant.actuator import rhs_reference
 from fddbench.plant.aero import load_terms
 
 
+@pytest.mark.slow
 def test_rk4_truth_matches_solve_ivp(scenario_file) -> None:
     # Quantisation off: a one-LSB flip between integrators would change u and mask the comparison.
     sc = load_scenario(scenario_file(changes={"sensor": {"quantisation_bits": 0}}))

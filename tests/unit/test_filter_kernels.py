@@ -76,7 +76,14 @@ CONFIGS = [
 ]
 
 
-@pytest.mark.parametrize(("detector", "overrides"), CONFIGS)
+# The reference is plain numpy (~20 s per A-EKF trial): the A-EKF variants run with -m slow.
+SLOW_CONFIGS = {2, 4}
+
+
+@pytest.mark.parametrize(
+    ("detector", "overrides"),
+    [pytest.param(*c, marks=pytest.mark.slow) if i in SLOW_CONFIGS else c for i, c in enumerate(CONFIGS)],
+)
 def test_compiled_filter_matches_reference_over_a_trial(detector, overrides) -> None:
     trial, model = _trial()
     obs = trial.observations
