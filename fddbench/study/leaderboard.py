@@ -421,7 +421,8 @@ def render_readme(suite: Suite, rows: list[dict[str, str]], digest: str, changed
         f"- fddbench {__version__}; suite `leaderboard/suite.toml`: {suite.runs} runs per scenario, "
         f"master seed {suite.seed}, {len(suite.contenders)} contenders (detector=tuning); contenders "
         "whose resolved parameters are identical run once and are listed with their aliases.",
-        f"- Inputs last changed: {changed} (inputs hash `{digest}`: suite, scenarios, tunings, detector code, version).",
+        f"- Inputs last changed: {changed} (inputs hash `{digest}`: suite, scenarios, tunings, "
+        "detector code, version).",
         f"- **False-alarm budget {b}**: for each contender the harness sets the threshold on its "
         f"`indicator` so that at most a share {b} of {suite.calibration_runs} fault-free runs of "
         f"`{suite.calibration_scenario}` (run indices {suite.runs}.."
