@@ -200,8 +200,14 @@ def sweep_command(
     )
     frame = sweep_frame(summarise_overall(res.runs, [c.name for c in contenders]), contenders, keys)
     frame.to_csv(out / "sweep.csv", index=False)
-    cols = [*keys, "detection_rate", "delay_median_s", "false_alarm_rate", "pareto"]
-    typer.echo(frame[cols].to_string(index=False, float_format=lambda v: f"{v:.3g}"))
+    shown = frame[[*keys, "pareto"]].copy()
+    for name, label in (("detection_rate", "detection [95 %]"), ("false_alarm_rate", "FA runs [95 %]")):
+        shown[label] = [
+            f"{v:.2f} [{lo:.2f}, {hi:.2f}]" if pd.notna(v) else "-"
+            for v, lo, hi in zip(frame[name], frame[f"{name}_lo"], frame[f"{name}_hi"], strict=True)
+        ]
+    shown["delay median s"] = [f"{v:.3g}" if pd.notna(v) else "-" for v in frame["delay_median_s"]]
+    typer.echo(shown.to_string(index=False))
     typer.echo(
         f"{int(frame['pareto'].sum())} Pareto-optimal of {len(frame)} points (delay median, false-alarm rate)"
     )

@@ -385,20 +385,24 @@ class _Zygote:
     def __init__(self) -> None:
         import socket
 
-        path = self._ensure_server()
         self.sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
-        self.sock.connect(path)
+        try:
+            self.sock.connect(self._ensure_server())
+        except OSError:  # the zygote of a parent process is gone: start one of our own
+            self.sock.close()
+            self.sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+            self.sock.connect(self._ensure_server(fresh=True))
         self.owner = os.getpid()
         self.lock = threading.Lock()
 
     @classmethod
-    def _ensure_server(cls) -> str:
+    def _ensure_server(cls, fresh: bool = False) -> str:
         import subprocess
         import tempfile
 
         server = cls._server
         alive = server is not None and (server[2] != os.getpid() or server[1].poll() is None)
-        if server is not None and alive and os.path.exists(server[0]):
+        if not fresh and server is not None and alive and os.path.exists(server[0]):
             return server[0]
         path = os.path.join(tempfile.mkdtemp(prefix="fddbench-sandbox-"), "zygote")
         code = f"from fddbench.detect.sandbox import zygote_main; zygote_main({path!r})"
@@ -428,6 +432,15 @@ _ZYGOTE: _Zygote | None = None
 _LOCK = threading.Lock()
 
 
+def _forget_zygote() -> None:
+    global _ZYGOTE
+    with _LOCK:
+        if _ZYGOTE is not None:
+            _ZYGOTE.sock.close()
+        _ZYGOTE = None
+        _Zygote._server = None
+
+
 def _zygote() -> _Zygote:
     global _ZYGOTE
     with _LOCK:
@@ -454,7 +467,7 @@ def _plugin_file_hash(ref: str) -> str | None:
 
 def _describe_exit(code: int | None) -> str:
     if code is None:
-        return "process did not exit"
+        return "died (exit status unknown)"
     if code < 0:
         try:
             return f"killed by signal {signal.Signals(-code).name}"
@@ -497,8 +510,13 @@ class Sandbox:
         import socket
 
         mine, theirs = socket.socketpair()
-        self._zygote = _zygote()
-        self._pid = self._zygote.fork(self.ref, theirs.fileno())
+        try:
+            self._zygote = _zygote()
+            self._pid = self._zygote.fork(self.ref, theirs.fileno())
+        except (OSError, ValueError):  # the zygote died: start a new one, once
+            _forget_zygote()
+            self._zygote = _zygote()
+            self._pid = self._zygote.fork(self.ref, theirs.fileno())
         theirs.close()
         self._conn = Connection(mine.detach())
         got = self._receive(None)
@@ -532,12 +550,19 @@ class Sandbox:
             self._conn = None
         if pid is None or self._zygote is None:
             return None
-        if self._zygote.exit_code(pid) is None:
+        try:
+            if self._zygote.exit_code(pid) is None:
+                os.kill(pid, signal.SIGKILL)
+            return self._zygote.exit_code(pid, wait=True)
+        except ProcessLookupError:
+            return self._zygote.exit_code(pid, wait=True)
+        except (OSError, ValueError):  # the zygote is gone: kill the orphan directly
             try:
                 os.kill(pid, signal.SIGKILL)
-            except ProcessLookupError:
+            except OSError:
                 pass
-        return self._zygote.exit_code(pid, wait=True)
+            _forget_zygote()
+            return None
 
     def _receive(self, timeout: float | None) -> tuple[dict[str, Any], dict[str, np.ndarray]] | None:
         """Next message; None when the child died or sent garbage; TimeoutError past ``timeout``."""

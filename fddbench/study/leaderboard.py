@@ -101,7 +101,9 @@ class Suite:
 
     def columns(self) -> tuple[tuple[str, str], ...]:
         """``results.csv`` columns: the fixed ones, then one per trade-off budget."""
-        return BASE_COLUMNS + tuple((budget_column(b), ".3f") for b in self.tradeoff_budgets)
+        return BASE_COLUMNS + tuple(
+            (budget_column(b) + suffix, ".3f") for b in self.tradeoff_budgets for suffix in ("", "_lo", "_hi")
+        )
 
 
 def load_suite(path: Path) -> Suite:
@@ -293,7 +295,9 @@ def compute(
             for tb in suite.tradeoff_budgets:
                 t_rows = at(tb, scope, c.name)
                 if len(t_rows):
-                    agg[budget_column(tb)] = summarise_group(t_rows.assign(status="ok")).get("detection_rate")
+                    t_agg = summarise_group(t_rows.assign(status="ok"))
+                    for suffix in ("", "_lo", "_hi"):
+                        agg[budget_column(tb) + suffix] = t_agg.get("detection_rate" + suffix)
             block.append({name: _fmt(agg.get(name), spec) for name, spec in cols if name != "rank"})
         if sid in fault_free:
             out_rows += [{"rank": "", **r} for r in block]
@@ -360,7 +364,7 @@ def _table(suite: Suite, rows: list[dict[str, str]], fault: bool) -> list[str]:
     head = ["rank", "contender", "runs"] if fault else ["contender", "runs"]
     if fault:
         head += [f"detection @ FA {b} [95 %]", f"delay median @ FA {b}, s [95 %]"]
-        head += [f"detection @ FA {x:g}" for x in others]
+        head += [f"detection @ FA {x:g} [95 %]" for x in others]
         head += ["native: detection [95 %]", "native: delay median s [95 %]"]
     head += ["native: FA runs [95 %]", "native: FA episodes/h [95 %]", f"FA runs @ FA {b} [95 %]"]
     if fault:
@@ -387,7 +391,10 @@ def _table(suite: Suite, rows: list[dict[str, str]], fault: bool) -> list[str]:
                     "delay_median_at_budget_hi_s",
                 ),
             ]
-            cells += [r.get(budget_column(x)) or "-" for x in others]
+            cells += [
+                _interval(r, budget_column(x), budget_column(x) + "_lo", budget_column(x) + "_hi")
+                for x in others
+            ]
             cells += [
                 _interval(r, "detection_rate", "detection_rate_lo", "detection_rate_hi"),
                 _interval(r, "delay_median_s", "delay_median_lo_s", "delay_median_hi_s"),

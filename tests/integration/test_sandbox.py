@@ -86,6 +86,13 @@ def test_crashing_plugin_on_a_dask_cluster_is_a_row(tmp_path: Path) -> None:
     assert by == {"segv": {"crashed"}, "hangs": {"timeout"}, "ekf": {"ok"}}
 
 
+def test_a_plugin_that_kills_the_sandbox_zygote_does_not_stop_the_campaign() -> None:
+    contenders = [_hostile("KillsItsParent", "killer"), _hostile("Segfaults", "segv"), Contender("ekf")]
+    res = run_campaign(contenders, SCEN, runs=3, seed=8, jobs=1)
+    by = {c: set(g["status"]) for c, g in res.runs.groupby("contender")}
+    assert by == {"killer": {"ok"}, "segv": {"crashed"}, "ekf": {"ok"}}
+
+
 def test_a_mutating_plugin_cannot_change_another_contenders_rows() -> None:
     alone = run_campaign(["aekf"], SCEN, runs=3, seed=5, jobs=1)
     res = run_campaign([_hostile("Mutates", "mutates"), Contender("aekf")], SCEN, runs=3, seed=5, jobs=1)
