@@ -118,10 +118,10 @@ def compare_command(
                 typer.echo(f"error: {exc}", err=True)
                 raise typer.Exit(1) from None
             curves = []
+            gaps = {sid: v["merge_gap_s"] for sid, v in res.manifest["scoring"].items()}
             for c in contenders:
                 rec = record[c.name]
                 rows = res.runs[(res.runs["contender"] == c.name) & (res.runs["status"] == "ok")]
-                gaps = {sid: v["merge_gap_s"] for sid, v in res.manifest["scoring"].items()}
                 samples = rec["persistence_samples"]
                 for pt in tradeoff_curve(rows.to_dict("records"), res.indicators, samples, merge_gaps=gaps):
                     curves.append({"contender": c.name, **pt})

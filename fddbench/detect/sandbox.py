@@ -719,15 +719,6 @@ def _after_fork_in_child() -> None:
 os.register_at_fork(after_in_child=_after_fork_in_child)
 
 
-def close_all() -> None:
-    """Stop every child of this process."""
-    with _LOCK:
-        boxes = list(_SANDBOXES.values())
-        _SANDBOXES.clear()
-    for sb in boxes:
-        sb.close()
-
-
 class SandboxedDetector:
     """A detector-like handle on a sandbox, for the contract checks (``check-detector``).
 

@@ -27,7 +27,6 @@ from typing import Any
 
 import pandas as pd
 
-from ..detect.registry import make_detector
 from ..detect.sandbox import DetectorRef, describe, sandbox_for, trial_payload, watch_parent
 from ..detector import NominalModel
 from ..errors import InputError
@@ -78,10 +77,6 @@ class Contender:
     def tuning_name(self) -> str:
         """Tuning label for the rows."""
         return self.tuning or "default"
-
-    def make(self):
-        """Construct the detector in this process (trusted code paths only: figures, tests)."""
-        return make_detector(self.detector, self.tuning, dict(self.overrides))
 
     @property
     def ref(self) -> DetectorRef:
@@ -541,11 +536,6 @@ def _short(v: Any) -> str:
     return str(v)
 
 
-def _worker_init() -> None:
-    """Campaign workers exit with the main process (even after ``kill -9`` of it)."""
-    watch_parent()
-
-
 def _crashed_rows(task: Task, message: str) -> list[dict[str, Any]]:
     base = {"scenario": task.scenario.id, "run": task.run, "seed": task.seed}
     return [{**base, **_ids(c), "status": "crashed", "message": message} for c in task.contenders]
@@ -574,7 +564,8 @@ def _execute(tasks: list[Task], jobs: int | None, scheduler: str | None) -> Iter
     restarts = 0
     while pending:
         broken = False
-        with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_worker_init) as pool:
+        # watch_parent: workers exit with the main process, even after kill -9 of it.
+        with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=watch_parent) as pool:
             futures = {pool.submit(execute_task, t): t for t in pending}
             for fut in as_completed(futures):
                 try:

@@ -193,7 +193,7 @@ def load_suite(path: Path) -> Suite:
 def inputs_hash(suite: Suite) -> str:
     """Hash of everything that should change the numbers: suite, scenarios, tunings, code, version."""
     scen = [load_scenario(s).text for s in suite.scenarios]
-    params = [(c.name, c.describe()["params"], c.describe()["code"]) for c in suite.contenders]
+    params = [(c.name, info["params"], info["code"]) for c in suite.contenders for info in [c.describe()]]
     blob = json.dumps([suite.text, scen, params, __version__], sort_keys=True, default=str)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
@@ -269,8 +269,9 @@ def compute(
         sel = f["contender"] == name
         return f[sel & (f["scenario"] == sid)] if sid is not None else f[sel]
 
-    sids = [load_scenario(s).id for s in suite.scenarios]
-    fault_free = {load_scenario(s).id for s in suite.scenarios if load_scenario(s).fault.kind == "none"}
+    loaded = [load_scenario(s) for s in suite.scenarios]
+    sids = [sc.id for sc in loaded]
+    fault_free = {sc.id for sc in loaded if sc.fault.kind == "none"}
     runs = res.runs
     cols = suite.columns()
     out_rows = []
