@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from fddbench.detector import Detector, DetectorOutput, NominalModel, Observations
-from fddbench.estimation.filters import IMPLEMENTATIONS, AdaptiveSettings, run_augmented_filter
+from fddbench.estimation.filters import IMPLEMENTATIONS, Q_UNITS, AdaptiveSettings, run_augmented_filter
 
 
 @dataclass(frozen=True)
@@ -15,8 +15,13 @@ class EKFTuning:
     Attributes
     ----------
     q : tuple of 4 floats
-        Diagonal of Q in (state unit / s)^2; per sample ``Qd = Q Ts^2``. Default: calibrated on
-        ``addsafe-nominal`` / ``addsafe-disconnection`` (see ``detectors/README.md``).
+        Diagonal of Q in (state unit / s)^2 of the states named by ``q_units``; per sample
+        ``Qd = Q Ts^2``. Default: the paper's printed Q_EKF read in SI units (the ``paper-si``
+        tuning); calibrations we tried did not beat it (see ``detectors/README.md``).
+    q_units : str
+        ``si``: Q is for x in SI units (m, m/s, -, -). ``normalised``: Q is for
+        ``(x1 / stroke, x2 / v_max, x3, x4)``, the rod's half stroke ``r sin(25 deg)`` and its
+        no-load speed ``phi_n / Ap`` of the nominal model, so ``Q_si = scale^2 Q``.
     r_scale : float
         R as a multiple of the nominal sensor variance (noise^2 + LSB^2 / 12).
     p0 : tuple of 4 floats
@@ -32,6 +37,7 @@ class EKFTuning:
     """
 
     q: tuple[float, float, float, float] = (1e-5, 1e-3, 1e-3, 100.0)
+    q_units: str = "si"
     r_scale: float = 1.0
     p0: tuple[float, float, float, float] = (1e-9, 1e-4, 1e-3, 1e-2)
     substeps: int = 10
@@ -51,6 +57,8 @@ class EKFTuning:
             return "substeps", "must be >= 1"
         if self.epsilon < 0 or self.persistence_s < 0:
             return "epsilon", "epsilon and persistence_s must be >= 0"
+        if self.q_units not in Q_UNITS:
+            return "q_units", f"{self.q_units!r} is not one of {', '.join(Q_UNITS)}"
         if self.implementation not in IMPLEMENTATIONS:
             return "implementation", f"must be one of {', '.join(IMPLEMENTATIONS)}"
         return None
@@ -74,6 +82,7 @@ class EKF(Detector):
             observations,
             model,
             q=t.q,
+            q_units=t.q_units,
             r_scale=t.r_scale,
             p0=t.p0,
             substeps=t.substeps,

@@ -7,11 +7,20 @@ from pathlib import Path
 import typer
 
 from ..errors import InputError
-from ..study.campaign import build_contenders
+from ..study.campaign import Contender, build_contenders
 from .app import app
 
 plot_app = typer.Typer(help="Figures: one run (the paper's Fig. 1-5) or a campaign.", no_args_is_help=True)
 app.add_typer(plot_app, name="plot")
+
+
+def _contenders(detector: list[str], tuning: list[str], set_: list[str]) -> list[Contender]:
+    """Plain ids take --tuning/--set; ``ID=TUNING,KEY=VALUE`` specs (as in compare) stand alone."""
+    from ..study.compare import parse_contender_spec
+
+    plain = [d for d in detector if "=" not in d and "," not in d]
+    built = dict(zip(plain, build_contenders(plain, tuning, set_), strict=True))
+    return [built[d] if d in built else parse_contender_spec(d) for d in detector]
 
 
 @plot_app.command("run")
@@ -21,17 +30,26 @@ def plot_run_command(
     ),
     run: int = typer.Option(0, "--run", min=0, help="Run index."),
     seed: int = typer.Option(2026, "--seed", min=0, help="Master seed."),
-    detector: list[str] = typer.Option(["ekf", "aekf"], "--detector", "-d", help="Detector (repeatable)."),
+    detector: list[str] = typer.Option(
+        ["ekf", "aekf"],
+        "--detector",
+        "-d",
+        help="Detector, or ID=TUNING[,KEY=VALUE...] as in compare (repeatable).",
+    ),
     tuning: list[str] = typer.Option([], "--tuning", help="DETECTOR=NAME_OR_PATH (repeatable)."),
     set_: list[str] = typer.Option([], "--set", help="DETECTOR.KEY=VALUE (repeatable)."),
-    aekf_q: bool = typer.Option(False, "--aekf-q", help="Also Fig. 3: the EKF run with the A-EKF's Q."),
-    out: Path = typer.Option(Path("figures"), "--out", "-o", help="Output folder."),
+    aekf_q: bool = typer.Option(
+        True, "--aekf-q/--no-aekf-q", help="Fig. 3: the EKF run with each A-EKF's Q (default: drawn)."
+    ),
+    out: Path | None = typer.Option(
+        None, "--out", "-o", help="Output folder (default results/figures/SCENARIO-runR-seedS)."
+    ),
     svg: bool = typer.Option(False, "--svg", help="Also write SVG."),
 ) -> None:
     """Simulate one trial, run the detectors and write the figures with their data as CSV."""
     from ..study.plots import plot_run
 
-    paths = plot_run(scenario, run, seed, build_contenders(detector, tuning, set_), out, svg, aekf_q)
+    paths = plot_run(scenario, run, seed, _contenders(detector, tuning, set_), out, svg, aekf_q)
     for p in paths:
         typer.echo(f"wrote {p}")
 

@@ -16,6 +16,7 @@ INNOVATION_KINDS = ("residual", "prediction")
 NORMALISATIONS = ("none", "baseline")
 Q_SCALINGS = ("boizot", "fault-only")
 IMPLEMENTATIONS = ("compiled", "reference")
+Q_UNITS = ("si", "normalised")
 
 
 @dataclass(frozen=True)
@@ -35,6 +36,32 @@ class AdaptiveSettings:
     prediction_substeps: int = 5
 
 
+def state_scales(model: NominalModel) -> np.ndarray:
+    """Scale of each state in the ``normalised`` reading of Q: (half stroke, no-load speed, 1, 1).
+
+    x1 is divided by the rod's half stroke ``r sin(25 deg)`` (46.5 mm nominal), x2 by the no-load
+    rod speed ``phi_n / Ap`` (0.1 m/s nominal); x3 (pressure / Ps) and x4 are already
+    dimensionless. Both scales come from the nominal model, never from the sampled plant.
+    """
+    a = model.plant.actuator
+    return np.array([a.stroke_m, a.phi_n / a.Ap, 1.0, 1.0])
+
+
+def q_in_si(q: tuple[float, ...], q_units: str, model: NominalModel) -> np.ndarray:
+    """Diagonal of Q in SI state-rate units, (state unit / s)^2, from a tuning's ``q``.
+
+    ``si``: ``q`` is already in (m/s)^2, (m/s^2)^2, (1/s)^2, (1/s)^2.
+    ``normalised``: ``q`` is for the state ``z = x / s`` (``s`` from :func:`state_scales`), so
+    ``Q_si = s^2 Q_z``: the same filter, written in normalised coordinates.
+    """
+    q_arr = np.array(q, dtype=float)
+    if q_units == "si":
+        return q_arr
+    if q_units == "normalised":
+        return q_arr * state_scales(model) ** 2
+    raise ValueError(f"q_units must be one of {', '.join(Q_UNITS)}, not {q_units!r}")
+
+
 def initial_state(obs: Observations, model: NominalModel) -> np.ndarray:
     """x0 = (y_0, 0, x3 balancing the nominal aero load at y_0, 1): connected and at rest."""
     a = model.plant.actuator
@@ -48,6 +75,7 @@ def run_augmented_filter(
     model: NominalModel,
     *,
     q: tuple[float, ...],
+    q_units: str = "si",
     r_scale: float,
     p0: tuple[float, ...],
     substeps: int,
@@ -59,7 +87,8 @@ def run_augmented_filter(
     """Run the EKF / A-EKF on the augmented model of eq. (14) and apply the band decision.
 
     Process noise enters per sample as ``Qd = Q * Ts^2`` (eq. 6 with ``Gamma = Ts I``): Q's
-    entries are variances of state-rate noise held over one sample, in (state unit / s)^2.
+    entries are variances of state-rate noise held over one sample, in (state unit / s)^2 of
+    the SI states or of the normalised ones (``q_units``, see :func:`q_in_si`).
     ``R = r_scale * (sigma_y^2 + LSB^2 / 12)`` from the nominal sensor.
     Decision: alarm while ``|x4_hat| <= epsilon`` for ``persistence_s``; indicator ``1 - x4_hat``.
     """
@@ -73,7 +102,7 @@ def run_augmented_filter(
         model.plant.actuator.M,
         model.sample_period,
         int(substeps),
-        np.array(q, dtype=float),
+        q_in_si(q, q_units, model),
         r_scale * model.measurement_variance,
         initial_state(obs, model),
         np.diag(np.array(p0, dtype=float)),

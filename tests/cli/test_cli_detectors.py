@@ -64,7 +64,7 @@ def test_check_detector_warns_on_a_noisy_plugin_and_fails_a_stuck_alarm(tmp_path
 def test_check_detector_bad_set_is_exit_2_one_line() -> None:
     res = fddbench("check-detector", "ekf", "--set", "q44=3")
     assert res.returncode == 2
-    assert len(res.stderr.strip().splitlines()) == 1 and "allowed: q, r_scale" in res.stderr
+    assert len(res.stderr.strip().splitlines()) == 1 and "allowed: q, q_units, r_scale" in res.stderr
 
 
 def test_check_detector_broken_plugin_exits_1(tmp_path) -> None:

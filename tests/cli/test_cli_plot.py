@@ -5,7 +5,10 @@ from __future__ import annotations
 import struct
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
+
+from fddbench.score.metrics import alarm_episodes
 
 from .test_cli_simulate import fddbench
 
@@ -19,10 +22,10 @@ def png_size(path: Path) -> tuple[int, int]:
 
 def test_plot_run_writes_the_paper_figures_with_data(tmp_path: Path) -> None:
     out = tmp_path / "figs"
-    res = fddbench("plot", "run", "--scenario", "addsafe-disconnection", "--run", "0",
-                   "-d", "ekf", "-d", "aekf", "-d", "linear-residual",
-                   "--aekf-q", "--svg", "--out", str(out))  # fmt: skip
+    res = fddbench("plot", "run", "--scenario", "addsafe-disconnection", "--run", "0", "-d", "ekf",
+                   "-d", "aekf", "-d", "linear-residual", "--svg", "--out", str(out))  # fmt: skip
     assert res.returncode == 0, res.stderr
+    # Fig. 3 (the EKF with the A-EKF's Q) is in the default set: the paper's numbering 1-5.
     stems = ["fig1_rod_and_force", "fig2_x4_estimates", "fig3_ekf_with_aekf_q", "fig4_error_zoom",
              "fig5_theta", "fig6_residual_statistic"]  # fmt: skip
     for stem in stems:
@@ -34,15 +37,46 @@ def test_plot_run_writes_the_paper_figures_with_data(tmp_path: Path) -> None:
     assert {"t_s", "x4_true", "ekf.x4_hat", "aekf.x4_hat", "aekf.alarm"} <= set(f2.columns) and len(
         f2
     ) == 2000
+    # Fig. 3 runs the EKF with the plotted A-EKF's own q and q_units.
     f3 = pd.read_csv(out / "fig3_ekf_with_aekf_q.csv")
-    assert "ekf=aekf-q.x4_hat" in f3.columns
+    assert "ekf with the Q of aekf.x4_hat" in f3.columns
     f4 = pd.read_csv(out / "fig4_error_zoom.csv")
     assert {"ekf.error", "ekf.three_sigma", "aekf.three_sigma"} <= set(f4.columns) and f4.t_s.min() >= 9.0
     f5 = pd.read_csv(out / "fig5_theta.csv")
     assert f5["aekf.theta"].min() >= 1.0
     f1 = pd.read_csv(out / "fig1_rod_and_force.csv")
-    assert (f1.loc[f1.t_s >= 10.0, "aero_force_over_stall"] == 0).all()
+    assert {"x1_m", "aero_force_n", "x1_over_stroke"} <= set(f1.columns)
+    assert (f1.loc[f1.t_s >= 10.0, "aero_force_n"] == 0).all()
     assert "linear-residual.statistic" in pd.read_csv(out / "fig6_residual_statistic.csv")
+
+
+def test_plot_run_draws_every_alarm_episode_including_false_alarms(tmp_path: Path) -> None:
+    # Run 2 of seed 7: the paper EKF wanders into the band several times before the fault.
+    res = fddbench("plot", "run", "-s", "addsafe-disconnection", "--run", "2", "--seed", "7",
+                   "-d", "ekf=paper", "-d", "aekf", "--out", str(tmp_path))  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    series = pd.read_csv(tmp_path / "fig2_x4_estimates.csv")
+    episodes = pd.read_csv(tmp_path / "fig2_x4_estimates_episodes.csv")
+    early = episodes[(episodes.contender == "ekf=paper") & (episodes.kind == "false alarm")]
+    assert len(early) >= 1 and (early.start_s < 10.0).all()
+    # The drawn episodes are exactly the scorer's episodes of the alarm written beside them.
+    t = series.t_s.to_numpy()
+    for name in ("ekf=paper", "aekf"):
+        spans = alarm_episodes(t, series[f"{name}.alarm"].to_numpy(bool), 1.0)
+        drawn = episodes[episodes.contender == name]
+        assert np.allclose(drawn.start_s, t[spans[:, 0]]) and np.allclose(drawn.end_s, t[spans[:, 1]])
+        assert (drawn.kind == "detection").sum() <= 1
+        assert set(drawn[drawn.start_s < 10.0].kind) <= {"false alarm"}
+    zoom = pd.read_csv(tmp_path / "fig4_error_zoom_episodes.csv")
+    assert (zoom.end_s >= 9.0).all() and (zoom.start_s <= 14.0).all()
+
+
+def test_plot_run_writes_under_results_by_default(tmp_path: Path) -> None:
+    res = fddbench("plot", "run", "-s", "addsafe-paper", "-d", "aekf=paper", "--no-aekf-q", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    out = tmp_path / "results" / "figures" / "addsafe-paper-run0-seed2026"
+    assert (out / "fig2_x4_estimates.png").exists() and not (out / "fig3_ekf_with_aekf_q.png").exists()
+    assert not (tmp_path / "figures").exists()
 
 
 def test_plot_campaign_and_run_with_plot(tmp_path: Path) -> None:

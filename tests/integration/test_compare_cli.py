@@ -17,7 +17,7 @@ def test_compare_detects_a_clearly_worse_tuning(tmp_path: Path) -> None:
         "-d",
         "ekf",
         "-d",
-        "ekf=aekf-q",
+        "ekf=aekf-q-si",
         "-d",
         "ekf",
         "--label",

@@ -21,7 +21,7 @@ calibration_runs = 4
 false_alarm_budget = 0.25
 tradeoff_budgets = [0.25, 0.5]
 contenders = [
-    { detector = "ekf" }, { detector = "ekf", tuning = "paper" }, { detector = "aekf", tuning = "paper" },
+    { detector = "ekf" }, { detector = "ekf", tuning = "paper-si" }, { detector = "aekf", tuning = "paper" },
 ]
 """
 
@@ -43,10 +43,10 @@ def test_generate_then_check_is_clean_and_edits_are_caught(suite_dir: Path) -> N
     frame = pd.read_csv(suite_dir / "results.csv")
     assert {"rank", "contender", "aliases", "detection_rate_at_budget", "threshold_at_budget"} <= set(frame)
     assert (suite_dir / "results.json").exists()
-    # ekf and ekf=paper resolve to the same parameters: one row per scenario, with its alias.
-    assert frame["contender"].tolist().count("ekf") == 3 and "ekf=paper" not in set(frame["contender"])
-    assert set(frame.loc[frame["contender"] == "ekf", "aliases"]) == {"ekf=paper"}
-    assert "`ekf` (= `ekf=paper`)" in readme
+    # ekf and ekf=paper-si resolve to the same parameters: one row per scenario, with its alias.
+    assert frame["contender"].tolist().count("ekf") == 3 and "ekf=paper-si" not in set(frame["contender"])
+    assert set(frame.loc[frame["contender"] == "ekf", "aliases"]) == {"ekf=paper-si"}
+    assert "`ekf` (= `ekf=paper-si`)" in readme
     # Fault-free scenarios are not ranked.
     assert frame.loc[frame["scenario"] == "addsafe-nominal", "rank"].isna().all()
     assert check(suite, suite_dir, jobs=2) == []
@@ -144,5 +144,6 @@ def test_suite_validation(tmp_path: Path, text: str, key: str) -> None:
 def test_builtin_suite_lists_every_builtin_tuning() -> None:
     suite = load_suite(Path(__file__).resolve().parents[2] / "leaderboard" / "suite.toml")
     names = {c.name for c in suite.contenders}
-    assert {"ekf", "ekf=paper", "ekf=aekf-q", "aekf", "aekf=paper", "aekf=boizot", "linear-residual"} <= names
+    assert {"ekf", "ekf=paper", "ekf=paper-si", "ekf=aekf-q", "ekf=aekf-q-si", "aekf", "aekf=paper",
+            "aekf=paper-si", "aekf=boizot", "linear-residual"} <= names  # fmt: skip
     assert {"addsafe-disconnection", "addsafe-nominal", "addsafe-quiet"} <= set(suite.scenarios)

@@ -1,61 +1,128 @@
-"""The paper's qualitative results (sec. V) as acceptance tests on addsafe-disconnection.
+"""The paper's qualitative results (sec. V) as acceptance tests, in both settings.
 
-The EKF runs with the paper's tuning (its printed Q), the A-EKF with our calibrated default.
-Each claim is checked over the same 20 Monte Carlo runs (parametric uncertainty, turbulence,
-sensor noise), so these are statements about the population, not one lucky trace.
+``addsafe-paper`` is the paper's own case (nominal plant, no turbulence), where the ``paper``
+tunings (Q in normalised state units) must reproduce Fig. 2-5. ``addsafe-disconnection`` adds
+parametric uncertainty and turbulence, where we state what still holds. Rates are judged with
+their Wilson interval over ``RUNS`` (50) runs, never as a zero on one seed. The same facts make
+the table in ``detectors/README.md``; the last test keeps it current.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from .paper_runs import RUNS, paper_runs
+from fddbench.score.stats import wilson_interval
 
-DISC, QUIET = "addsafe-disconnection", "addsafe-quiet"
+from .paper_runs import (
+    DISC,
+    DISC_FF,
+    PAPER,
+    PAPER_FF,
+    QUIET,
+    RUNS,
+    claims_table,
+    delays,
+    paper_runs,
+    readme_table,
+)
 
 
-def _delays(rows: list[dict]) -> np.ndarray:
-    return np.array([np.nan if r["detection"] is None else r["detection"] - r["t_f"] for r in rows])
+def _rate(flags) -> tuple[float, float, float]:
+    k, n = int(np.sum(flags)), len(flags)
+    return (k / n, *wilson_interval(k, n))
 
 
-def test_claim1_both_filters_detect_and_aekf_never_alarms_early() -> None:
-    ekf, aekf = paper_runs(DISC, "ekf", "paper"), paper_runs(DISC, "aekf")
-    d_ekf, d_aekf = _delays(ekf), _delays(aekf)
-    assert np.mean(~np.isnan(d_ekf)) >= 0.9
-    assert np.mean(~np.isnan(d_aekf)) >= 0.9
-    assert sum(r["false_alarms"] for r in aekf) == 0
-    # The paper's EKF (Q44 = 100) wanders into the band on a few uncertain runs; see README.
-    assert sum(r["false_alarms"] > 0 for r in ekf) <= 0.15 * RUNS
+def _fa_runs(scenario: str, detector: str, tuning: str | None) -> list[bool]:
+    return [r["false_alarms"] > 0 for r in paper_runs(scenario, detector, tuning)]
+
+
+# --- addsafe-paper: the paper's own setting -----------------------------------------------
+
+
+def test_paper_aekf_detects_fast_with_no_false_alarm_run() -> None:
+    d = delays(paper_runs(PAPER, "aekf", "paper"))
+    assert np.mean(~np.isnan(d)) >= 0.9 and np.nanmedian(d) < 1.5, d
+    assert not any(_fa_runs(PAPER, "aekf", "paper"))
+    # Over 50 fault-free runs as well: the upper bound of the false-alarm-run rate stays < 10 %.
+    rate, _, hi = _rate(_fa_runs(PAPER_FF, "aekf", "paper"))
+    assert rate == 0.0 and hi < 0.1, (rate, hi)
+
+
+def test_paper_ekf_detects_and_both_filters_detect_every_run() -> None:
+    for det in ("ekf", "aekf"):
+        _, lo, _ = _rate(~np.isnan(delays(paper_runs(PAPER, det, "paper"))))
+        assert lo > 0.9, (det, lo)
+    _, _, hi = _rate(_fa_runs(PAPER_FF, "ekf", "paper"))
+    assert hi < 0.1, hi
+
+
+def test_paper_aekf_is_steadier_before_the_fault() -> None:
+    s_ekf = np.median([r["pre_std"] for r in paper_runs(PAPER, "ekf", "paper")])
+    s_aekf = np.median([r["pre_std"] for r in paper_runs(PAPER, "aekf", "paper")])
+    assert s_aekf < s_ekf / 5, (s_aekf, s_ekf)
+
+
+def test_paper_ekf_with_aekf_q_does_not_converge_within_5s() -> None:
+    d = delays(paper_runs(PAPER, "ekf", "aekf-q"))
+    assert np.mean(d <= 5.0) <= 0.1, d  # NaN (never) compares False
+
+
+def test_paper_theta_stays_near_1_then_rises_at_the_fault() -> None:
+    rows = paper_runs(PAPER, "aekf", "paper")
+    assert max(r["theta_pre_max"] for r in rows) < 1.5
+    assert min(r["theta_post_max"] for r in rows) > 5.0
+    assert np.median([r["theta_end"] for r in rows]) < 1.5  # back to 1 by the end of the run
+
+
+def test_si_reading_of_q_is_why_the_printed_aekf_failed() -> None:
+    # With Q read in SI units, Qd11 = 1e-9 m^2 is ~2 R: x1..x3 absorb the fault and theta never
+    # rises. This is the reason the `paper` tunings use the normalised reading.
+    d = delays(paper_runs(PAPER, "aekf", "paper-si"))
+    assert np.mean(~np.isnan(d)) <= 0.1, d
+    assert np.median([r["theta_post_max"] for r in paper_runs(PAPER, "aekf", "paper-si")]) < 1.5
+
+
+def test_aekf_error_after_the_fault_is_outside_3_sigma_even_in_the_paper_setting() -> None:
+    # Fig. 4's claim, judged in [t_f, t_f + 2 s]: the A-EKF is overconfident during the
+    # transient (NEES >> 1) in both settings. If this fails, the filter now meets the claim:
+    # update detectors/README.md and this test.
+    for scenario, tuning in ((PAPER, "paper"), (DISC, None)):
+        rows = paper_runs(scenario, "aekf", tuning)
+        assert np.mean([r["within_3sigma_pre_fault"] for r in rows]) >= 0.99
+        assert np.mean([r["within_3sigma_post_fault"] for r in rows]) < 0.9, scenario
+
+
+# --- addsafe-disconnection: parametric uncertainty and turbulence ------------------------
+
+
+def test_uncertainty_makes_the_paper_tunings_raise_false_alarms() -> None:
+    # theta saturates before the fault when I's level moves with the sampled parameters.
+    for det in ("ekf", "aekf"):
+        _, lo, _ = _rate(_fa_runs(DISC_FF, det, "paper"))
+        assert lo > 0.05, (det, lo)
+    assert np.median([r["theta_pre_max"] for r in paper_runs(DISC, "aekf", "paper")]) > 5.0
+
+
+def test_defaults_detect_every_run_with_few_false_alarms() -> None:
+    d_ekf, d_aekf = delays(paper_runs(DISC, "ekf")), delays(paper_runs(DISC, "aekf"))
+    for d in (d_ekf, d_aekf):
+        assert _rate(~np.isnan(d))[1] > 0.9
     both = ~np.isnan(d_ekf) & ~np.isnan(d_aekf)
-    gap = np.median(d_aekf[both] - d_ekf[both])
-    assert gap < 0.5, f"median A-EKF - EKF detection gap {gap:.2f} s"
+    assert np.median(d_aekf[both] - d_ekf[both]) < 0.5
+    # Rates with their interval: the calibrated A-EKF's upper bound is below the EKF's rate.
+    fa_aekf, fa_ekf = _rate(_fa_runs(DISC_FF, "aekf", None)), _rate(_fa_runs(DISC_FF, "ekf", None))
+    assert fa_aekf[2] <= 0.15 and fa_aekf[0] < fa_ekf[0], (fa_aekf, fa_ekf)
 
 
-def test_claim2_aekf_steadier_before_the_fault() -> None:
-    s_ekf = np.median([r["pre_std"] for r in paper_runs(DISC, "ekf", "paper")])
+def test_defaults_aekf_steadier_and_ekf_with_its_q_too_rigid() -> None:
+    s_ekf = np.median([r["pre_std"] for r in paper_runs(DISC, "ekf")])
     s_aekf = np.median([r["pre_std"] for r in paper_runs(DISC, "aekf")])
     assert s_aekf < 0.5 * s_ekf, (s_aekf, s_ekf)
+    d = delays(paper_runs(DISC, "ekf", "aekf-q-si"))
+    assert np.mean(d <= 5.0) <= 0.1, d
 
 
-def test_claim3_ekf_with_aekf_q_does_not_reach_the_band_within_5s() -> None:
-    d = _delays(paper_runs(DISC, "ekf", "aekf-q"))
-    assert np.all(np.isnan(d) | (d > 5.0)), d
-
-
-def test_claim4_aekf_error_inside_3_sigma_is_judged_after_the_fault() -> None:
-    # Fig. 4: the error stays inside +-3 sigma. Pooled over the run this reads ~0.95, but the
-    # pre-fault half is ~1 by construction; the claim is about the transient after the fault.
-    rows = paper_runs(DISC, "aekf")
-    pre = np.mean([r["within_3sigma_pre_fault"] for r in rows])
-    post = np.mean([r["within_3sigma_post_fault"] for r in rows])
-    assert pre >= 0.99, pre
-    # Measured: ~0.61 in [t_f, t_f + 2 s] (NEES ~40): the A-EKF is overconfident during the
-    # transient, so the paper's claim does not hold on this plant (detectors/README.md). If this
-    # assertion fails, the filter now meets the claim: update the README and this test.
-    assert post < 0.9, post
-
-
-def test_claim5_theta_near_1_before_rises_after_and_returns() -> None:
+def test_defaults_theta_near_1_before_rises_after_and_returns() -> None:
     rows = paper_runs(DISC, "aekf")
     pre = np.array([r["theta_pre_max"] for r in rows])
     peak = np.array([r["theta_post_max"] for r in rows])
@@ -65,9 +132,18 @@ def test_claim5_theta_near_1_before_rises_after_and_returns() -> None:
     assert np.median(end) < 0.25 * np.median(peak) and np.mean(end < 0.5 * peak) >= 0.8, (end, peak)
 
 
-def test_claim6_quiet_rod_is_slower_or_missed() -> None:
-    for det, tuning in (("ekf", "paper"), ("aekf", None)):
-        moving, quiet = _delays(paper_runs(DISC, det, tuning)), _delays(paper_runs(QUIET, det, tuning))
+def test_quiet_rod_is_slower_or_missed() -> None:
+    for det, tuning in (("ekf", None), ("aekf", None)):
+        moving = delays(paper_runs(DISC, det, tuning)[:20])
+        quiet = delays(paper_runs(QUIET, det, tuning, 20))
         rate_m, rate_q = np.mean(~np.isnan(moving)), np.mean(~np.isnan(quiet))
         slower = np.nanmedian(quiet) > np.nanmedian(moving) if rate_q > 0 else True
-        assert rate_q < rate_m or slower, (det, rate_m, rate_q, np.nanmedian(moving), np.nanmedian(quiet))
+        assert rate_q < rate_m or slower, (det, rate_m, rate_q)
+
+
+def test_readme_table_is_current() -> None:
+    assert RUNS >= 50
+    assert readme_table() == claims_table().strip(), (
+        "detectors/README.md's paper-claims table is stale: "
+        "run `python tests/integration/paper_runs.py --write`"
+    )

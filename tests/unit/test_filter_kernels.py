@@ -147,3 +147,23 @@ def test_linearisation_matches_analytic_jacobian() -> None:
     assert np.all(np.abs(np.linalg.eigvals(Ad - np.outer(L, C))) < 1.0)
     assert S > model.measurement_variance
     assert isinstance(control.ss(Ad, Bd[:, None], C[None, :], 0, model.sample_period), control.StateSpace)
+
+
+@pytest.mark.parametrize("detector", ["ekf", "aekf"])
+def test_q_in_normalised_units_is_the_same_filter_as_converted_si(detector: str) -> None:
+    # z = (x1 / half stroke, x2 / no-load speed, x3, x4): Q_si = diag(s^2) Q_z.
+    trial, model = _trial()
+    a = model.plant.actuator
+    scales = np.array([a.r * np.sin(np.radians(25.0)), a.phi_n / a.Ap, 1.0, 1.0])
+    assert scales == pytest.approx([0.0465, 0.1, 1.0, 1.0], rel=2e-3)
+    q_z = (1e-5, 1e-3, 1e-3, 1e-2)
+    q_si = ",".join(repr(float(v)) for v in np.array(q_z) * scales**2)
+    base = {"innovation": "residual", "normalisation": "none"} if detector == "aekf" else {}
+    norm = make_detector(detector, None, {**base, "q": ",".join(map(str, q_z)), "q_units": "normalised"})
+    si = make_detector(detector, None, {**base, "q": q_si, "q_units": "si"})
+    out_n, out_s = norm.run(trial.observations, model), si.run(trial.observations, model)
+    np.testing.assert_array_equal(out_n.states, out_s.states)
+    np.testing.assert_array_equal(out_n.state_variances, out_s.state_variances)
+    # ... and the units matter: the same numbers read as SI give another filter.
+    raw = make_detector(detector, None, {**base, "q": ",".join(map(str, q_z)), "q_units": "si"})
+    assert not np.allclose(raw.run(trial.observations, model).estimate, out_n.estimate)

@@ -18,6 +18,14 @@ def test_tunings_listed_and_loaded() -> None:
     assert {"default", "paper", "boizot"} <= set(list_tunings("aekf"))
     assert make_detector("ekf", "paper").params()["q"] == (1e-5, 1e-3, 1e-3, 1e2)
     assert make_detector("aekf", "paper").params()["q"] == (1e-5, 1e-3, 1e-3, 1e-2)
+    # The paper's tunings read Q in normalised state units; the SI reading keeps its own name.
+    assert {"paper-si", "aekf-q-si"} <= set(list_tunings("ekf")) and "paper-si" in list_tunings("aekf")
+    for det in ("ekf", "aekf"):
+        assert make_detector(det, "paper").params()["q_units"] == "normalised"
+        assert make_detector(det, "paper-si").params()["q_units"] == "si"
+    assert make_detector("ekf", "aekf-q").params()["q_units"] == "normalised"
+    # The ekf default is the printed Q in SI units, exactly the paper-si tuning.
+    assert make_detector("ekf").params() == make_detector("ekf", "paper-si").params()
 
 
 def test_overrides_are_coerced_and_reported_by_params() -> None:
@@ -33,6 +41,7 @@ def test_overrides_are_coerced_and_reported_by_params() -> None:
         ({"substeps": "many"}, "expected int"),
         ({"innovation": "psychic"}, "residual, prediction"),
         ({"gamma0": "9", "gamma1": "8"}, "greater than gamma0"),
+        ({"q_units": "imperial"}, "si, normalised"),
     ],
 )
 def test_bad_overrides_are_one_line_errors(overrides, fragment) -> None:
