@@ -40,7 +40,7 @@ def bench(n_sub: int, n_compiled: int = 200_000, n_reference: int = 300) -> None
         common = (x0, n_sub, 1e-4, x_cmd, noise, 22e-6, 200.0)
         if label == "compiled":
             args = (*common, eff.connection, eff.mass, eff.u_offset, eff.u_override, eff.y_bias,
-                    eff.jammed, gain, ch, p)  # fmt: skip
+                    eff.jammed, gain, ch, p, eff.leak_factor, eff.supply, eff.y_hold)  # fmt: skip
             fn = simulate_closed_loop
             fn(*args)  # compile / load from cache
         else:

@@ -171,6 +171,9 @@ class DetectorOutput:
         Their variances (diagonal of P).
     traces : dict of str to ndarray, optional
         Named extra per-sample signals for plots (``theta``, ``innovation``, ...).
+    fault_class : str, optional
+        The fault kind the detector names at its alarm (isolation), e.g. ``"runaway"``; one of
+        ``fddbench list faults``. None: the detector only detects.
     """
 
     alarm: np.ndarray
@@ -180,6 +183,7 @@ class DetectorOutput:
     states: np.ndarray | None = None
     state_variances: np.ndarray | None = None
     traces: dict[str, np.ndarray] = field(default_factory=dict)
+    fault_class: str | None = None
 
     def arrays(self) -> dict[str, np.ndarray]:
         """Every per-sample array by name (traces prefixed ``trace.``)."""
@@ -199,6 +203,8 @@ def output_problem(out: object, n: int) -> str | None:
     """
     if not isinstance(out, DetectorOutput):
         return f"run() returned {type(out).__name__}, expected DetectorOutput"
+    if out.fault_class is not None and not (isinstance(out.fault_class, str) and 0 < len(out.fault_class) <= 64):
+        return f"fault_class must be a short string naming a fault kind, got {out.fault_class!r}"
     for name, arr in out.arrays().items():
         a = np.asarray(arr)
         if a.ndim == 0 or a.shape[0] != n:

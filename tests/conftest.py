@@ -43,10 +43,12 @@ def builtin_data(sid: str) -> dict[str, Any]:
 def scenario_file(tmp_path: Path):
     """Factory: ``scenario_file(base_id, {table: {key: value}}, drop=[...]) -> Path``."""
 
-    def make(base: str = "addsafe-disconnection", changes: dict | None = None, drop=()) -> Path:
+    def make(
+        base: str = "addsafe-disconnection", changes: dict | None = None, drop=(), replace_tables=()
+    ) -> Path:
         data = copy.deepcopy(builtin_data(base))
         for k, v in (changes or {}).items():
-            if isinstance(v, dict) and isinstance(data.get(k), dict):
+            if isinstance(v, dict) and isinstance(data.get(k), dict) and k not in replace_tables:
                 data[k].update(v)
             else:
                 data[k] = v

@@ -21,7 +21,9 @@ TRACE_COLUMNS = (
     "y_m",
     "qbar_pa",
     "alpha_rad",
+    "alpha_true_rad",
     "p_rad_s",
+    "p_true_rad_s",
     "v_mps",
     "x1_m",
     "x2_mps",
@@ -52,7 +54,9 @@ def simulate_command(
             "y_m": o.y,
             "qbar_pa": o.qbar,
             "alpha_rad": o.alpha,
+            "alpha_true_rad": trial.truth.alpha,
             "p_rad_s": o.p,
+            "p_true_rad_s": trial.truth.p,
             "v_mps": o.V,
             "x1_m": x[:, 0],
             "x2_mps": x[:, 1],
@@ -75,6 +79,7 @@ def simulate_command(
         "seed": seed,
         "fault_kind": sc.fault.kind,
         "fault_time_s": trial.fault_time,
+        "fault_values": trial.truth.fault_values,
         "parameters": trial.parameters,
     }
     try:

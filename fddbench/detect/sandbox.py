@@ -244,7 +244,9 @@ def _serve(conn: Any, ref: DetectorRef) -> None:
                 seconds = time.perf_counter() - t0
                 if _digest(obs, model) != before:
                     raise RuntimeError("the detector modified its observations or model in place")
-                reply = _pack({"status": "ok", "seconds": seconds}, _output_arrays(out, kind == b"s"))
+                fault_class = getattr(out, "fault_class", None)
+                head = {"status": "ok", "seconds": seconds, "fault_class": fault_class}
+                reply = _pack(head, _output_arrays(out, kind == b"s"))
             elif kind == b"f":  # a fresh instance
                 det = build()
                 reply = _pack({"status": "ok"})
@@ -622,7 +624,7 @@ class Sandbox:
         if header.get("status") != "ok":
             return Outcome("error", None, str(header.get("message", "unknown error")), elapsed)
         try:
-            out = _output_from_arrays(arrays, n_samples)
+            out = _output_from_arrays(arrays, n_samples, header.get("fault_class"))
             seconds = float(header.get("seconds", elapsed))
         except (ValueError, TypeError) as exc:
             return Outcome("error", None, str(exc), elapsed)
@@ -644,7 +646,7 @@ class Sandbox:
             raise RuntimeError(got[0].get("message", "unknown error"))
 
 
-def _output_from_arrays(arrays: dict[str, np.ndarray], n: int) -> DetectorOutput:
+def _output_from_arrays(arrays: dict[str, np.ndarray], n: int, fault_class: Any = None) -> DetectorOutput:
     if "alarm" not in arrays or "indicator" not in arrays:
         raise ValueError("output lacks alarm or indicator")
     traces = {k[len("trace.") :]: v for k, v in arrays.items() if k.startswith("trace.")}
@@ -656,6 +658,7 @@ def _output_from_arrays(arrays: dict[str, np.ndarray], n: int) -> DetectorOutput
         states=arrays.get("states"),
         state_variances=arrays.get("state_variances"),
         traces=traces,
+        fault_class=fault_class,
     )
     problem = output_problem(out, n)
     if problem:

@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from .aero import rod_force
-from .params import P_AP, P_B, P_CHD, P_E, P_L, P_PHIN, P_PS, P_R, P_VM
+from .params import DEFLECTION_LIMIT_RAD, P_AP, P_B, P_CHD, P_E, P_L, P_PHIN, P_PS, P_R, P_VM
 
 
 def rhs_reference(
@@ -20,6 +20,8 @@ def rhs_reference(
     ch_const: float,
     p: np.ndarray,
     jammed: bool = False,
+    leak_factor: float = 1.0,
+    supply: float = 1.0,
 ) -> np.ndarray:
     """Right-hand side of eq. (14): derivative of ``x = (x1, x2, x3, x4)``.
 
@@ -44,6 +46,11 @@ def rhs_reference(
         Plant vector from :meth:`PlantParams.vector`.
     jammed : bool
         Rod mechanically locked: no motion, the pressure still responds to the valve.
+    leak_factor : float
+        Multiplies the leakage L (an internal-leakage fault).
+    supply : float
+        Supply pressure as a fraction of Ps (a pressure-loss fault): the valve's pressure drop
+        becomes ``supply - sign(u) x3``.
     """
     x1, x2, x3, x4 = x
     if jammed:
@@ -51,9 +58,9 @@ def rhs_reference(
     force = x4 * rod_force(x1, gain, ch_const, p[P_CHD], p[P_R])
     accel = (p[P_AP] * p[P_PS] * x3 - p[P_B] * x2 + force) / mass
     # Clipped at zero: |x3| > 1 is unphysical but an integrator overshoot must not produce NaN.
-    valve_flow = p[P_PHIN] / p[P_AP] * np.sqrt(max(0.0, 1.0 - np.sign(u) * x3)) * u
+    valve_flow = p[P_PHIN] / p[P_AP] * np.sqrt(max(0.0, supply - np.sign(u) * x3)) * u
     compressibility = 2.0 * p[P_E] * p[P_VM] / (p[P_VM] ** 2 - (p[P_AP] * x1) ** 2) * p[P_AP] / p[P_PS]
-    dx3 = compressibility * (valve_flow - p[P_L] * x3 - x2)
+    dx3 = compressibility * (valve_flow - leak_factor * p[P_L] * x3 - x2)
     if jammed:
         return np.array([0.0, 0.0, dx3, 0.0])
     return np.array([x2, accel, dx3, 0.0])
@@ -90,9 +97,11 @@ def simulate_reference(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Closed-loop truth simulation, the readable oracle of ``kernels.simulate_closed_loop``.
 
-    At sample k the computer reads ``y_k = quantise(x1(t_k) + noise_k + y_bias_k)``, sends
-    ``u_k = sat(K (x_cmd_k - y_k))`` (modified by the fault effects) and holds it for
-    ``n_sub`` RK4 steps of size ``h``.
+    At sample k the computer reads ``y_k = quantise(x1(t_k) + noise_k + y_bias_k)`` and sends
+    ``u_k = sat(K (x_cmd_k - y_k))``; the valve receives ``u_k`` as modified downstream by the
+    fault effects (offset or override, saturated) and holds it for
+    ``n_sub`` RK4 steps of size ``h``; the rod stops at ``+-r sin(25 deg)``. Where ``y_hold_k`` is set the sensor is stuck and
+    repeats ``y_k-1``; ``leak_factor`` and ``supply`` scale the leakage and the supply pressure.
 
     Returns
     -------
@@ -101,26 +110,49 @@ def simulate_reference(
     y : ndarray, shape (n,)
         Measured rod position [m].
     u : ndarray, shape (n,)
-        Valve command [-].
+        The computer's valve command [-] (what a detector sees).
+    u_valve : ndarray, shape (n,)
+        What the valve received after fault effects [-] (truth).
     """
     n = len(x_cmd)
     X = np.empty((n, 4))
     y = np.empty(n)
     u = np.empty(n)
+    ua = np.empty(n)
     x = np.array([x0[0], x0[1], x0[2], 1.0])
     for k in range(n):
         x[3] = effects["connection"][k]
         X[k] = x
-        y[k] = quantise(x[0] + noise[k] + effects["y_bias"][k], quant_step)
+        if effects["y_hold"][k] and k > 0:
+            y[k] = y[k - 1]
+        else:
+            y[k] = quantise(x[0] + noise[k] + effects["y_bias"][k], quant_step)
+        u_fcc = K * (x_cmd[k] - y[k])
+        u[k] = min(1.0, max(-1.0, u_fcc))
         if np.isnan(effects["u_override"][k]):
-            uk = K * (x_cmd[k] - y[k]) + effects["u_offset"][k]
+            uk = u_fcc + effects["u_offset"][k]
         else:
             uk = effects["u_override"][k]
         uk = min(1.0, max(-1.0, uk))
-        u[k] = uk
-        args = (uk, effects["mass"][k], gain[k], ch_const[k], p, bool(effects["jammed"][k]))
+        ua[k] = uk
+        args = (
+            uk,
+            effects["mass"][k],
+            gain[k],
+            ch_const[k],
+            p,
+            bool(effects["jammed"][k]),
+            effects["leak_factor"][k],
+            effects["supply"][k],
+        )
+        stop = p[P_R] * np.sin(DEFLECTION_LIMIT_RAD)
         for _ in range(n_sub):
             x = rk4_reference(x, h, *args)
             if effects["jammed"][k]:
                 x[1] = 0.0
-    return X, y, u
+            # End stops at the deflection limit (inelastic): the rod stays at the stop.
+            if abs(x[0]) > stop:
+                x[0] = np.sign(x[0]) * stop
+                if x[1] * x[0] > 0.0:
+                    x[1] = 0.0
+    return X, y, u, ua

@@ -12,7 +12,9 @@ import math
 import numpy as np
 from numba import njit
 
-from .params import P_AP, P_B, P_CHD, P_E, P_L, P_PHIN, P_PS, P_R, P_VM
+from .params import DEFLECTION_LIMIT_RAD, P_AP, P_B, P_CHD, P_E, P_L, P_PHIN, P_PS, P_R, P_VM
+
+_SIN_LIMIT = math.sin(DEFLECTION_LIMIT_RAD)
 
 
 @njit(cache=True, inline="always")
@@ -25,6 +27,12 @@ def rhs(x1, x2, x3, x4, u, mass, gain, ch_const, p, jammed):
 @njit(cache=True, inline="always")
 def _constants(p, mass):
     # Hoisted out of the RK4 loop: these do not change within a sample interval.
+    return _constants_l(p, mass, 1.0)
+
+
+@njit(cache=True, inline="always")
+def _constants_l(p, mass, leak_factor):
+    # The truth's leakage may change at a fault (``leak_factor``); the filters' never does.
     ap = p[P_AP]
     return (
         ap * p[P_PS],
@@ -34,7 +42,7 @@ def _constants(p, mass):
         2.0 * p[P_E] * p[P_VM] * ap / p[P_PS],
         p[P_VM] * p[P_VM],
         ap * ap,
-        p[P_L],
+        p[P_L] * leak_factor,
         1.0 / p[P_R],
         p[P_CHD],
     )
@@ -54,6 +62,13 @@ def deflection(x1, inv_r):
 
 @njit(cache=True, inline="always")
 def _rhs_c(x1, x2, x3, x4, u, gain, ch_const, jammed, c):
+    return _rhs_s(x1, x2, x3, x4, u, gain, ch_const, jammed, c, 1.0)
+
+
+@njit(cache=True, inline="always")
+def _rhs_s(x1, x2, x3, x4, u, gain, ch_const, jammed, c, supply):
+    # ``supply``: supply pressure as a fraction of the nominal Ps (a pressure-loss fault); the
+    # valve's pressure drop is then supply - sign(u) x3 in units of the nominal Ps.
     stall, inv_m, b, v_max, comp_num, vm2, ap2, leak, inv_r, chd = c
     if jammed:
         x2 = 0.0
@@ -61,7 +76,7 @@ def _rhs_c(x1, x2, x3, x4, u, gain, ch_const, jammed, c):
     force = x4 * gain * (ch_const + chd * delta) / cosd
     accel = (stall * x3 - b * x2 + force) * inv_m
     sgn = 1.0 if u > 0.0 else (-1.0 if u < 0.0 else 0.0)
-    arg = 1.0 - sgn * x3
+    arg = supply - sgn * x3
     if arg < 0.0:
         arg = 0.0
     flow = v_max * math.sqrt(arg) * u
@@ -72,21 +87,33 @@ def _rhs_c(x1, x2, x3, x4, u, gain, ch_const, jammed, c):
 
 
 @njit(cache=True, inline="always")
-def rk4_steps(x1, x2, x3, x4, n, h, u, mass, gain, ch_const, p, jammed):
+def rk4_steps(x1, x2, x3, x4, n, h, u, mass, gain, ch_const, p, jammed, leak_factor=1.0, supply=1.0):
     """``n`` RK4 steps of size ``h`` with constant inputs; returns the new (x1, x2, x3)."""
-    c = _constants(p, mass)
+    c = _constants_l(p, mass, leak_factor)
     hh = 0.5 * h
     h6 = h / 6.0
+    s = supply
+    stop = p[P_R] * _SIN_LIMIT
     for _ in range(n):
-        a1, a2, a3 = _rhs_c(x1, x2, x3, x4, u, gain, ch_const, jammed, c)
-        b1, b2, b3 = _rhs_c(x1 + hh * a1, x2 + hh * a2, x3 + hh * a3, x4, u, gain, ch_const, jammed, c)
-        c1, c2, c3 = _rhs_c(x1 + hh * b1, x2 + hh * b2, x3 + hh * b3, x4, u, gain, ch_const, jammed, c)
-        d1, d2, d3 = _rhs_c(x1 + h * c1, x2 + h * c2, x3 + h * c3, x4, u, gain, ch_const, jammed, c)
+        a1, a2, a3 = _rhs_s(x1, x2, x3, x4, u, gain, ch_const, jammed, c, s)
+        b1, b2, b3 = _rhs_s(x1 + hh * a1, x2 + hh * a2, x3 + hh * a3, x4, u, gain, ch_const, jammed, c, s)
+        c1, c2, c3 = _rhs_s(x1 + hh * b1, x2 + hh * b2, x3 + hh * b3, x4, u, gain, ch_const, jammed, c, s)
+        d1, d2, d3 = _rhs_s(x1 + h * c1, x2 + h * c2, x3 + h * c3, x4, u, gain, ch_const, jammed, c, s)
         x1 = x1 + h6 * (a1 + 2.0 * b1 + 2.0 * c1 + d1)
         x2 = x2 + h6 * (a2 + 2.0 * b2 + 2.0 * c2 + d2)
         x3 = x3 + h6 * (a3 + 2.0 * b3 + 2.0 * c3 + d3)
         if jammed:
             x2 = 0.0
+        # Mechanical end stops at the deflection limit: an inelastic stop (a runaway or an open
+        # loop drives the rod there; normal commands stay inside the stroke).
+        if x1 > stop:
+            x1 = stop
+            if x2 > 0.0:
+                x2 = 0.0
+        elif x1 < -stop:
+            x1 = -stop
+            if x2 < 0.0:
+                x2 = 0.0
     return x1, x2, x3
 
 
@@ -108,16 +135,20 @@ def simulate_closed_loop(
     gain,
     ch_const,
     p,
+    leak_factor,
+    supply,
+    y_hold,
 ):
     """Truth simulation with the FCC position loop closed on the measured position.
 
     See :func:`fddbench.plant.actuator.simulate_reference` for the definition; this is the same
-    computation in compiled scalar loops. Returns ``(X, y, u)``.
+    computation in compiled scalar loops. Returns ``(X, y, u, u_valve)``.
     """
     n = x_cmd.shape[0]
     X = np.empty((n, 4))
     y = np.empty(n)
     u = np.empty(n)
+    ua = np.empty(n)
     x1 = x0[0]
     x2 = x0[1]
     x3 = x0[2]
@@ -127,21 +158,30 @@ def simulate_closed_loop(
         X[k, 1] = x2
         X[k, 2] = x3
         X[k, 3] = x4
-        v = x1 + noise[k] + y_bias[k]
-        if quant_step > 0.0:
-            v = quant_step * math.floor(v / quant_step + 0.5)
+        if y_hold[k] and k > 0:
+            v = y[k - 1]  # the sensor is stuck: it repeats its last reading
+        else:
+            v = x1 + noise[k] + y_bias[k]
+            if quant_step > 0.0:
+                v = quant_step * math.floor(v / quant_step + 0.5)
         y[k] = v
+        uc = K * (x_cmd[k] - v)
+        # The computer's command (what it records, and a detector sees) ...
+        u[k] = min(1.0, max(-1.0, uc))
+        # ... and what the valve does: a fault may add to it or override it downstream.
         if math.isnan(u_override[k]):
-            uk = K * (x_cmd[k] - v) + u_offset[k]
+            uk = uc + u_offset[k]
         else:
             uk = u_override[k]
         if uk > 1.0:
             uk = 1.0
         elif uk < -1.0:
             uk = -1.0
-        u[k] = uk
-        x1, x2, x3 = rk4_steps(x1, x2, x3, x4, n_sub, h, uk, mass[k], gain[k], ch_const[k], p, jammed[k])
-    return X, y, u
+        ua[k] = uk
+        x1, x2, x3 = rk4_steps(
+            x1, x2, x3, x4, n_sub, h, uk, mass[k], gain[k], ch_const[k], p, jammed[k], leak_factor[k], supply[k]
+        )
+    return X, y, u, ua
 
 
 @njit(cache=True)

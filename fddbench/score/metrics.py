@@ -189,3 +189,16 @@ def consistency(
                 nees = (est[post] - tru[post]) ** 2 / np.maximum(var[post], 1e-300)
             out["nees_x4_post_fault"] = float(np.mean(nees))
     return out
+
+
+def isolation(detected: bool, fault_class: str | None, fault_kind: str) -> dict[str, object]:
+    """The kind a detector named and whether it is the true one.
+
+    ``isolated_kind`` is the detector's ``fault_class`` when it detected the fault (empty when
+    it did not detect or names no kind); ``isolated_correctly`` is True when that kind equals
+    the scenario's, False when it names another, and empty when nothing was named or the run
+    is fault-free (no kind to isolate).
+    """
+    if not detected or fault_class is None or fault_kind == "none":
+        return {"isolated_kind": None, "isolated_correctly": None}
+    return {"isolated_kind": fault_class, "isolated_correctly": fault_class == fault_kind}

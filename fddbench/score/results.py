@@ -12,12 +12,13 @@ from pathlib import Path
 from typing import Any
 
 #: Bump when columns are added, removed or change meaning.
-SCHEMA_VERSION = 2
+SCHEMA_VERSION = 3
 
 ID_COLUMNS = ("scenario", "contender", "detector", "tuning", "run", "seed", "status", "message")
 PARAMETER_COLUMNS = (
     "fault_kind",
     "fault_time_s",
+    "fault_magnitude",
     "E_pa",
     "B_ns_m",
     "L_m_s",
@@ -41,6 +42,8 @@ METRIC_COLUMNS = (
     "detected",
     "detection_time_s",
     "detection_delay_s",
+    "isolated_kind",
+    "isolated_correctly",
     "false_alarm_episodes",
     "alarm_onsets_pre_fault",
     "false_alarm_fraction",
@@ -156,7 +159,7 @@ def write_json_atomic(path: Path, data: dict[str, Any]) -> None:
     os.replace(tmp, path)
 
 
-STRING_COLUMNS = (*tuple(c for c in ID_COLUMNS if c not in ("run", "seed")), "fault_kind")
+STRING_COLUMNS = (*tuple(c for c in ID_COLUMNS if c not in ("run", "seed")), "fault_kind", "isolated_kind")
 
 
 def read_runs_frame(source: Any) -> Any:

@@ -46,6 +46,7 @@ def score_run(
         **m.detection_metrics(t, out.alarm, t_f, merge_gap_s),
         "detector_s_per_sample": seconds / n,
     }
+    row.update(m.isolation(bool(row["detected"]), out.fault_class, trial.truth.fault_kind))
     if out.estimate is not None:
         truth = trial.truth.x[:, 3]
         pre, post = m.estimate_rmse(t, out.estimate, truth, t_f)

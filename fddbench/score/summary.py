@@ -33,6 +33,10 @@ SUMMARY_COLUMNS = (
     "false_alarms_per_hour",
     "false_alarms_per_hour_lo",
     "false_alarms_per_hour_hi",
+    "isolated_runs",
+    "isolation_rate",
+    "isolation_rate_lo",
+    "isolation_rate_hi",
     "delay_median_s",
     "delay_median_lo_s",
     "delay_median_hi_s",
@@ -103,6 +107,12 @@ def summarise_group(g: pd.DataFrame) -> dict[str, Any]:
         row.update(
             false_alarms_per_hour=fa_total / hours, false_alarms_per_hour_lo=lo, false_alarms_per_hour_hi=hi
         )
+    named = detected[detected["isolated_kind"].notna()] if "isolated_kind" in detected else detected.iloc[0:0]
+    if len(named):
+        right = int((named["isolated_correctly"].astype(str).str.lower() == "true").sum())
+        lo, hi = wilson_interval(right, len(named))
+        row.update(isolated_runs=len(named), isolation_rate=right / len(named), isolation_rate_lo=lo,
+                   isolation_rate_hi=hi)  # fmt: skip
     if delays.size:
         for name, fn in (("median", np.median), ("mean", np.mean), ("p95", p95)):
             lo, hi = bootstrap_interval(delays, fn)
@@ -149,3 +159,16 @@ def summarise_overall(runs: pd.DataFrame, contender_order: list[str] | None = No
             row["scenario"] = "overall"
             rows.append(row)
     return pd.DataFrame(rows).reindex(columns=list(SUMMARY_COLUMNS))
+
+
+def confusion_matrix(runs: pd.DataFrame) -> pd.DataFrame:
+    """Isolation confusion counts: one row per (contender, true kind, named kind) over the
+    detected fault runs whose detector named a kind; empty when no contender isolates."""
+    cols = ["contender", "true_kind", "isolated_kind", "runs"]
+    if "isolated_kind" not in runs:
+        return pd.DataFrame(columns=cols)
+    ok = runs[(runs["status"] == "ok") & runs["isolated_kind"].notna() & (runs["isolated_kind"] != "")]
+    if ok.empty:
+        return pd.DataFrame(columns=cols)
+    g = ok.groupby(["contender", "fault_kind", "isolated_kind"], sort=False).size().reset_index(name="runs")
+    return g.rename(columns={"fault_kind": "true_kind"})[cols]

@@ -10,12 +10,14 @@ A value is either a plain number (fixed) or a table::
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from .tables import Table
 
 DIST_KINDS = ("fixed", "normal", "uniform", "lognormal")
+_MISSING = object()
 
 
 @dataclass(frozen=True)
@@ -65,14 +67,20 @@ class Distribution:
         return f"N({self.a:g}, {self.b:g}){trunc}"
 
 
-def parse_distribution(parent: Table, name: str, *, min: float | None = None) -> Distribution:
+def parse_distribution(
+    parent: Table, name: str, *, min: float | None = None, max: float | None = None, default: Any = _MISSING
+) -> Distribution:
     """Read key ``name`` of ``parent`` as a number or a distribution table.
 
-    ``min`` is a lower bound every drawn value must respect (checked against the support).
+    ``min`` and ``max`` bound every drawn value (checked against the support); ``default`` is
+    used (as a fixed value) when the key is absent.
     """
+    if default is not _MISSING and not parent.has(name):
+        parent.raw(name, default)
+        return Distribution("fixed", float(default))
     raw = parent.raw(name)
     if not isinstance(raw, dict):
-        v = parent.number(name, min=min)
+        v = parent.number(name, min=min, max=max)
         return Distribution("fixed", v)
     t = parent.table(name)
     kind = t.string("dist", choices=DIST_KINDS)
@@ -99,4 +107,6 @@ def parse_distribution(parent: Table, name: str, *, min: float | None = None) ->
     t.check_unknown()
     if min is not None and d.support[0] < min:
         raise parent.fail(name, f"distribution {d.describe()} can draw values below {min:g}", f">= {min:g}")
+    if max is not None and d.support[1] > max:
+        raise parent.fail(name, f"distribution {d.describe()} can draw values above {max:g}", f"<= {max:g}")
     return d

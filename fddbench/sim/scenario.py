@@ -23,7 +23,8 @@ from ..plant.params import (
     calibrate_ch0,
 )
 from .distributions import Distribution, parse_distribution
-from .faults import Fault, parse_fault
+from .envelope import FlightEnvelope, parse_flight
+from .faults import Fault, FaultDraw, parse_fault
 from .profiles import CommandProfile, parse_profile
 from .tables import Table, read_toml_file
 
@@ -76,6 +77,29 @@ class TurbulenceSpec:
 
 
 @dataclass(frozen=True)
+class AirDataSpec:
+    """The air-data system the detector reads alpha from: a first-order lag of the aircraft's
+    angle of attack (plus the ``[sensor]`` noise), which never sees the local gust at the aileron."""
+
+    alpha_lag_s: float = 0.1
+
+
+@dataclass(frozen=True)
+class RollSpec:
+    """Roll rate of the aircraft: ``constant`` (``[flight] p_deg_s``) or ``first-order``,
+    ``tau_s dp/dt = -p + gain_per_s * delta_cmd`` driven by this aileron's commanded deflection
+    (the other surfaces follow the same roll law, so the roll demand, not the failed surface,
+    sets p)."""
+
+    kind: str = "constant"
+    tau_s: float = 0.5
+    gain_per_s: float = 0.6
+
+
+ROLL_KINDS = ("constant", "first-order")
+
+
+@dataclass(frozen=True)
 class FccSpec:
     """Flight-control-computer behaviour beyond the position loop."""
 
@@ -119,6 +143,9 @@ class Scenario:
     uncertainty: dict[str, Distribution] = field(default_factory=dict)
     scoring: ScoringSpec = field(default_factory=ScoringSpec)
     text: str = ""
+    envelope: FlightEnvelope | None = None
+    air_data: AirDataSpec = field(default_factory=AirDataSpec)
+    roll: RollSpec = field(default_factory=RollSpec)
 
     @property
     def sample_period_s(self) -> float:
@@ -158,9 +185,14 @@ class RunSpec:
     flight: FlightPoint
     position_noise_m: float
     turbulence_sigma_rad: float
-    fault_time_s: float | None
+    fault: FaultDraw
     factors: dict[str, float]
     streams: tuple[np.random.SeedSequence, ...]
+
+    @property
+    def fault_time_s(self) -> float | None:
+        """Fault onset on the sample grid [s]; None for a fault-free run."""
+        return self.fault.time_s
 
     def rng(self, name: str) -> np.random.Generator:
         """Independent generator for one part of the run (``command``, ``sensor``, ...)."""
@@ -187,10 +219,12 @@ class RunSpec:
             "position_noise_m": self.position_noise_m,
             "turbulence_sigma_rad": self.turbulence_sigma_rad,
             "fault_time_s": self.fault_time_s,
+            "fault_magnitude": self.fault.magnitude if self.fault.time_s is not None else None,
         }
 
 
-_STREAMS = ("parameters", "command", "sensor", "flight", "turbulence", "fault")
+# Appending a stream leaves the others unchanged (children of a SeedSequence are by index).
+_STREAMS = ("parameters", "command", "sensor", "flight", "turbulence", "fault", "envelope")
 
 
 def builtin_scenarios() -> dict[str, Path]:
@@ -266,7 +300,7 @@ def parse_scenario(
             f"rates whose period is k * {dt:g} s, e.g. {1 / (dt * max(1, round(ratio))):g} Hz",
         )
 
-    flight = _parse_flight(top.table("flight", {}))
+    flight, envelope = parse_flight(top.table("flight", {}))
     plant = _parse_plant(top.table("plant", {}), flight)
     lam = _fastest_mode(plant)
     if lam * dt > RK4_STABLE_LAMBDA_H:
@@ -295,6 +329,11 @@ def parse_scenario(
             f"fault time range [{support[0]:g}, {support[1]:g}] s is outside the run",
             f"within [0, {duration:g}) s",
         )
+    problem = fault.check(fs)
+    if problem is not None:
+        raise ScenarioError(source, f"fault.{problem[0]}", problem[1], problem[2])
+    air_data = _parse_air_data(top.table("air_data", {}))
+    roll = _parse_roll(top.table("roll", {}))
     unc_t = top.table("uncertainty", {})
     uncertainty = {}
     for name in list(unc_t.data):
@@ -320,19 +359,27 @@ def parse_scenario(
         uncertainty=uncertainty,
         scoring=scoring,
         text=text,
+        envelope=envelope,
+        air_data=air_data,
+        roll=roll,
     )
 
 
-def _parse_flight(t: Table) -> FlightPoint:
-    d = FlightPoint()
-    fp = FlightPoint(
-        rho=t.number("rho_kg_m3", d.rho, min=0.0, strict_min=True),
-        V=t.number("v_mps", d.V, min=0.0, strict_min=True),
-        alpha=math.radians(t.number("alpha_deg", math.degrees(d.alpha), min=-30.0, max=30.0)),
-        p=math.radians(t.number("p_deg_s", math.degrees(d.p), min=-90.0, max=90.0)),
+def _parse_air_data(t: Table) -> AirDataSpec:
+    spec = AirDataSpec(t.number("alpha_lag_s", AirDataSpec.alpha_lag_s, min=0.0))
+    t.check_unknown()
+    return spec
+
+
+def _parse_roll(t: Table) -> RollSpec:
+    d = RollSpec()
+    spec = RollSpec(
+        t.string("kind", d.kind, choices=ROLL_KINDS),
+        t.number("tau_s", d.tau_s, min=0.0, strict_min=True),
+        t.number("gain_per_s", d.gain_per_s),
     )
     t.check_unknown()
-    return fp
+    return spec
 
 
 def _parse_plant(t: Table, flight: FlightPoint) -> PlantParams:
@@ -472,15 +519,14 @@ def draw(scenario: Scenario, run: int, seed: int) -> RunSpec:
         C_Hdelta=h.C_Hdelta * factors["C_Hdelta"],
     )
     f = scenario.flight
+    if scenario.envelope is not None:
+        f = scenario.envelope.point(f, run, np.random.default_rng(streams[_STREAMS.index("envelope")]))
     flight = FlightPoint(
         rho=f.rho * factors["rho"], V=f.V * factors["V"], alpha=f.alpha * factors["alpha"], p=f.p
     )
     fault_rng = np.random.default_rng(streams[_STREAMS.index("fault")])
-    t_f = scenario.fault.draw_time(fault_rng)
-    if t_f is not None:
-        # Faults act from the first sample at or after the drawn time (zero-order hold grid).
-        k = math.ceil(t_f * scenario.sample_rate_hz - 1e-9)
-        t_f = min(k, scenario.n_samples - 1) / scenario.sample_rate_hz
+    # Faults act from the first sample at or after the drawn time (zero-order hold grid).
+    fault = scenario.fault.draw(fault_rng, scenario.sample_rate_hz, scenario.n_samples)
     return RunSpec(
         scenario_id=scenario.id,
         run=run,
@@ -489,7 +535,7 @@ def draw(scenario: Scenario, run: int, seed: int) -> RunSpec:
         flight=flight,
         position_noise_m=scenario.sensor.position_noise_m * factors["position_noise"],
         turbulence_sigma_rad=scenario.turbulence.sigma_alpha_rad * factors["turbulence_sigma"],
-        fault_time_s=t_f,
+        fault=fault,
         factors=factors,
         streams=streams,
     )

@@ -29,6 +29,28 @@ def gauss_markov(n: int, dt: float, sigma: float, tau: float, rng: np.random.Gen
     return out
 
 
+def first_order_lag(u: np.ndarray, dt: float, tau: float) -> np.ndarray:
+    """``tau dy/dt = u - y`` under a zero-order hold, exact per sample, starting at ``y_0 = u_0``."""
+    if tau <= 0.0:
+        return u.copy()
+    a = np.exp(-dt / tau)
+    y = np.empty_like(u)
+    y[0] = u[0]
+    for k in range(1, u.size):
+        y[k] = a * y[k - 1] + (1.0 - a) * u[k - 1]
+    return y
+
+
+def roll_rate(scenario: Scenario, x_cmd: np.ndarray, p0: float) -> np.ndarray:
+    """True roll rate [rad/s]: constant, or the first-order roll model driven by the commanded
+    deflection ``asin(x_cmd / r)`` (see :class:`~fddbench.sim.scenario.RollSpec`)."""
+    roll = scenario.roll
+    if roll.kind == "constant":
+        return np.full(x_cmd.size, p0)
+    delta_cmd = np.arcsin(np.clip(x_cmd / scenario.plant.actuator.r, -1.0, 1.0))
+    return p0 + first_order_lag(roll.gain_per_s * delta_cmd, scenario.sample_period_s, roll.tau_s)
+
+
 def simulate(scenario: Scenario | str, run: int = 0, seed: int = 0, *, spec: RunSpec | None = None) -> Trial:
     """Simulate run ``run`` of ``scenario`` for master seed ``seed``.
 
@@ -71,14 +93,18 @@ def simulate(scenario: Scenario | str, run: int = 0, seed: int = 0, *, spec: Run
         else np.zeros(n)
     )
     fl = spec.flight
-    alpha_true = fl.alpha + turb
+    # The gust is local to the aileron: it changes the hinge moment, not the air-data alpha.
+    alpha_aircraft = np.full(n, fl.alpha)
+    alpha_true = alpha_aircraft + turb
     qbar_true = np.full(n, fl.qbar)
-    p_true = np.full(n, fl.p)
+    p_true = roll_rate(scenario, x_cmd, fl.p)
     v_true = np.full(n, fl.V)
     gain, ch_const = load_terms(qbar_true, alpha_true, p_true, v_true, aero, act.r)
 
     effects = Effects.healthy(n, act)
-    scenario.fault.apply(effects, fault_on, act)
+    if spec.fault_time_s is not None:
+        k0 = int(np.argmax(fault_on))
+        scenario.fault.apply(effects, t, k0, spec.fault.values, act)
 
     sensor_rng = spec.rng("sensor")
     noise = spec.position_noise_m * sensor_rng.standard_normal(n)
@@ -87,7 +113,7 @@ def simulate(scenario: Scenario | str, run: int = 0, seed: int = 0, *, spec: Run
     x1_0 = float(x_cmd[0])
     f0 = effects.connection[0] * float(rod_force(x1_0, gain[0], ch_const[0], aero.C_Hdelta, act.r))
     x0 = np.array([x1_0, 0.0, -f0 / act.stall_force_n])
-    X, y, u = simulate_closed_loop(
+    X, y, u, u_valve = simulate_closed_loop(
         x0,
         scenario.substeps,
         scenario.integrator_dt_s,
@@ -104,6 +130,9 @@ def simulate(scenario: Scenario | str, run: int = 0, seed: int = 0, *, spec: Run
         gain,
         ch_const,
         pvec,
+        effects.leak_factor,
+        effects.supply,
+        effects.y_hold,
     )
 
     s = scenario.sensor
@@ -114,12 +143,22 @@ def simulate(scenario: Scenario | str, run: int = 0, seed: int = 0, *, spec: Run
         u=u,
         y=y,
         qbar=qbar_true + s.qbar_noise_pa * frng.standard_normal(n),
-        alpha=alpha_true + s.alpha_noise_rad * frng.standard_normal(n),
+        alpha=first_order_lag(alpha_aircraft, Ts, scenario.air_data.alpha_lag_s)
+        + s.alpha_noise_rad * frng.standard_normal(n),
         p=p_true + s.p_noise_rad_s * frng.standard_normal(n),
         V=v_true + s.v_noise_mps * frng.standard_normal(n),
     )
     force = X[:, 3] * rod_force(X[:, 0], gain, ch_const, aero.C_Hdelta, act.r)
-    truth = Truth(x=X, fault=fault_on, alpha=alpha_true, aero_force=force)
+    truth = Truth(
+        x=X,
+        fault=fault_on,
+        alpha=alpha_true,
+        aero_force=force,
+        p=p_true,
+        u_valve=u_valve,
+        fault_kind=scenario.fault.kind,
+        fault_values=dict(spec.fault.values),
+    )
     return Trial(
         scenario_id=scenario.id,
         run=run,

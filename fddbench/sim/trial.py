@@ -68,15 +68,28 @@ class Truth:
     fault : ndarray of bool, shape (n,)
         Fault active over the interval starting at each sample.
     alpha : ndarray, shape (n,)
-        True angle of attack including turbulence [rad].
+        True local angle of attack at the aileron, gust included [rad].
     aero_force : ndarray, shape (n,)
         Aerodynamic force carried by the rod [N] (zero once disconnected).
+    p : ndarray, shape (n,)
+        True roll rate [rad/s].
+    u_valve : ndarray, shape (n,)
+        What the valve received after the fault's effects [-]; equals the computer's command
+        ``Observations.u`` unless a fault acts downstream of it (runaway, oscillation).
+    fault_kind : str
+        The scenario's fault kind (``none`` for a fault-free scenario).
+    fault_values : dict
+        The fault's drawn values (magnitudes, direction) for this run.
     """
 
     x: np.ndarray
     fault: np.ndarray
     alpha: np.ndarray
     aero_force: np.ndarray
+    p: np.ndarray | None = None
+    u_valve: np.ndarray | None = None
+    fault_kind: str = "none"
+    fault_values: dict[str, float] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)

@@ -41,7 +41,7 @@ from ..score.results import (
     write_json_atomic,
 )
 from ..score.scoring import score_run
-from ..score.summary import SUMMARY_COLUMNS, summarise
+from ..score.summary import SUMMARY_COLUMNS, confusion_matrix, summarise
 from ..sim.scenario import Scenario, load_scenario, parse_scenario
 from ..sim.simulate import simulate
 from ..sim.tables import read_text_file
@@ -425,6 +425,9 @@ def run_campaign(
     if out_dir is not None:
         try:
             write_csv_atomic(out_dir / "summary.csv", summary.to_dict("records"), SUMMARY_COLUMNS)
+            confusion = confusion_matrix(frame)
+            if len(confusion):  # only when some contender names fault kinds
+                write_csv_atomic(out_dir / "confusion.csv", confusion.to_dict("records"), tuple(confusion))
             write_json_atomic(out_dir / "manifest.json", manifest)
         except OSError as exc:
             raise _write_error(out_dir, exc) from None

@@ -46,12 +46,15 @@ def test_closed_loop_kernel_matches_reference() -> None:
     eff.u_offset[250:] = 0.05
     eff.u_override[280:285] = 0.9
     eff.jammed[290:] = True
+    eff.leak_factor[100:] = 5.0
+    eff.supply[120:] = 0.5
+    eff.y_hold[260:270] = True
     gain = np.full(n, 75000.0)
     ch = np.full(n, -0.12)
     p = sc.plant.vector()
     x0 = np.array([0.0, 0.0, 0.1])
     args = (x0, n_sub, h, x_cmd, noise, 22e-6, 200.0)
-    X, y, u = simulate_closed_loop(
+    X, y, u, ua = simulate_closed_loop(
         *args,
         eff.connection,
         eff.mass,
@@ -62,8 +65,12 @@ def test_closed_loop_kernel_matches_reference() -> None:
         gain,
         ch,
         p,
+        eff.leak_factor,
+        eff.supply,
+        eff.y_hold,
     )
-    Xr, yr, ur = simulate_reference(*args, eff.as_dict(), gain, ch, p)
+    Xr, yr, ur, uar = simulate_reference(*args, eff.as_dict(), gain, ch, p)
     np.testing.assert_allclose(X, Xr, rtol=1e-12, atol=1e-15)
     np.testing.assert_allclose(y, yr, rtol=1e-12, atol=1e-15)
     np.testing.assert_allclose(u, ur, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(ua, uar, rtol=1e-12, atol=1e-15)
