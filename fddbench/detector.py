@@ -203,7 +203,9 @@ def output_problem(out: object, n: int) -> str | None:
     """
     if not isinstance(out, DetectorOutput):
         return f"run() returned {type(out).__name__}, expected DetectorOutput"
-    if out.fault_class is not None and not (isinstance(out.fault_class, str) and 0 < len(out.fault_class) <= 64):
+    if out.fault_class is not None and not (
+        isinstance(out.fault_class, str) and 0 < len(out.fault_class) <= 64
+    ):
         return f"fault_class must be a short string naming a fault kind, got {out.fault_class!r}"
     for name, arr in out.arrays().items():
         a = np.asarray(arr)

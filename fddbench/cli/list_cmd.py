@@ -7,7 +7,7 @@ import typer
 from ..sim.scenario import builtin_scenarios, load_scenario
 from .app import app
 
-list_app = typer.Typer(help="List scenarios, detectors or tunings.", no_args_is_help=True)
+list_app = typer.Typer(help="List scenarios, fault kinds, detectors or tunings.", no_args_is_help=True)
 app.add_typer(list_app, name="list")
 
 
@@ -17,3 +17,17 @@ def list_scenarios() -> None:
     for sid in sorted(builtin_scenarios()):
         sc = load_scenario(sid)
         typer.echo(f"{sid:<24} {sc.fault.kind:<14} {sc.duration_s:5.1f} s  {sc.description}")
+
+
+@list_app.command("faults")
+def list_faults() -> None:
+    """Fault kinds: summary and keys with units (every key is a number or a distribution)."""
+    from ..sim.faults import FAULTS
+
+    for kind, cls in FAULTS.items():
+        typer.echo(f"{kind:<14} {cls.summary}")
+        if kind == "none":
+            continue
+        typer.echo("    time_s [s]: onset (number or distribution), moved to the next sample")
+        for line in cls.describe_keys(cls()):
+            typer.echo(f"    {line}")

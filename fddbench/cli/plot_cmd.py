@@ -58,7 +58,9 @@ def plot_run_command(
 def plot_campaign_command(
     results: Path = typer.Argument(..., help="Results folder of `fddbench run`."),
     out: Path | None = typer.Option(None, "--out", "-o", help="Output folder (default RESULTS/figures)."),
-    param: str = typer.Option("E_pa", "--param", help="Sampled parameter for the delay scatter."),
+    param: list[str] = typer.Option(
+        ["E_pa"], "--param", help="Sampled parameter for the delay scatter; give two for a delay map."
+    ),
     svg: bool = typer.Option(False, "--svg", help="Also write SVG."),
 ) -> None:
     """Delay distributions, rates with intervals, delay vs a sampled parameter."""
@@ -67,8 +69,11 @@ def plot_campaign_command(
 
     if not (results / "runs.csv").exists() or not (results / "summary.csv").exists():
         raise InputError(str(results), "", "not a results folder (needs runs.csv and summary.csv)")
-    if param not in PARAMETER_COLUMNS or param == "fault_kind":
-        allowed = ", ".join(c for c in PARAMETER_COLUMNS if c != "fault_kind")
-        raise InputError("--param", param, "not a sampled parameter column", allowed)
-    for p in plot_campaign(results, out, param, svg):
+    allowed = ", ".join(c for c in PARAMETER_COLUMNS if c != "fault_kind")
+    if len(param) > 2:
+        raise InputError("--param", " ".join(param), "give one or two parameters", allowed)
+    for name in param:
+        if name not in PARAMETER_COLUMNS or name == "fault_kind":
+            raise InputError("--param", name, "not a sampled parameter column", allowed)
+    for p in plot_campaign(results, out, param[0], svg, param[1] if len(param) == 2 else None):
         typer.echo(f"wrote {p}")

@@ -62,6 +62,26 @@ def q_in_si(q: tuple[float, ...], q_units: str, model: NominalModel) -> np.ndarr
     raise ValueError(f"q_units must be one of {', '.join(Q_UNITS)}, not {q_units!r}")
 
 
+def _longest_finite_prefix(fn, args: tuple) -> tuple[np.ndarray, ...]:
+    """Run ``fn`` on the longest prefix of the record it completes (bisection over the sample
+    count; the series arguments are the first four), padded with NaN to the full length."""
+    n = len(args[0])
+    lo, hi, best = 1, n - 1, None
+    while lo <= hi:
+        mid = (lo + hi) // 2
+        try:
+            best = fn(*(a[:mid] for a in args[:4]), *args[4:])
+            lo = mid + 1
+        except ArithmeticError:
+            hi = mid - 1
+    out = []
+    for arr in best or fn(*(a[:1] for a in args[:4]), *args[4:]):
+        full = np.full((n, *arr.shape[1:]), np.nan)
+        full[: arr.shape[0]] = arr
+        out.append(full)
+    return tuple(out)
+
+
 def initial_state(obs: Observations, model: NominalModel) -> np.ndarray:
     """x0 = (y_0, 0, x3 balancing the nominal aero load at y_0, 1): connected and at rest."""
     a = model.plant.actuator
@@ -83,6 +103,7 @@ def run_augmented_filter(
     persistence_s: float,
     adaptive: AdaptiveSettings,
     implementation: str = "compiled",
+    allow_divergence: bool = False,
 ) -> DetectorOutput:
     """Run the EKF / A-EKF on the augmented model of eq. (14) and apply the band decision.
 
@@ -91,6 +112,9 @@ def run_augmented_filter(
     the SI states or of the normalised ones (``q_units``, see :func:`q_in_si`).
     ``R = r_scale * (sigma_y^2 + LSB^2 / 12)`` from the nominal sensor.
     Decision: alarm while ``|x4_hat| <= epsilon`` for ``persistence_s``; indicator ``1 - x4_hat``.
+    A non-finite estimate raises ``FloatingPointError`` unless ``allow_divergence``: then every
+    output from the first non-finite sample on holds its last finite value, and the trace
+    ``diverged`` (1.0 from that sample) says where (for detectors that treat a blow-up as a fault).
     """
     a = adaptive
     args = (
@@ -119,13 +143,28 @@ def run_augmented_filter(
         a.prediction_substeps,
     )
     fn = run_filter if implementation == "compiled" else filter_reference
-    X, Pd, innov, S, theta, I_raw, I_cmp = fn(*args)
+    try:
+        X, Pd, innov, S, theta, I_raw, I_cmp = fn(*args)
+    except ArithmeticError:
+        if not allow_divergence:
+            raise FloatingPointError("filter diverged: arithmetic error in the filter") from None
+        X, Pd, innov, S, theta, I_raw, I_cmp = _longest_finite_prefix(fn, args)
+    bad = ~(np.isfinite(X).all(axis=1) & np.isfinite(Pd).all(axis=1) & np.isfinite(innov) & np.isfinite(S))
+    diverged = np.zeros(X.shape[0])
+    if bad.any():
+        if not allow_divergence:
+            raise FloatingPointError("filter diverged: non-finite state estimate")
+        k = int(np.argmax(bad))
+        diverged[k:] = 1.0
+        last = max(k - 1, 0)
+        for arr in (X, Pd, innov, S, theta, I_raw, I_cmp):
+            arr[k:] = arr[last] if np.all(np.isfinite(arr[last])) else 0.0
     x4 = X[:, 3]
     inside = np.abs(x4) <= epsilon
-    if not np.all(np.isfinite(X)):
-        raise FloatingPointError("filter diverged: non-finite state estimate")
     alarm = persistent(inside, persistence_samples(persistence_s, model.sample_period))
     traces = {"innovation": innov, "innovation_variance": S}
+    if allow_divergence:
+        traces["diverged"] = diverged
     if a.enabled:
         traces.update({"theta": theta, "innovation_integral": I_raw, "innovation_statistic": I_cmp})
     return DetectorOutput(

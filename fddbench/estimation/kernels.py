@@ -11,7 +11,8 @@ import math
 import numpy as np
 from numba import njit
 
-from ..plant.kernels import _constants, _rhs_c, deflection
+from ..plant.kernels import _SIN_LIMIT, _constants, _rhs_c, deflection
+from ..plant.params import P_AP, P_PHIN, P_R
 
 
 @njit(cache=True, inline="always")
@@ -88,6 +89,32 @@ def _rk4(x1, x2, x3, x4, h, u, gain, ch, c):
         x2 + h6 * (a2 + 2.0 * b2 + 2.0 * c2 + d2),
         x3 + h6 * (a3 + 2.0 * b3 + 2.0 * c3 + d3),
     )
+
+
+#: |x3| bound of the projection: below 1, so the valve-flow derivative 1 / sqrt(1 - |x3|) of the
+#: Jacobian stays finite (a chamber at full supply pressure makes the covariance blow up).
+X3_MAX = 0.95
+#: x4 bounds: wide enough that no healthy estimate reaches them (the paper EKF wanders to ~2.5).
+X4_MIN, X4_MAX = -2.0, 4.0
+
+
+@njit(cache=True, inline="always")
+def _bounds(p):
+    # The physical domain: the stroke (end stops), twice the no-load speed.
+    return p[P_R] * _SIN_LIMIT, 2.0 * p[P_PHIN] / p[P_AP]
+
+
+@njit(cache=True, inline="always")
+def _project(x, x1_max, x2_max):
+    """Clip the estimate to the physical domain: |x1| <= stroke, |x2| <= 2 v_max, |x3| <= 0.95.
+
+    Inactive in a healthy run; after a fault the model cannot explain (a jammed rod, a runaway,
+    a frozen sensor) it keeps the filter finite instead of letting x3 run to 1e8.
+    """
+    x[0] = min(x1_max, max(-x1_max, x[0]))
+    x[1] = min(x2_max, max(-x2_max, x[1]))
+    x[2] = min(X3_MAX, max(-X3_MAX, x[2]))
+    x[3] = min(X4_MAX, max(X4_MIN, x[3]))
 
 
 @njit(cache=True, inline="always")
@@ -183,6 +210,7 @@ def run_filter(
     T = np.zeros((4, 4))
     K = np.zeros(4)
     c = _constants(p, mass)
+    x1_max, x2_max = _bounds(p)
     theta = 1.0
     ts2 = Ts * Ts
     e2_sum = 0.0
@@ -201,6 +229,7 @@ def run_filter(
             K[i] = P[i, 0] / S
         for i in range(4):
             x[i] += K[i] * e
+        _project(x, x1_max, x2_max)
         # Joseph form: P <- (I - K H) P (I - K H)^T + K R K^T, with H = e_1^T.
         for i in range(4):
             for m in range(4):
@@ -237,6 +266,10 @@ def run_filter(
                 for m in range(k - window_n, k):
                     for _ in range(pred_sub):
                         z1, z2, z3 = _rk4(z1, z2, z3, z4, hp, u[m], gain[m], ch[m], c)
+                        # The open-loop prediction stays on the physical domain too.
+                        z1 = min(x1_max, max(-x1_max, z1))
+                        z2 = min(x2_max, max(-x2_max, z2))
+                        z3 = min(X3_MAX, max(-X3_MAX, z3))
                     d = y[m + 1] - z1
                     I += d * d * Ts
             else:

@@ -9,7 +9,8 @@ from __future__ import annotations
 import numpy as np
 
 from ..plant.actuator import rhs_reference
-from ..plant.params import P_AP, P_B, P_CHD, P_E, P_L, P_PHIN, P_PS, P_R, P_VM
+from ..plant.params import DEFLECTION_LIMIT_RAD, P_AP, P_B, P_CHD, P_E, P_L, P_PHIN, P_PS, P_R, P_VM
+from .kernels import X3_MAX, X4_MAX, X4_MIN
 
 
 def jacobian_reference(
@@ -107,6 +108,9 @@ def filter_reference(
         S = H @ P @ H + R
         K = P @ H / S
         x = x + K * e
+        # Projection on the physical domain (see kernels._project).
+        x1_max, x2_max = p[P_R] * np.sin(DEFLECTION_LIMIT_RAD), 2.0 * p[P_PHIN] / p[P_AP]
+        x = np.clip(x, [-x1_max, -x2_max, -X3_MAX, X4_MIN], [x1_max, x2_max, X3_MAX, X4_MAX])
         IKH = np.eye(4) - np.outer(K, H)
         P = IKH @ P @ IKH.T + np.outer(K, K) * R
         X[k], Pd[k], innov[k], S_out[k] = x, np.diag(P), e, S
@@ -120,6 +124,8 @@ def filter_reference(
                 for m in range(k - window_n, k):
                     for _ in range(pred_sub):
                         z = _rk4_model(z, Ts / pred_sub, u[m], mass, gain[m], ch[m], p)
+                        zmax = [p[P_R] * np.sin(DEFLECTION_LIMIT_RAD), 2.0 * p[P_PHIN] / p[P_AP], X3_MAX]
+                        z[:3] = np.clip(z[:3], [-v for v in zmax], zmax)
                     I += (y[m + 1] - z[0]) ** 2 * Ts
             else:
                 I = 0.0

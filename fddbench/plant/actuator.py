@@ -100,8 +100,9 @@ def simulate_reference(
     At sample k the computer reads ``y_k = quantise(x1(t_k) + noise_k + y_bias_k)`` and sends
     ``u_k = sat(K (x_cmd_k - y_k))``; the valve receives ``u_k`` as modified downstream by the
     fault effects (offset or override, saturated) and holds it for
-    ``n_sub`` RK4 steps of size ``h``; the rod stops at ``+-r sin(25 deg)``. Where ``y_hold_k`` is set the sensor is stuck and
-    repeats ``y_k-1``; ``leak_factor`` and ``supply`` scale the leakage and the supply pressure.
+    ``n_sub`` RK4 steps of size ``h``; the rod stops at ``+-r sin(25 deg)``. Where ``y_hold_k``
+    is set the sensor is stuck and repeats ``y_k-1``; ``leak_factor`` and ``supply`` scale the
+    leakage and the supply pressure.
 
     Returns
     -------

@@ -179,7 +179,20 @@ def simulate_closed_loop(
             uk = -1.0
         ua[k] = uk
         x1, x2, x3 = rk4_steps(
-            x1, x2, x3, x4, n_sub, h, uk, mass[k], gain[k], ch_const[k], p, jammed[k], leak_factor[k], supply[k]
+            x1,
+            x2,
+            x3,
+            x4,
+            n_sub,
+            h,
+            uk,
+            mass[k],
+            gain[k],
+            ch_const[k],
+            p,
+            jammed[k],
+            leak_factor[k],
+            supply[k],
         )
     return X, y, u, ua
 

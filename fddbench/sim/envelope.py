@@ -114,7 +114,9 @@ def parse_flight(t: Table) -> tuple[FlightPoint, FlightEnvelope | None]:
             lo, hi = _BOUNDS[key]
             pts = grid_t.numbers(key)
             if not pts or any(not lo <= x <= hi for x in pts):
-                raise grid_t.fail(key, f"grid values {pts} out of range", f"1 or more values in [{lo:g}, {hi:g}]")
+                raise grid_t.fail(
+                    key, f"grid values {pts} out of range", f"1 or more values in [{lo:g}, {hi:g}]"
+                )
             axes[key] = pts
         grid_t.check_unknown()
         grid = tuple(dict(zip(axes, combo, strict=True)) for combo in itertools.product(*axes.values()))

@@ -434,9 +434,17 @@ def _rate_limits(summary: pd.DataFrame, base: str) -> tuple[float, float]:
 
 
 def plot_campaign(
-    results_dir: Path, out: Path | None = None, param: str = "E_pa", svg: bool = False
+    results_dir: Path,
+    out: Path | None = None,
+    param: str = "E_pa",
+    svg: bool = False,
+    param2: str | None = None,
 ) -> list[Path]:
-    """Campaign figures from a results folder: delays, rates with intervals, delay vs a parameter."""
+    """Campaign figures from a results folder: delays, rates with intervals, delay vs a parameter.
+
+    With ``param2``, also a map of the fault runs over (``param``, ``param2``): one panel per
+    contender, detected runs coloured by their delay, missed runs as red crosses.
+    """
     results_dir = Path(results_dir)
     runs = read_runs_frame(results_dir / "runs.csv")
     summary = pd.read_csv(results_dir / "summary.csv", dtype={"scenario": str, "contender": str})
@@ -532,7 +540,40 @@ def plot_campaign(
     ax.grid(alpha=0.3)
     _legend_outside(ax)
     paths += _save(fig, rows3, out, f"campaign_delay_vs_{param}", svg)
+    if param2 is not None:
+        paths += _delay_map(ok, contenders, param, param2, out, svg)
     return paths
+
+
+def _delay_map(ok: pd.DataFrame, contenders: list[str], p1: str, p2: str, out: Path, svg: bool) -> list[Path]:
+    """Detection delay over two sampled parameters (e.g. the flight envelope)."""
+    fault = ok[ok["fault_time_s"].notna()]
+    l1, s1 = readable_parameter(p1, fault[p1])
+    l2, s2 = readable_parameter(p2, fault[p2])
+    fig, axes = plt.subplots(1, len(contenders), figsize=(4.2 * len(contenders) + 1.5, 4), squeeze=False)
+    delays = pd.to_numeric(fault["detection_delay_s"], errors="coerce")
+    vmax = float(np.nanmax(delays)) if delays.notna().any() else 1.0
+    sc = None
+    for ax, c in zip(axes[0], contenders, strict=True):
+        d = fault[fault.contender == c]
+        hit = d["detection_delay_s"].notna()
+        x, y, c_delay = d.loc[hit, p1] * s1, d.loc[hit, p2] * s2, d.loc[hit, "detection_delay_s"]
+        sc = ax.scatter(x, y, c=c_delay, cmap="viridis", vmin=0.0, vmax=vmax, s=22)
+        ax.plot(
+            d.loc[~hit, p1] * s1, d.loc[~hit, p2] * s2, "x", color=FALSE_ALARM_COLOUR, ms=6, label="missed"
+        )
+        ax.set_xlabel(l1)
+        ax.set_ylabel(l2)
+        ax.set_title(f"{c}: {int(hit.sum())}/{len(d)} detected", fontsize=9)
+        ax.margins(0.05)
+        ax.grid(alpha=0.3)
+        if (~hit).any():
+            ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(0.0, -0.15))
+    if sc is not None:
+        fig.colorbar(sc, ax=axes[0].tolist(), label="detection delay [s]")
+    fig.suptitle(f"Detection over {l1} and {l2} ({', '.join(dict.fromkeys(fault['scenario']))})")
+    frame = fault[["scenario", "contender", "run", p1, p2, "detected", "detection_delay_s"]]
+    return _save(fig, frame, out, f"campaign_delay_map_{p1}_{p2}", svg)
 
 
 __all__ = ["plot_campaign", "plot_pareto", "plot_run", "plot_tradeoff", "run_detectors"]

@@ -36,7 +36,7 @@ def test_rows_do_not_depend_on_jobs_and_match_the_files(tmp_path: Path) -> None:
     assert (
         manifest["complete"]
         and manifest["seed"] == 3
-        and manifest["fddbench_schema_version"] == SCHEMA_VERSION == 2
+        and manifest["fddbench_schema_version"] == SCHEMA_VERSION == 3
     )
     assert {c["label"] for c in manifest["contenders"]} == {"ekf", "aekf"}
     assert manifest["scenarios"][0]["text"].startswith('id = "addsafe-disconnection"')
@@ -90,7 +90,7 @@ def test_cli_failed_runs_exit_1_unknown_detector_exit_2(tmp_path: Path) -> None:
     assert "failed" in res.stderr
     res = _cli("run", "--detector", "kalman9000", "--out", str(tmp_path / "b"))
     assert res.returncode == 2
-    assert res.stderr.count("\n") == 1 and "aekf, ekf, linear-residual" in res.stderr
+    assert res.stderr.count("\n") == 1 and "aekf, ekf, innovation-cusum, linear-residual" in res.stderr
     res = _cli("run", "--detector", "ekf", "--tuning", "ekf=fastest", "--out", str(tmp_path / "c"))
     assert res.returncode == 2 and "aekf-q" in res.stderr and "Traceback" not in res.stderr
 

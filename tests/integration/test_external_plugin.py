@@ -45,4 +45,5 @@ def test_external_plugin_is_not_on_the_builtin_leaderboard(installed) -> None:
     out = _run(sys.executable, "-c", "from fddbench.study.leaderboard import load_suite; "
                f"print([c.name for c in load_suite({str(suite)!r}).contenders])")  # fmt: skip
     assert out.returncode == 0, out.stderr
-    assert "cusum" not in out.stdout
+    names = eval(out.stdout)  # a printed list of str
+    assert "cusum" not in names and "innovation-cusum" in names

@@ -37,10 +37,14 @@ def test_every_kind_is_registered_with_a_scenario() -> None:
 @pytest.mark.parametrize("kind", KINDS)
 def test_signature_absent_before_onset_and_truth_carries_the_kind(kind: str) -> None:
     trial, twin, k0 = _pair(kind)
-    assert 8.0 <= trial.fault_time <= 12.0 and trial.truth.fault[k0:].all() and not trial.truth.fault[:k0].any()
+    assert (
+        8.0 <= trial.fault_time <= 12.0 and trial.truth.fault[k0:].all() and not trial.truth.fault[:k0].any()
+    )
     assert trial.truth.fault_kind == kind and twin.truth.fault_kind == "none"
     for name in ("y", "u"):
-        np.testing.assert_array_equal(getattr(trial.observations, name)[:k0], getattr(twin.observations, name)[:k0])
+        np.testing.assert_array_equal(
+            getattr(trial.observations, name)[:k0], getattr(twin.observations, name)[:k0]
+        )
     np.testing.assert_array_equal(trial.truth.x[:k0], twin.truth.x[:k0])
     # ... and present after it: the runs differ.
     assert np.abs(trial.truth.x[k0 + 10 :, :3] - twin.truth.x[k0 + 10 :, :3]).max() > 0
@@ -54,7 +58,7 @@ def test_jamming_holds_the_rod() -> None:
 
 @pytest.mark.parametrize("run", [0, 1, 2, 3])
 def test_runaway_drives_to_a_hard_over_the_computer_does_not_command(run: int) -> None:
-    trial, twin, k0 = _pair("runaway", run)
+    trial, _, k0 = _pair("runaway", run)
     target = trial.truth.fault_values["target"]
     assert target in (-1.0, 1.0)
     assert (trial.truth.u_valve[k0:] == target).all()
@@ -94,7 +98,7 @@ def test_sensor_bias_shifts_the_reading_and_the_loop_moves_the_rod_back() -> Non
 
 
 def test_sensor_drift_grows_linearly() -> None:
-    trial, twin, k0 = _pair("sensor-drift")
+    trial, _, k0 = _pair("sensor-drift")
     rate = trial.truth.fault_values["rate_m_per_s"]
     err = trial.observations.y - trial.truth.x[:, 0]
     t = trial.observations.t
@@ -174,12 +178,15 @@ def test_envelope_draws_distinct_points_deterministically() -> None:
 
 
 def test_flight_grid_cycles_through_its_points(scenario_file) -> None:
-    path = scenario_file(base="addsafe-nominal", changes={"flight": {"grid": {"altitude_ft": [10000.0, 39000.0],
-                         "mach": [0.5, 0.7]}}}, drop=["flight.rho_kg_m3", "flight.v_mps"])  # fmt: skip
+    grid = {"altitude_ft": [10000.0, 39000.0], "mach": [0.5, 0.7]}
+    path = scenario_file(
+        base="addsafe-nominal", changes={"flight": {"grid": grid}}, drop=["flight.rho_kg_m3", "flight.v_mps"]
+    )
     sc = load_scenario(path)
-    points = {(round(sc.envelope.point(sc.flight, r, np.random.default_rng(0)).rho, 4),
-               round(sc.envelope.point(sc.flight, r, np.random.default_rng(0)).V, 2)) for r in range(8)}  # fmt: skip
-    assert len(points) == 4
+    rng = np.random.default_rng(0)
+    points = [sc.envelope.point(sc.flight, r, rng) for r in range(8)]
+    assert len({(round(p.rho, 4), round(p.V, 2)) for p in points}) == 4
+    assert points[0] == points[4]  # run i takes point i mod 4
 
 
 @pytest.mark.parametrize(
@@ -187,12 +194,20 @@ def test_flight_grid_cycles_through_its_points(scenario_file) -> None:
     [
         ({"kind": "oscillation", "amplitude": 0.1, "frequency_hz": 40.0}, "fault.frequency_hz", "quarter"),
         ({"kind": "oscillation", "amplitude": 1.5, "frequency_hz": 4.0}, "fault.amplitude", "out of range"),
-        ({"kind": "oscillation", "amplitude": 0.1, "frequency_hz": 4.0, "mode": "gas"}, "fault.mode", "liquid"),
+        (
+            {"kind": "oscillation", "amplitude": 0.1, "frequency_hz": 4.0, "mode": "gas"},
+            "fault.mode",
+            "liquid",
+        ),
         ({"kind": "runaway", "target": 2}, "fault.target", "-1, 1, random"),
         ({"kind": "pressure-loss", "fraction": 1.5}, "fault.fraction", "out of range"),
         ({"kind": "pressure-loss"}, "fault.fraction", "missing"),
         ({"kind": "sensor-bias", "bias_mm": 1.0}, "fault.bias_m", "missing"),
-        ({"kind": "leakage", "factor": {"dist": "uniform", "low": -1.0, "high": 3.0}}, "fault.factor", "below"),
+        (
+            {"kind": "leakage", "factor": {"dist": "uniform", "low": -1.0, "high": 3.0}},
+            "fault.factor",
+            "below",
+        ),
         ({"kind": "sensor-drift", "rate_m_per_s": 1e-3, "colour": "red"}, "fault.colour", "unknown"),
     ],
 )

@@ -147,3 +147,6 @@ def test_builtin_suite_lists_every_builtin_tuning() -> None:
     assert {"ekf", "ekf=paper", "ekf=paper-si", "ekf=aekf-q", "ekf=aekf-q-si", "aekf", "aekf=paper",
             "aekf=paper-si", "aekf=boizot", "linear-residual"} <= names  # fmt: skip
     assert {"addsafe-disconnection", "addsafe-nominal", "addsafe-quiet"} <= set(suite.scenarios)
+    from fddbench.sim.faults import FAULTS
+
+    assert {f"addsafe-{k}" for k in FAULTS if k not in ("none", "disconnection")} <= set(suite.scenarios)

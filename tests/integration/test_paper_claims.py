@@ -106,7 +106,8 @@ def test_uncertainty_makes_the_paper_tunings_raise_false_alarms() -> None:
 def test_defaults_detect_every_run_with_few_false_alarms() -> None:
     d_ekf, d_aekf = delays(paper_runs(DISC, "ekf")), delays(paper_runs(DISC, "aekf"))
     for d in (d_ekf, d_aekf):
-        assert _rate(~np.isnan(d))[1] > 0.9
+        rate, lo, _ = _rate(~np.isnan(d))
+        assert rate >= 0.95 and lo > 0.85, (rate, lo)
     both = ~np.isnan(d_ekf) & ~np.isnan(d_aekf)
     assert np.median(d_aekf[both] - d_ekf[both]) < 0.5
     # Rates with their interval: the calibrated A-EKF's upper bound is below the EKF's rate.

@@ -51,7 +51,7 @@ def test_bad_overrides_are_one_line_errors(overrides, fragment) -> None:
 
 
 def test_unknown_detector_and_tuning_list_what_exists() -> None:
-    with pytest.raises(InputError, match="aekf, ekf, linear-residual"):
+    with pytest.raises(InputError, match="aekf, ekf, innovation-cusum, linear-residual"):
         make_detector("kalman9000")
     with pytest.raises(InputError, match="default"):
         make_detector("ekf", "fastest")

@@ -143,7 +143,9 @@ class Fault(ABC):
         return {}
 
     @abstractmethod
-    def apply(self, effects: Effects, t: np.ndarray, k0: int, v: dict[str, float], actuator: ActuatorParams) -> None:
+    def apply(
+        self, effects: Effects, t: np.ndarray, k0: int, v: dict[str, float], actuator: ActuatorParams
+    ) -> None:
         """Modify ``effects`` in place from sample ``k0`` (the onset) on, with drawn values ``v``."""
 
     def time_support(self) -> tuple[float, float] | None:
@@ -173,7 +175,9 @@ class NoFault(Fault):
     def draw(self, rng: np.random.Generator, sample_rate_hz: float, n_samples: int) -> FaultDraw:
         return FaultDraw(self.kind, None)
 
-    def apply(self, effects: Effects, t: np.ndarray, k0: int, v: dict[str, float], actuator: ActuatorParams) -> None:
+    def apply(
+        self, effects: Effects, t: np.ndarray, k0: int, v: dict[str, float], actuator: ActuatorParams
+    ) -> None:
         return None
 
     def time_support(self) -> tuple[float, float] | None:

@@ -20,6 +20,8 @@ class Disconnection(Fault):
     kind: ClassVar[str] = "disconnection"
     summary: ClassVar[str] = "surface disconnected from the rod (x4: 1 -> 0, mass -> rod mass)"
 
-    def apply(self, effects: Effects, t: np.ndarray, k0: int, v: dict[str, float], actuator: ActuatorParams) -> None:
+    def apply(
+        self, effects: Effects, t: np.ndarray, k0: int, v: dict[str, float], actuator: ActuatorParams
+    ) -> None:
         effects.connection[k0:] = 0.0
         effects.mass[k0:] = actuator.m_rod

@@ -20,5 +20,7 @@ class Jamming(Fault):
     kind: ClassVar[str] = "jamming"
     summary: ClassVar[str] = "rod locked at its position at onset (x1 constant)"
 
-    def apply(self, effects: Effects, t: np.ndarray, k0: int, v: dict[str, float], actuator: ActuatorParams) -> None:
+    def apply(
+        self, effects: Effects, t: np.ndarray, k0: int, v: dict[str, float], actuator: ActuatorParams
+    ) -> None:
         effects.jammed[k0:] = True

@@ -19,7 +19,11 @@ class Leakage(Fault):
 
     kind: ClassVar[str] = "leakage"
     summary: ClassVar[str] = "internal leakage L multiplied by a factor"
-    keys: ClassVar[tuple[Key, ...]] = (Key("factor", "-", "multiplier of the leakage L (> 1: more leakage)", None, 0.0),)
+    keys: ClassVar[tuple[Key, ...]] = (
+        Key("factor", "-", "multiplier of the leakage L (> 1: more leakage)", None, 0.0),
+    )
 
-    def apply(self, effects: Effects, t: np.ndarray, k0: int, v: dict[str, float], actuator: ActuatorParams) -> None:
+    def apply(
+        self, effects: Effects, t: np.ndarray, k0: int, v: dict[str, float], actuator: ActuatorParams
+    ) -> None:
         effects.leak_factor[k0:] = v["factor"]

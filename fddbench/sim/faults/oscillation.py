@@ -39,10 +39,16 @@ class Oscillation(Fault):
     def check(self, sample_rate_hz: float) -> tuple[str, str, str] | None:
         f_max = self.values["frequency_hz"].support[1]
         if f_max > sample_rate_hz / 4.0:
-            return "frequency_hz", f"up to {f_max:g} Hz", f"<= {sample_rate_hz / 4:g} Hz (a quarter of the sample rate)"
+            return (
+                "frequency_hz",
+                f"up to {f_max:g} Hz",
+                f"<= {sample_rate_hz / 4:g} Hz (a quarter of the sample rate)",
+            )
         return None
 
-    def apply(self, effects: Effects, t: np.ndarray, k0: int, v: dict[str, float], actuator: ActuatorParams) -> None:
+    def apply(
+        self, effects: Effects, t: np.ndarray, k0: int, v: dict[str, float], actuator: ActuatorParams
+    ) -> None:
         wave = v["amplitude"] * np.sin(2.0 * np.pi * v["frequency_hz"] * (t[k0:] - t[k0]))
         if self.mode == "liquid":
             effects.u_offset[k0:] += wave

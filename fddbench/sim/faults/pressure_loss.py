@@ -20,7 +20,11 @@ class PressureLoss(Fault):
 
     kind: ClassVar[str] = "pressure-loss"
     summary: ClassVar[str] = "supply pressure drops to a fraction of Ps"
-    keys: ClassVar[tuple[Key, ...]] = (Key("fraction", "-", "remaining supply pressure / Ps", None, 0.0, 1.0),)
+    keys: ClassVar[tuple[Key, ...]] = (
+        Key("fraction", "-", "remaining supply pressure / Ps", None, 0.0, 1.0),
+    )
 
-    def apply(self, effects: Effects, t: np.ndarray, k0: int, v: dict[str, float], actuator: ActuatorParams) -> None:
+    def apply(
+        self, effects: Effects, t: np.ndarray, k0: int, v: dict[str, float], actuator: ActuatorParams
+    ) -> None:
         effects.supply[k0:] = v["fraction"]

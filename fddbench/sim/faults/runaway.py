@@ -44,7 +44,9 @@ class Runaway(Fault):
     def describe_keys(self) -> list[str]:
         return [*super().describe_keys(), "target [-]: -1 | 1 | random (drawn per run)"]
 
-    def apply(self, effects: Effects, t: np.ndarray, k0: int, v: dict[str, float], actuator: ActuatorParams) -> None:
+    def apply(
+        self, effects: Effects, t: np.ndarray, k0: int, v: dict[str, float], actuator: ActuatorParams
+    ) -> None:
         rate, target = v["rate_per_s"], v["target"]
         if rate <= 0.0:
             effects.u_override[k0:] = target

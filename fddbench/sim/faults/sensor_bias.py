@@ -21,5 +21,7 @@ class SensorBias(Fault):
     summary: ClassVar[str] = "constant offset on the rod-position measurement"
     keys: ClassVar[tuple[Key, ...]] = (Key("bias_m", "m", "offset added to the measured position"),)
 
-    def apply(self, effects: Effects, t: np.ndarray, k0: int, v: dict[str, float], actuator: ActuatorParams) -> None:
+    def apply(
+        self, effects: Effects, t: np.ndarray, k0: int, v: dict[str, float], actuator: ActuatorParams
+    ) -> None:
         effects.y_bias[k0:] += v["bias_m"]

@@ -21,5 +21,7 @@ class SensorDrift(Fault):
     summary: ClassVar[str] = "linearly growing offset on the rod-position measurement"
     keys: ClassVar[tuple[Key, ...]] = (Key("rate_m_per_s", "m/s", "drift rate of the offset"),)
 
-    def apply(self, effects: Effects, t: np.ndarray, k0: int, v: dict[str, float], actuator: ActuatorParams) -> None:
+    def apply(
+        self, effects: Effects, t: np.ndarray, k0: int, v: dict[str, float], actuator: ActuatorParams
+    ) -> None:
         effects.y_bias[k0:] += v["rate_m_per_s"] * (t[k0:] - t[k0])

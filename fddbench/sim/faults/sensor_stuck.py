@@ -21,5 +21,7 @@ class SensorStuck(Fault):
     kind: ClassVar[str] = "sensor-stuck"
     summary: ClassVar[str] = "rod-position measurement frozen at its last reading"
 
-    def apply(self, effects: Effects, t: np.ndarray, k0: int, v: dict[str, float], actuator: ActuatorParams) -> None:
+    def apply(
+        self, effects: Effects, t: np.ndarray, k0: int, v: dict[str, float], actuator: ActuatorParams
+    ) -> None:
         effects.y_hold[k0:] = True

@@ -1,0 +1,64 @@
+"""Isolation metrics on constructed outputs: the named kind, its correctness, summary and confusion."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from fddbench.detector import DetectorOutput, output_problem
+from fddbench.score.metrics import isolation
+from fddbench.score.results import RUN_COLUMNS
+from fddbench.score.summary import confusion_matrix, summarise_group
+
+
+@pytest.mark.parametrize(
+    ("detected", "named", "kind", "expected"),
+    [
+        (True, "runaway", "runaway", ("runaway", True)),
+        (True, "jamming", "runaway", ("jamming", False)),
+        (False, "runaway", "runaway", (None, None)),  # no detection: nothing isolated
+        (True, None, "runaway", (None, None)),  # detects only
+        (True, "runaway", "none", (None, None)),  # fault-free: nothing to isolate
+    ],
+)
+def test_isolation_of_one_run(detected, named, kind, expected) -> None:
+    row = isolation(detected, named, kind)
+    assert (row["isolated_kind"], row["isolated_correctly"]) == expected
+
+
+def test_fault_class_must_be_a_short_string() -> None:
+    out = DetectorOutput(alarm=np.zeros(3, bool), indicator=np.zeros(3), fault_class=7)  # type: ignore[arg-type]
+    assert "fault_class" in output_problem(out, 3)
+    assert (
+        output_problem(
+            DetectorOutput(alarm=np.zeros(3, bool), indicator=np.zeros(3), fault_class="leakage"), 3
+        )
+        is None
+    )
+
+
+def _rows(named: list[str | None], true_kind: str = "runaway") -> pd.DataFrame:
+    rows = []
+    for i, n in enumerate(named):
+        iso = isolation(True, n, true_kind)
+        rows.append({"scenario": "s", "contender": "c", "detector": "d", "tuning": "default", "run": i,
+                     "status": "ok", "fault_kind": true_kind, "fault_time_s": 10.0, "detected": "true",
+                     "detection_delay_s": 0.5, "false_alarm_episodes": 0, "alarm_onsets_pre_fault": 0,
+                     "pre_fault_s": 10.0, "isolated_kind": iso["isolated_kind"],
+                     "isolated_correctly": iso["isolated_correctly"]})  # fmt: skip
+    return pd.DataFrame(rows).reindex(columns=list(RUN_COLUMNS))
+
+
+def test_summary_isolation_rate_with_interval_and_confusion_counts() -> None:
+    frame = _rows(["runaway", "runaway", "runaway", "jamming", None])
+    row = summarise_group(frame)
+    assert row["isolated_runs"] == 4 and row["isolation_rate"] == pytest.approx(0.75)
+    assert row["isolation_rate_lo"] < 0.75 < row["isolation_rate_hi"]
+    conf = confusion_matrix(frame)
+    assert conf.to_dict("records") == [
+        {"contender": "c", "true_kind": "runaway", "isolated_kind": "runaway", "runs": 3},
+        {"contender": "c", "true_kind": "runaway", "isolated_kind": "jamming", "runs": 1},
+    ]
+    assert confusion_matrix(_rows([None, None])).empty
+    assert "isolation_rate" not in summarise_group(_rows([None]))
