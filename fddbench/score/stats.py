@@ -51,6 +51,8 @@ def bootstrap_interval(
     """Percentile bootstrap interval of ``statistic(values)`` (``scipy.stats.bootstrap``, seeded).
 
     The seed makes summaries reproducible; NaNs are dropped; fewer than 2 values give NaNs.
+    A ``statistic`` that takes ``axis`` (``np.median``, ``np.mean``, :func:`p95`) is evaluated
+    on all resamples at once; the resamples, hence the interval, are the same either way.
     """
     v = np.asarray(values, dtype=float)
     v = v[~np.isnan(v)]
@@ -59,13 +61,14 @@ def bootstrap_interval(
     if np.all(v == v[0]):  # a degenerate sample: every resample gives the same statistic
         x = float(statistic(v))
         return (x, x)
+    vectorized = statistic in _AXIS_STATISTICS
     res = stats.bootstrap(
         (v,),
         statistic,
         n_resamples=n_boot,
         confidence_level=level,
         method="percentile",
-        vectorized=False,
+        vectorized=vectorized,
         rng=np.random.default_rng(seed),
     )
     return (float(res.confidence_interval.low), float(res.confidence_interval.high))
@@ -124,9 +127,15 @@ def clustered_rate_interval(
     return (lo, hi)
 
 
-def p95(values: np.ndarray) -> float:
-    """95th percentile (linear interpolation)."""
-    return float(np.quantile(values, 0.95))
+def p95(values: np.ndarray, axis: int | None = None) -> Any:
+    """95th percentile (linear interpolation); along ``axis`` when given."""
+    if axis is None:
+        return float(np.quantile(values, 0.95))
+    return np.quantile(values, 0.95, axis=axis)
+
+
+#: Statistics that accept ``axis`` (evaluated vectorised by :func:`bootstrap_interval`).
+_AXIS_STATISTICS = (np.median, np.mean, p95)
 
 
 def mcnemar_exact(b: int, c: int) -> float:

@@ -179,3 +179,12 @@ def test_bootstrap_is_seeded_and_brackets_the_statistic() -> None:
     v = np.random.default_rng(1).exponential(1.0, 60)
     a, b = bootstrap_interval(v, np.median), bootstrap_interval(v, np.median)
     assert a == b and a[0] < np.median(v) < a[1]
+
+
+def test_vectorised_bootstrap_equals_the_one_resample_at_a_time_path() -> None:
+    from fddbench.score.stats import p95
+
+    v = np.random.default_rng(2).exponential(1.0, 40)
+    for fn in (np.median, np.mean, p95):
+        slow = bootstrap_interval(v, lambda x, fn=fn: float(fn(x)))  # not in the vectorised list
+        assert bootstrap_interval(v, fn) == slow
