@@ -43,6 +43,25 @@ def test_simulate_writes_trace_and_parameters(tmp_path) -> None:
     assert meta["parameters"]["E_pa"] > 0
     assert frame.loc[frame.t_s >= 10.0, "fault"].all() and not frame.loc[frame.t_s < 10.0, "fault"].any()
     assert (frame.loc[frame.fault == 1, "x4"] == 0).all()
+    # The local gust is in the true alpha only; the measured one is the lagged aircraft alpha.
+    assert frame.alpha_true_rad.std() > 2 * frame.alpha_rad.std()
+    assert frame.p_true_rad_s.std() > 0
+
+
+def test_simulate_a_catalogue_fault_records_its_drawn_values(tmp_path) -> None:
+    out = tmp_path / "t.csv"
+    res = fddbench("simulate", "--scenario", "addsafe-runaway", "--seed", "1", "--out", str(out))
+    assert res.returncode == 0, res.stderr
+    meta = json.loads(out.with_suffix(".json").read_text())
+    assert meta["fault_kind"] == "runaway" and meta["fault_values"]["target"] in (-1.0, 1.0)
+    assert 8.0 <= meta["parameters"]["fault_time_s"] <= 12.0
+
+
+def test_list_faults_shows_keys_with_units() -> None:
+    res = fddbench("list", "faults")
+    assert res.returncode == 0
+    for text in ("runaway", "sensor-stuck", "bias_m [m]", "frequency_hz [Hz]", "fraction [-]"):
+        assert text in res.stdout, text
 
 
 def test_list_scenarios() -> None:

@@ -40,3 +40,22 @@ def test_detects_runaway_and_sensor_bias_in_90_percent_of_20_runs(scenario: str)
         td = detection_time(obs.t, out.alarm, trial.fault_time)
         hits += td is not None and td - trial.fault_time < 1.0
     assert hits >= 18, hits
+
+
+def test_isolating_contender_gets_isolation_rate_and_confusion_csv(tmp_path) -> None:
+    from pathlib import Path
+
+    import pandas as pd
+
+    plugin = Path(__file__).resolve().parents[1] / "fixtures" / "isolating_detector.py"
+    res = fddbench("run", "-d", f"{plugin}:TrackingLoss", "-s", "addsafe-runaway", "-s", "addsafe-jamming",
+                   "--runs", "4", "--out", str(tmp_path / "r"), "--quiet")  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    runs = pd.read_csv(tmp_path / "r" / "runs.csv")
+    hit = runs[runs.detected.astype(str) == "True"]
+    assert len(hit) and set(hit.isolated_kind) == {"runaway"}
+    assert set(hit[hit.scenario == "addsafe-runaway"].isolated_correctly) == {True}
+    conf = pd.read_csv(tmp_path / "r" / "confusion.csv")
+    assert {"runaway"} <= set(conf.true_kind) and set(conf.isolated_kind) == {"runaway"}
+    summary = pd.read_csv(tmp_path / "r" / "summary.csv").set_index("scenario")
+    assert summary.loc["addsafe-runaway", "isolation_rate"] == 1.0
