@@ -17,10 +17,12 @@ from ._version import __version__
 
 if TYPE_CHECKING:  # pragma: no cover - for type checkers and IDEs only
     from .detect.registry import make_detector
+    from .score.load import Results, export_results, load_results
     from .sim.scenario import Scenario, draw, load_scenario
     from .sim.simulate import simulate
     from .sim.trial import Observations, Trial, Truth
     from .study.campaign import CampaignResult, Contender, run_campaign
+    from .study.compare import compare
 
 _EXPORTS: dict[str, str] = {
     "Observations": "fddbench.sim.trial",
@@ -34,17 +36,25 @@ _EXPORTS: dict[str, str] = {
     "CampaignResult": "fddbench.study.campaign",
     "Contender": "fddbench.study.campaign",
     "run_campaign": "fddbench.study.campaign",
+    "compare": "fddbench.study.compare",
+    "load_results": "fddbench.score.load",
+    "export_results": "fddbench.score.load",
+    "Results": "fddbench.score.load",
 }
 
 __all__ = [
     "CampaignResult",
     "Contender",
     "Observations",
+    "Results",
     "Scenario",
     "Trial",
     "Truth",
     "__version__",
+    "compare",
     "draw",
+    "export_results",
+    "load_results",
     "load_scenario",
     "make_detector",
     "run_campaign",

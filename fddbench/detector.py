@@ -36,10 +36,13 @@ from .sim.trial import Observations
 __all__ = [
     "Detector",
     "DetectorOutput",
+    "FlightSample",
     "NominalModel",
     "Observations",
     "StreamingDetector",
+    "band_alarm",
     "coerce_value",
+    "initial_state",
     "make_tuning",
     "output_problem",
     "persistence_samples",
@@ -149,6 +152,38 @@ class NominalModel:
     def h(x: np.ndarray) -> float:
         """Output map: the rod position."""
         return float(x[0])
+
+    def step(self, x: np.ndarray, u: float, k: int, substeps: int = 10) -> np.ndarray:
+        """The state one sample after sample ``k`` under ``u`` held: the built-in filters' RK4
+        prediction (``substeps`` steps of ``Ts / substeps``, x4 constant)."""
+        from .estimation.kernels import step_at
+
+        return step_at(
+            np.asarray(x, dtype=float), float(u), self.plant.actuator.M, self.gain[k], self.ch_const[k],
+            self.vector, self.sample_period, int(substeps),
+        )  # fmt: skip
+
+    def transition(
+        self, x: np.ndarray, u: float, k: int, substeps: int = 10
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """``(x_next, Phi)``: :meth:`step` and the 4 x 4 transition matrix over the sample (the
+        product of the substeps' Taylor-4 series of ``F h``), as the built-in EKF propagates P."""
+        from .estimation.kernels import transition_at
+
+        return transition_at(
+            np.asarray(x, dtype=float), float(u), self.plant.actuator.M, self.gain[k], self.ch_const[k],
+            self.vector, self.sample_period, int(substeps),
+        )  # fmt: skip
+
+    def process_noise(self, q: Any, q_units: str = "si") -> np.ndarray:
+        """Per-sample process noise ``Qd = diag(Q) Ts^2`` (4 x 4), the built-ins' convention.
+
+        ``q`` holds the diagonal of Q in (state unit / s)^2; ``q_units = "normalised"`` reads it
+        for ``(x1 / half stroke, x2 / no-load speed, x3, x4)`` as the ``paper`` tunings do.
+        """
+        from .estimation.filters import q_in_si
+
+        return np.diag(q_in_si(tuple(q), q_units, self) * self.sample_period**2)
 
 
 @dataclass
@@ -354,24 +389,82 @@ class Detector(ABC):
         return f"{type(self).__name__}({self.tuning!r})"
 
 
+class FlightSample(typing.NamedTuple):
+    """Measured flight data at one sample: dynamic pressure [Pa], alpha [rad], roll rate
+    [rad/s], true airspeed [m/s]."""
+
+    qbar: float
+    alpha: float
+    p: float
+    V: float
+
+
 class StreamingDetector(Detector):
-    """A detector written sample by sample; ``run`` is derived and causal by construction."""
+    """A detector written sample by sample; ``run`` is derived and causal by construction.
+
+    Implement ``reset(model)`` and ``step(k, u, y, flight)``: sample ``k``'s valve command, rod
+    measurement and :class:`FlightSample`, and nothing later. ``step`` returns
+    ``(alarm, indicator)`` or ``(alarm, indicator, estimate, variance)``; with the last two the
+    output carries ``estimate`` and ``variance`` and the plugin appears in the x4 figures.
+
+    (The older ``step(k, observations, model)`` form, three parameters, is still accepted: it
+    gets the whole record and must read index ``k`` only.)
+    """
 
     @abstractmethod
     def reset(self, model: NominalModel) -> None:
-        """Prepare for a new trial."""
+        """Prepare for a new trial (keep ``model`` if ``step`` needs it)."""
 
     @abstractmethod
-    def step(self, k: int, observations: Observations, model: NominalModel) -> tuple[bool, float]:
-        """Process sample ``k`` (read only index ``k`` of the observations); return (alarm, indicator)."""
+    def step(self, k: int, *args: Any) -> tuple[Any, ...]:
+        """Process sample ``k``; see the class docstring for the arguments and the result."""
 
     def run(self, observations: Observations, model: NominalModel) -> DetectorOutput:
         """Call :meth:`reset` then :meth:`step` for every sample."""
+        import inspect
+
         self.reset(model)
         n = observations.n_samples
+        params = list(inspect.signature(self.step).parameters)
+        legacy = len(params) == 3  # step(k, observations, model), the older form
         alarm = np.zeros(n, dtype=bool)
         indicator = np.zeros(n)
+        estimate = variance = None
+        o = observations
         for k in range(n):
-            a, i = self.step(k, observations, model)
-            alarm[k], indicator[k] = bool(a), float(i)
-        return DetectorOutput(alarm=alarm, indicator=indicator)
+            if legacy:
+                out = self.step(k, observations, model)
+            else:
+                out = self.step(
+                    k, float(o.u[k]), float(o.y[k]), FlightSample(o.qbar[k], o.alpha[k], o.p[k], o.V[k])
+                )
+            alarm[k], indicator[k] = bool(out[0]), float(out[1])
+            if len(out) >= 4:
+                if estimate is None:
+                    estimate, variance = np.zeros(n), np.zeros(n)
+                estimate[k], variance[k] = float(out[2]), float(out[3])
+        return DetectorOutput(alarm=alarm, indicator=indicator, estimate=estimate, variance=variance)
+
+
+# --------------------------------------------------------------------------------------------
+# Plugin kit: the conventions of the built-in filters, for plugins that want to match them
+
+
+def initial_state(first: Observations | float, model: NominalModel) -> np.ndarray:
+    """``x0 = (y_0, 0, x3 balancing the nominal aero load at y_0, 1)``: connected and at rest,
+    the built-in filters' start. ``first`` is the trial's observations or the first rod
+    measurement ``y_0`` (what a streaming detector has at sample 0)."""
+    from .plant.aero import rod_force
+
+    y0 = float(first.y[0]) if isinstance(first, Observations) else float(first)
+    a = model.plant.actuator
+    f0 = float(rod_force(y0, model.gain[0], model.ch_const[0], model.plant.aero.C_Hdelta, a.r))
+    return np.array([y0, 0.0, -f0 / a.stall_force_n, 1.0])
+
+
+def band_alarm(
+    estimate: np.ndarray, epsilon: float, persistence_s: float, sample_period: float
+) -> np.ndarray:
+    """The paper's decision: alarm while ``|estimate| <= epsilon`` for ``persistence_s`` seconds."""
+    inside = np.abs(np.asarray(estimate, dtype=float)) <= epsilon
+    return persistent(inside, persistence_samples(persistence_s, sample_period))

@@ -19,7 +19,26 @@ app = typer.Typer(
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
+    # Plain help: rich markup would eat "[s]" in option help and show flags as "--flag <bool>".
+    rich_markup_mode=None,
 )
+
+
+def _version(value: bool) -> None:
+    if value:
+        from .._version import __version__
+
+        typer.echo(f"fddbench {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _root(
+    version: bool = typer.Option(
+        False, "--version", callback=_version, is_eager=True, help="Print the version and exit."
+    ),
+) -> None:
+    """Benchmark harness for model-based fault detection of flight-control actuators."""
 
 
 def main() -> None:
@@ -27,6 +46,7 @@ def main() -> None:
     from . import (  # noqa: F401  (registers the commands)
         compare_cmd,
         detectors_cmd,
+        export_cmd,
         leaderboard_cmd,
         list_cmd,
         plot_cmd,

@@ -24,13 +24,13 @@ def list_detectors() -> None:
 
 @list_app.command("tunings")
 def list_tunings_command(detector: str | None = typer.Argument(None, help="Only this detector.")) -> None:
-    """Tunings shipped for each detector, with their descriptions."""
+    """Tunings of each detector (in-tree, or beside a plugin's module), with their descriptions."""
     ids = [detector] if detector else list(registered())
     for did in ids:
         cls = load_detector_class(did)
         typer.echo(f"{did}:")
         typer.echo(f"  {'default':<12} the {cls.Tuning.__name__} defaults")
-        for name, path in sorted(tuning_files(did).items()):
+        for name, path in sorted(tuning_files(did, cls).items()):
             _, desc, _ = read_tuning_file(path)
             typer.echo(f"  {name:<12} {desc}")
 

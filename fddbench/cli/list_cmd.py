@@ -7,7 +7,9 @@ import typer
 from ..sim.scenario import builtin_scenarios, load_scenario
 from .app import app
 
-list_app = typer.Typer(help="List scenarios, fault kinds, detectors or tunings.", no_args_is_help=True)
+list_app = typer.Typer(
+    help="List scenarios, fault kinds, detectors or tunings.", no_args_is_help=True, rich_markup_mode=None
+)
 app.add_typer(list_app, name="list")
 
 

@@ -10,7 +10,9 @@ from ..errors import InputError
 from ..study.campaign import Contender, build_contenders
 from .app import app
 
-plot_app = typer.Typer(help="Figures: one run (the paper's Fig. 1-5) or a campaign.", no_args_is_help=True)
+plot_app = typer.Typer(
+    help="Figures: one run (the paper's Fig. 1-5) or a campaign.", no_args_is_help=True, rich_markup_mode=None
+)
 app.add_typer(plot_app, name="plot")
 
 

@@ -24,47 +24,40 @@ def _fmt(v: float, digits: int = 2) -> str:
 
 
 def summary_table(summary: pd.DataFrame) -> str:
-    """Human-readable summary: rates and delays with their 95 % intervals."""
-    lines = []
-    header = (
-        f"{'scenario':<24} {'contender':<22} {'runs':>4}  {'detection rate':<20} {'FA-run rate':<20} "
-        f"{'FA episodes/h':<20} {'delay median [s]':<20} {'p95 [s]':>7}"
-    )
-    lines.append(header)
-    lines.append("-" * len(header))
+    """Human-readable summary: rates and delays with their 95 % intervals (a rich table)."""
+    from ..study.tables import render_table
+
+    def iv(r: dict, key: str, lo: str, hi: str, digits: int = 2) -> str:
+        if pd.isna(r.get(key)):
+            return "-"
+        return f"{_fmt(r[key], digits)} [{_fmt(r[lo], digits)}, {_fmt(r[hi], digits)}]"
+
+    rows = []
     for r in summary.to_dict("records"):
-        det = (
-            f"{_fmt(r['detection_rate'])} [{_fmt(r['detection_rate_lo'])}, {_fmt(r['detection_rate_hi'])}]"
-            if not pd.isna(r["detection_rate"])
-            else "-"
-        )
-        lo, hi = _fmt(r["false_alarm_rate_lo"]), _fmt(r["false_alarm_rate_hi"])
-        fa = f"{_fmt(r['false_alarm_rate'])} [{lo}, {hi}]"
-        fah = (
-            f"{_fmt(r['false_alarms_per_hour'], 1)} [{_fmt(r['false_alarms_per_hour_lo'], 1)}, "
-            f"{_fmt(r['false_alarms_per_hour_hi'], 1)}]"
-            if not pd.isna(r["false_alarms_per_hour"])
-            else "-"
-        )
-        dm = (
-            f"{_fmt(r['delay_median_s'])} [{_fmt(r['delay_median_lo_s'])}, {_fmt(r['delay_median_hi_s'])}]"
-            if not pd.isna(r["delay_median_s"])
-            else "-"
-        )
         fails = f" ({int(r['failed_runs'])} failed)" if r["failed_runs"] else ""
-        lines.append(
-            f"{r['scenario']:<24} {r['contender']:<22} {int(r['runs']):>4}  {det:<20} {fa:<20} "
-            f"{fah:<20} {dm:<20} {_fmt(r['delay_p95_s']):>7}{fails}"
+        rows.append(
+            [
+                str(r["scenario"]),
+                str(r["contender"]),
+                f"{int(r['runs'])}{fails}",
+                iv(r, "detection_rate", "detection_rate_lo", "detection_rate_hi"),
+                iv(r, "false_alarm_rate", "false_alarm_rate_lo", "false_alarm_rate_hi"),
+                iv(r, "false_alarms_per_hour", "false_alarms_per_hour_lo", "false_alarms_per_hour_hi", 1),
+                iv(r, "delay_median_s", "delay_median_lo_s", "delay_median_hi_s"),
+                _fmt(r["delay_p95_s"]),
+            ]
         )
-    lines.append(
+    columns = ["scenario", "contender", "runs", "detection rate", "FA-run rate", "FA episodes/h",
+               "delay median [s]", "p95 [s]"]  # fmt: skip
+    caption = (
         "rates: share of runs, Wilson 95 % interval; FA episodes per pre-fault flight hour, 95 % "
         "interval resampling whole runs; delay: median over detected runs, bootstrap 95 %"
     )
-    return "\n".join(lines)
+    return render_table(columns, rows, caption, right=(2, 3, 4, 5, 6, 7))
 
 
 def default_out(detectors: list[str]) -> Path:
-    """``results/<UTC time>-<detectors>``."""
+    """``results/<local time>-<contender labels>`` (local wall-clock time, to the second)."""
     stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
     slug = re.sub(r"[^A-Za-z0-9_.-]+", "_", "+".join(Path(d.split(":")[-1]).name for d in detectors))[:60]
     return Path("results") / f"{stamp}-{slug}"
@@ -77,6 +70,9 @@ def run_command(
     ),
     tuning: list[str] = typer.Option([], "--tuning", help="DETECTOR=NAME_OR_PATH (repeatable)."),
     set_: list[str] = typer.Option([], "--set", help="DETECTOR.KEY=VALUE tuning override (repeatable)."),
+    label: list[str] = typer.Option(
+        [], "--label", help="Labels for the contenders in rows, tables and folder names, in --detector order."
+    ),
     scenario: list[str] = typer.Option(
         list(DEFAULT_SCENARIOS), "--scenario", "-s", help="Scenario id or TOML path (repeatable)."
     ),
@@ -106,8 +102,8 @@ def run_command(
         raise InputError("--format", "", f"unknown format {fmt!r}", "table, json")
     if resume and out is None:
         raise InputError("--resume", "", "needs --out FOLDER of the campaign to continue")
-    contenders = build_contenders(detector, tuning, set_)
-    out = out or default_out(detector)
+    contenders = build_contenders(detector, tuning, set_, label)
+    out = out or default_out([c.name for c in contenders])
     progress = Progress("runs", quiet)
     try:
         result = run_campaign(

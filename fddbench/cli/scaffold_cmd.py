@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from ..detect.scaffold import entry_point_line, new_detector
+from ..detect.scaffold import entry_point_line, new_detector, new_detector_package
 from .app import app
 
 
@@ -15,8 +15,20 @@ def new_detector_command(
     name: str = typer.Argument(..., help="Detector id: lower-case letters, digits and '-'."),
     streaming: bool = typer.Option(False, "--streaming", help="Sample-by-sample (reset/step) skeleton."),
     root: Path = typer.Option(Path("."), "--root", help="Repository root to write into."),
+    package: Path | None = typer.Option(
+        None, "--package", help="Write an installable external package in this (new or empty) folder instead."
+    ),
 ) -> None:
-    """Write a working detector skeleton: module, tuning and test."""
+    """Write a working detector skeleton: module, tuning and test (in-tree, or an external package)."""
+    if package is not None:
+        for p in new_detector_package(name, package, streaming):
+            typer.echo(f"wrote {p}")
+        typer.echo("")
+        typer.echo(f"install it:   python -m pip install {package}")
+        typer.echo(
+            f"check it:     fddbench check-detector {name}   (tunings by name: --tuning {name}=sensitive)"
+        )
+        return
     written = new_detector(name, root, streaming)
     for p in written:
         typer.echo(f"wrote {p}")

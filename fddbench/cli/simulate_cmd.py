@@ -12,6 +12,7 @@ import typer
 from ..errors import InputError
 from ..sim.scenario import load_scenario
 from ..sim.simulate import simulate
+from ..study.campaign import DEFAULT_SEED
 from .app import app
 
 TRACE_COLUMNS = (
@@ -37,7 +38,7 @@ TRACE_COLUMNS = (
 def simulate_command(
     scenario: str = typer.Option("addsafe-disconnection", help="Scenario id or TOML path."),
     run: int = typer.Option(0, min=0, help="Run index within the Monte Carlo campaign."),
-    seed: int = typer.Option(0, min=0, help="Master seed."),
+    seed: int = typer.Option(DEFAULT_SEED, min=0, help="Master seed (the same default as run)."),
     out: Path = typer.Option(Path("trace.csv"), help="CSV file to write; a .json goes beside it."),
 ) -> None:
     """Simulate one run and write its observations and truth."""

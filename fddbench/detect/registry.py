@@ -8,6 +8,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import importlib.util
+import inspect
 import sys
 from dataclasses import dataclass
 from importlib import metadata, resources
@@ -128,24 +129,58 @@ def load_detector_class(ref: str) -> type[Detector]:
     return cls
 
 
-def tuning_files(detector_id: str) -> dict[str, Path]:
-    """Tuning files shipped for ``detector_id`` (``detectors/tunings/<id>/<name>.toml``)."""
-    root = resources.files("fddbench.detectors") / "tunings" / detector_id
+def _toml_files(root: Any) -> dict[str, Path]:
     if not root.is_dir():
         return {}
     return {Path(str(p)).stem: Path(str(p)) for p in root.iterdir() if str(p).endswith(".toml")}
 
 
-def list_tunings(detector_id: str) -> list[str]:
-    """Tuning names of a detector: ``default`` (the Tuning dataclass defaults) and the files."""
-    return [DEFAULT_TUNING, *sorted(n for n in tuning_files(detector_id) if n != DEFAULT_TUNING)]
+def tuning_dirs(detector_id: str, cls: type | None = None) -> list[Any]:
+    """Where the named tunings of a detector live, first match wins.
+
+    - in-tree: ``detectors/tunings/<id>/``;
+    - beside the plugin's module (a file plugin or an installed package): ``<module>_tunings/``
+      (``mydet.py`` + ``mydet_tunings/NAME.toml``) and ``tunings/<id>/`` in the module's folder.
+    """
+    dirs: list[Any] = [resources.files("fddbench.detectors") / "tunings" / detector_id]
+    if cls is not None and getattr(cls, "__module__", "").split(".")[:2] != ["fddbench", "detectors"]:
+        try:
+            module_file = Path(inspect.getfile(cls))
+        except (TypeError, OSError):
+            module_file = None
+        if module_file is not None:
+            dirs.append(module_file.parent / f"{module_file.stem}_tunings")
+            dirs.append(module_file.parent / "tunings" / detector_id)
+    return dirs
+
+
+def tuning_files(detector_id: str, cls: type | None = None) -> dict[str, Path]:
+    """Named tuning files of a detector (see :func:`tuning_dirs`)."""
+    found: dict[str, Path] = {}
+    for d in reversed(tuning_dirs(detector_id, cls)):
+        found.update(_toml_files(d))
+    return found
+
+
+def list_tunings(detector_id: str, cls: type | None = None) -> list[str]:
+    """Tuning names of a detector: ``default`` (the Tuning dataclass defaults) and the files.
+
+    Pass the class (``load_detector_class(ref)``) to include the tunings beside a plugin's module.
+    """
+    if cls is None and detector_id in registered():
+        try:
+            cls = load_detector_class(detector_id)
+        except InputError:
+            cls = None
+    files = tuning_files(detector_id, cls)
+    return [DEFAULT_TUNING, *sorted(n for n in files if n != DEFAULT_TUNING)]
 
 
 def resolve_tuning(cls: type[Detector], tuning: str | None) -> tuple[str, dict[str, Any], str]:
     """Values of a tuning given by name or path: ``(label, values, source)``."""
     if tuning is None or tuning == DEFAULT_TUNING:
         return DEFAULT_TUNING, {}, "defaults"
-    files = tuning_files(cls.id)
+    files = tuning_files(cls.id, cls)
     if tuning in files:
         path = files[tuning]
     elif tuning.endswith(".toml") or Path(tuning).is_file():
@@ -157,7 +192,7 @@ def resolve_tuning(cls: type[Detector], tuning: str | None) -> tuple[str, dict[s
             "--tuning",
             "",
             f"unknown tuning {tuning!r} for {cls.id}",
-            ", ".join(list_tunings(cls.id)) + " or a path",
+            ", ".join(list_tunings(cls.id, cls)) + " or a path",
         )
     det_id, _, values = read_tuning_file(path)
     if det_id is not None and det_id != cls.id:

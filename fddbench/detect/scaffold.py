@@ -91,15 +91,18 @@ class {cls}({base}):
         """Start a new trial (learned state ends in ``_``)."""
         self.y_hat_: float | None = None
         self.cusum_ = 0.0
+        self.model_ = model
 
-    def step(self, k: int, observations: Observations, model: NominalModel) -> tuple[bool, float]:
-        """Process sample k only; return (alarm, indicator)."""
-        y = float(observations.y[k])
+    def step(self, k: int, u: float, y: float, flight: FlightSample) -> tuple[bool, float]:
+        """Sample k only (valve command, rod measurement, flight data); return (alarm, indicator)."""
+        model = self.model_
         if self.y_hat_ is None:
             self.y_hat_ = y
         z = (y - self.y_hat_) ** 2 / model.measurement_variance
         self.cusum_ = max(0.0, self.cusum_ + z - self.tuning.drift)
-        self.y_hat_ = model_step(self.y_hat_, float(observations.x_cmd[k]), model)
+        # One-sample prediction from this measurement: the no-load rod speed phi_n / Ap * u.
+        a = model.plant.actuator
+        self.y_hat_ = y + model.sample_period * a.phi_n / a.Ap * u
         return self.cusum_ > self.tuning.threshold, self.cusum_
 '''
 
@@ -182,8 +185,11 @@ def new_detector(name: str, root: Path, streaming: bool = False) -> list[Path]:
     # The streaming skeleton needs neither DetectorOutput nor numpy; keep its imports honest.
     if streaming:
         text = text.replace(
-            "import StreamingDetector, DetectorOutput, NominalModel", "import NominalModel, StreamingDetector"
+            "import StreamingDetector, DetectorOutput, NominalModel, Observations",
+            "import FlightSample, NominalModel, StreamingDetector",
         )
+        start = text.index("\n\ndef model_step(")
+        text = text[:start] + text[text.index("\n\n\nclass ", start) + 1 :]
         text = text.replace("import numpy as np\n\n", "")
     written = []
     for rel, content in (
@@ -205,3 +211,89 @@ def entry_point_line(name: str) -> str:
     """The pyproject line that registers the generated detector."""
     did, module, cls = _names(name)
     return f'{did} = "fddbench.detectors.{module}:{cls}"'
+
+
+_PACKAGE_PYPROJECT = """[build-system]
+requires = ["setuptools>=68"]
+build-backend = "setuptools.build_meta"
+
+[project]
+name = "fddbench-{id}"
+version = "0.1.0"
+description = "{summary}: an fddbench detector plugin"
+requires-python = ">=3.11"
+dependencies = ["fddbench"]
+
+[project.entry-points."fddbench.detectors"]
+{id} = "{module}:{cls}"
+
+[tool.setuptools]
+packages = ["{module}"]
+
+[tool.setuptools.package-data]
+"{module}" = ["tunings/*/*.toml"]
+"""
+
+_PACKAGE_TEST = """\"\"\"Contract checks of the installed ``{id}`` plugin (``new-detector --package``).\"\"\"
+
+from fddbench.detect.checks import run_checks
+from fddbench.detect.registry import list_tunings, make_detector
+
+
+def test_{module}_passes_the_contract_checks() -> None:
+    results = run_checks(lambda: make_detector("{id}"))
+    failed = {{r.name: r.message for r in results if not r.passed}}
+    assert not failed, failed
+
+
+def test_{module}_named_tuning_is_found() -> None:
+    assert "sensitive" in list_tunings("{id}")
+    assert make_detector("{id}", "sensitive").params()["threshold"] == {sensitive}
+"""
+
+_PACKAGE_README = """# fddbench-{id}
+
+An fddbench detector plugin: {summary}.
+
+    python -m pip install .                 # registers `{id}` (entry point fddbench.detectors)
+    fddbench check-detector {id}            # the contract checks
+    fddbench run -d {id} --tuning {id}=sensitive --runs 20
+    python -m pytest tests                  # the same checks as a test
+
+Named tunings live in `{module}/tunings/{id}/*.toml` (e.g. `--tuning {id}=sensitive`).
+"""
+
+
+def new_detector_package(name: str, root: Path, streaming: bool = False) -> list[Path]:
+    """Write an installable external plugin package in ``root`` (created; must be empty).
+
+    ``pyproject.toml`` (entry point in ``fddbench.detectors``), ``<module>/__init__.py`` (the
+    detector), ``<module>/tunings/<id>/sensitive.toml``, ``tests/test_<module>.py`` and a README.
+    Returns the written paths.
+    """
+    import tempfile
+
+    did, module, cls = _names(name)
+    root = Path(root)
+    if root.exists() and any(root.iterdir()):
+        raise InputError(str(root), "", "--package folder is not empty; choose a new folder")
+    with tempfile.TemporaryDirectory() as scratch:
+        written = new_detector(name, Path(scratch), streaming)
+        module_text, tuning_text = written[0].read_text(), written[1].read_text()
+    summary = module_text.split("``: ", 1)[1].split("\n", 1)[0]
+    sensitive = "800.0" if streaming else "30.0"
+    fields = {"id": did, "module": module, "cls": cls, "summary": summary, "sensitive": sensitive}
+    files = {
+        Path("pyproject.toml"): _PACKAGE_PYPROJECT.format(**fields),
+        Path(module) / "__init__.py": module_text,
+        Path(module) / "tunings" / did / "sensitive.toml": tuning_text,
+        Path("tests") / f"test_{module}.py": _PACKAGE_TEST.format(**fields),
+        Path("README.md"): _PACKAGE_README.format(**fields),
+    }
+    out = []
+    for rel, text in files.items():
+        path = root / rel
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(text)
+        out.append(path)
+    return out

@@ -292,3 +292,33 @@ def run_filter(
             I_cmp[k] = I
         theta_out[k] = theta
     return X, Pd, innov, S_out, theta_out, I_out, I_cmp
+
+
+@njit(cache=True)
+def transition_at(x, u, mass, gain, ch, p, Ts, n_sub):
+    """One sample of the built-in filters' prediction, for plugins: ``(x_next, Phi)``.
+
+    ``n_sub`` RK4 steps of ``Ts / n_sub`` with ``u`` held (x4 constant), and the transition
+    matrix as the product of the substeps' Taylor-4 series of ``F h`` (the filters' own maths).
+    """
+    xn = np.asarray(x, dtype=np.float64).copy()
+    P = np.zeros((4, 4))
+    Phi = np.zeros((4, 4))
+    F = np.zeros((4, 4))
+    A2 = np.zeros((4, 4))
+    A3 = np.zeros((4, 4))
+    Ps = np.zeros((4, 4))
+    T = np.zeros((4, 4))
+    predict_covariance_step(xn, P, Ts / n_sub, u, gain, ch, p, mass, n_sub, Phi, F, A2, A3, Ps, T)
+    return xn, Phi
+
+
+@njit(cache=True)
+def step_at(x, u, mass, gain, ch, p, Ts, n_sub):
+    """The state one sample later under ``u`` held: the filters' RK4 prediction, for plugins."""
+    c = _constants(p, mass)
+    h = Ts / n_sub
+    x1, x2, x3 = x[0], x[1], x[2]
+    for _ in range(n_sub):
+        x1, x2, x3 = _rk4(x1, x2, x3, x[3], h, u, gain, ch, c)
+    return np.array([x1, x2, x3, x[3]])

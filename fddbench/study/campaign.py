@@ -15,10 +15,11 @@ import platform
 import subprocess
 import sys
 import tomllib
+from collections import Counter
 from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from datetime import UTC, datetime
 from functools import lru_cache
 from multiprocessing import get_context
@@ -640,16 +641,47 @@ def parse_scoped_sets(items: Iterable[str]) -> dict[str, dict[str, str]]:
 
 
 def build_contenders(
-    detectors: Sequence[str], tunings: Iterable[str] = (), sets: Iterable[str] = ()
+    detectors: Sequence[str],
+    tunings: Iterable[str] = (),
+    sets: Iterable[str] = (),
+    labels: Sequence[str] = (),
 ) -> list[Contender]:
-    """Contenders from CLI-style arguments (``--detector``, ``--tuning D=T``, ``--set D.k=v``)."""
+    """Contenders from CLI-style arguments (``--detector``, ``--tuning D=T``, ``--set D.k=v``, ``--label``).
+
+    A file plugin (``path/file.py:Class``) without a label is shown by its ``id`` (its class
+    name when it has none), not by its path; two that would share a label keep their paths.
+    """
     tmap, smap = parse_tuning_args(tunings), parse_scoped_sets(sets)
     for d in (*tmap, *smap):
         if d not in detectors:
             raise InputError(
                 "--tuning/--set", d, "names a detector that is not in --detector", ", ".join(detectors)
             )
-    return [Contender(d, tmap.get(d), tuple(sorted(smap.get(d, {}).items()))) for d in detectors]
+    if labels and len(labels) != len(detectors):
+        raise InputError("--label", " ".join(labels), f"{len(labels)} labels for {len(detectors)} detectors",
+                         "one --label per --detector, in order")  # fmt: skip
+    out = [Contender(d, tmap.get(d), tuple(sorted(smap.get(d, {}).items()))) for d in detectors]
+    if labels:
+        return [replace(c, label=lab) for c, lab in zip(out, labels, strict=True)]
+    short = {i: _file_plugin_label(c) for i, c in enumerate(out) if ":" in c.detector}
+    counts = Counter(short.values())
+    return [
+        replace(c, label=_with_tuning(short[i], c)) if i in short and counts[short[i]] == 1 else c
+        for i, c in enumerate(out)
+    ]
+
+
+def _file_plugin_label(c: Contender) -> str:
+    """The plugin's ``id`` (or class name); a plugin that cannot be described keeps its path."""
+    try:
+        return str(c.describe().get("id") or c.detector.rsplit(":", 1)[-1])
+    except InputError:
+        return c.detector
+
+
+def _with_tuning(label: str, c: Contender) -> str:
+    s = label + (f"={c.tuning}" if c.tuning and c.tuning != "default" else "")
+    return s + ("," + ",".join(f"{k}={v}" for k, v in c.overrides) if c.overrides else "")
 
 
 __all__ = [

@@ -179,6 +179,41 @@ def compare_frame(
     return pd.DataFrame(rows).reindex(columns=list(COMPARE_COLUMNS))
 
 
+def compare(results: Any, baseline: str | None = None) -> pd.DataFrame:
+    """Paired differences of every contender against ``baseline`` on the same runs.
+
+    Parameters
+    ----------
+    results : CampaignResult, Results, DataFrame or path
+        A campaign's result (``run_campaign``), a loaded folder (``load_results``), its
+        ``runs`` table, or a results folder.
+    baseline : str, optional
+        The contender the others are compared with (default: the first one).
+
+    Returns
+    -------
+    DataFrame
+        The rows of ``compare.csv``: per scenario, contender and metric the difference, its
+        interval or exact McNemar p-value, and the verdict.
+    """
+    if isinstance(results, str | Path):
+        from ..score.load import load_results
+
+        results = load_results(results)
+    runs = results if isinstance(results, pd.DataFrame) else results.runs
+    runs = runs.astype({c: str for c in ("scenario", "contender", "status") if c in runs})
+    # Typed (nullable) numbers from load_results become plain floats with NaN for the maths.
+    runs = runs.astype({c: float for c in runs if str(runs[c].dtype) in ("Float64", "Int64")})
+    if "detected" in runs:
+        runs["detected"] = runs["detected"].astype(str).str.lower()
+    names = list(dict.fromkeys(runs["contender"]))
+    if baseline is not None:
+        if baseline not in names:
+            raise InputError("baseline", baseline, "not a contender of these results", ", ".join(names))
+        names = [baseline] + [n for n in names if n != baseline]
+    return compare_frame(runs, names, list(dict.fromkeys(runs["scenario"])))
+
+
 def load_result_folders(folders: list[Path]) -> tuple[pd.DataFrame, list[str], list[str]]:
     """Merge the run rows of result folders whose seeds, scenarios and runs match.
 
@@ -230,13 +265,12 @@ def load_result_folders(folders: list[Path]) -> tuple[pd.DataFrame, list[str], l
 
 
 def format_compare(cmp: pd.DataFrame) -> str:
-    """Human-readable paired differences."""
+    """Human-readable paired differences (a table sized to its cells)."""
+    from .tables import render_table
+
     if cmp.empty:
         return "(only one contender: nothing to compare)"
-    lines = [
-        f"{'scenario':<24} {'contender':<26} {'metric':<18} {'difference':>11} {'95 % CI / p':<22} verdict"
-    ]
-    lines.append("-" * 110)
+    rows = []
     for r in cmp.to_dict("records"):
         if r["metric"] == "detection_delay_s":
             ci = f"[{r['ci_lo']:+.2f}, {r['ci_hi']:+.2f}] s" if not pd.isna(r["ci_lo"]) else "-"
@@ -244,11 +278,10 @@ def format_compare(cmp: pd.DataFrame) -> str:
         else:
             ci = f"p = {r['p_value']:.3g}"
             diff = f"{r['difference']:+.3f}" if not pd.isna(r["difference"]) else "-"
-        lines.append(
-            f"{r['scenario']:<24} {r['contender']:<26} {r['metric']:<18} {diff:>11} {ci:<22} {r['verdict']}"
-        )
-    lines.append(
+        rows.append([str(r["scenario"]), str(r["contender"]), str(r["metric"]), diff, ci, str(r["verdict"])])
+    caption = (
         f"baseline: {', '.join(dict.fromkeys(cmp['baseline']))}; differences are contender - baseline "
         "on the same runs"
     )
-    return "\n".join(lines)
+    columns = ["scenario", "contender", "metric", "difference", "95 % CI / p", "verdict"]
+    return render_table(columns, rows, caption, right=(3, 4))

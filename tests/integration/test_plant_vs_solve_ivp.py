@@ -24,7 +24,7 @@ def test_rk4_truth_matches_solve_ivp(scenario_file) -> None:
     gain, ch = load_terms(
         np.full(sc.n_samples, spec.flight.qbar),
         truth.alpha,
-        np.full(sc.n_samples, spec.flight.p),
+        truth.p,  # the roll model's true roll rate
         np.full(sc.n_samples, spec.flight.V),
         aero,
         act.r,

@@ -16,9 +16,12 @@ PACKAGE = Path(fddbench.__file__).resolve().parent
 PLUGIN_NAMES = [
     "Detector",
     "DetectorOutput",
+    "FlightSample",
     "NominalModel",
     "Observations",
     "StreamingDetector",
+    "band_alarm",
+    "initial_state",
     "coerce_value",
     "make_tuning",
     "output_problem",
@@ -96,3 +99,17 @@ def test_top_level_namespace_is_the_user_api() -> None:
         assert getattr(fddbench, name) is not None
     assert callable(fddbench.run_campaign)
     assert callable(fddbench.load_scenario)
+
+
+def test_every_subpackage_is_listed_for_the_wheel() -> None:
+    import tomllib
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[2]
+    listed = set(tomllib.loads((root / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"])
+    found = {
+        ".".join(p.parent.relative_to(root).parts)
+        for p in (root / "fddbench").rglob("__init__.py")
+        if "__pycache__" not in p.parts
+    }
+    assert found <= listed, f"add to pyproject [tool.setuptools] packages: {sorted(found - listed)}"

@@ -1,0 +1,65 @@
+"""Terminal behaviour: --version, plain help, progress lines in logs, labels, table columns."""
+
+from __future__ import annotations
+
+import io
+import time
+from pathlib import Path
+
+import pandas as pd
+
+from fddbench.cli.options import Progress
+from fddbench.study.tables import render_table
+
+from .test_cli_simulate import fddbench
+
+FIXTURES = Path(__file__).resolve().parents[1] / "fixtures"
+
+
+def test_version() -> None:
+    from fddbench import __version__
+
+    res = fddbench("--version")
+    assert res.returncode == 0 and res.stdout.strip() == f"fddbench {__version__}"
+
+
+def test_help_keeps_units_and_shows_flags_as_flags() -> None:
+    res = fddbench("run", "--help")
+    assert "[s]" in res.stdout and "<bool>" not in res.stdout
+    assert "--resume " in res.stdout and "--label" in res.stdout
+
+
+def test_progress_off_a_terminal_prints_lines_with_rate_and_time_left() -> None:
+    buf = io.StringIO()  # not a terminal
+    p = Progress("runs", every_s=0.02, stream=buf)
+    for i in range(1, 11):
+        p(i, 10)
+        time.sleep(0.01)
+    lines = buf.getvalue().splitlines()
+    assert 2 <= len(lines) <= 10 and lines[-1].startswith("runs: 10/10 (100 %)")
+    assert all("/s" in line and "left" in line for line in lines)
+    quiet = io.StringIO()
+    Progress("runs", quiet=True, stream=quiet)(1, 1)
+    assert quiet.getvalue() == ""
+
+
+def test_table_sizes_columns_to_long_labels() -> None:
+    label = "path/to/a/very/long/plugin_file_name.py:SomeDetectorClass,threshold=3.5"
+    text = render_table(["scenario", "contender", "rate"], [["s", label, "0.50 [0.1, 0.9]"]], "note [s]")
+    row = next(line for line in text.splitlines() if label in line)
+    assert "0.50 [0.1, 0.9]" in row and "note [s]" in text
+
+
+def test_run_label_and_short_file_plugin_labels(tmp_path: Path) -> None:
+    plugin = f"{FIXTURES / 'isolating_detector.py'}:TrackingLoss"
+    res = fddbench("run", "-d", plugin, "-d", "ekf", "--runs", "2", "-s", "addsafe-runaway",
+                   "--out", str(tmp_path / "a"), "--quiet")  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    names = set(pd.read_csv(tmp_path / "a" / "runs.csv")["contender"])
+    assert names == {"tracking-loss", "ekf"}  # the plugin's id, not its path
+    res = fddbench("run", "-d", plugin, "-d", "ekf", "--label", "tl", "--label", "paper-ekf", "--runs", "1",
+                   "-s", "addsafe-runaway", "--out", str(tmp_path / "b"), "--quiet")  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    assert set(pd.read_csv(tmp_path / "b" / "runs.csv")["contender"]) == {"tl", "paper-ekf"}
+    res = fddbench("run", "-d", "ekf", "--label", "a", "--label", "b", "--runs", "1", "--quiet")
+    assert res.returncode == 2 and "--label" in res.stderr
