@@ -5,7 +5,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 from functools import lru_cache
 
-import control
 import numpy as np
 
 from fddbench.detector import (
@@ -16,7 +15,6 @@ from fddbench.detector import (
     persistence_samples,
     persistent,
 )
-from fddbench.estimation.linear import linear_predictor, windowed_mean
 from fddbench.plant.actuator import rhs_reference
 from fddbench.plant.aero import load_terms, rod_force
 from fddbench.plant.params import FlightPoint, PlantParams
@@ -66,6 +64,8 @@ def design_predictor(plant: PlantParams, flight: FlightPoint, x1_op: float, Ts: 
     innovation variance ``S = C P C^T + R`` and the operating point's output and command.
     Cached: the design depends on the nominal plant only, not on the run.
     """
+    import control  # here, not at import: listing detectors stays fast
+
     a, aero = plant.actuator, plant.aero
     gain, ch = load_terms(
         np.array([flight.qbar]),
@@ -118,6 +118,8 @@ class LinearResidual(Detector):
 
     def run(self, observations: Observations, model: NominalModel) -> DetectorOutput:
         """Predict, form residuals and test their windowed normalised energy (causal)."""
+        from fddbench.estimation.linear import linear_predictor, windowed_mean
+
         t = self.tuning
         Ad, Bd, C, L, S, y0, u0 = self.design(model)
         e = linear_predictor(

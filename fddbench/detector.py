@@ -29,7 +29,6 @@ import numpy as np
 
 from .errors import InputError
 from .plant.aero import load_terms
-from .plant.kernels import rhs as _rhs_kernel
 from .plant.params import FlightPoint, PlantParams
 from .sim.trial import Observations
 
@@ -121,6 +120,8 @@ class NominalModel:
 
     def f(self, x: np.ndarray, u: float, k: int) -> np.ndarray:
         """Nominal right-hand side of eq. (14) at sample ``k``'s flight data (x4 a constant)."""
+        from .plant.kernels import rhs as _rhs_kernel
+
         d = _rhs_kernel(
             x[0],
             x[1],
@@ -440,7 +441,7 @@ class StreamingDetector(Detector):
                 )
             alarm[k], indicator[k] = bool(out[0]), float(out[1])
             if len(out) >= 4:
-                if estimate is None:
+                if estimate is None or variance is None:
                     estimate, variance = np.zeros(n), np.zeros(n)
                 estimate[k], variance[k] = float(out[2]), float(out[3])
         return DetectorOutput(alarm=alarm, indicator=indicator, estimate=estimate, variance=variance)

@@ -9,7 +9,7 @@ import typer
 try:  # recent typer vendors click; older ones use the click package
     from typer._click import exceptions as click_exceptions
 except ImportError:  # pragma: no cover - depends on the typer version
-    from click import exceptions as click_exceptions
+    from click import exceptions as click_exceptions  # type: ignore[no-redef]
 
 from ..errors import InputError
 

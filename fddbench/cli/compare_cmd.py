@@ -7,13 +7,10 @@ import os
 import sys
 from pathlib import Path
 
-import pandas as pd
 import typer
 
+from ..defaults import DEFAULT_RUNS, DEFAULT_SCENARIOS, DEFAULT_SEED
 from ..errors import InputError
-from ..score.results import RUN_COLUMNS, write_csv_atomic, write_json_atomic
-from ..score.summary import SUMMARY_COLUMNS, summarise, summarise_overall
-from ..study.campaign import DEFAULT_RUNS, DEFAULT_SCENARIOS, DEFAULT_SEED, run_campaign
 from .app import app
 from .options import Progress
 from .run_cmd import default_out, summary_table
@@ -56,7 +53,12 @@ def compare_command(
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar."),
 ) -> None:
     """Run contenders on the same seeds (or read result folders) and test their paired differences."""
+    import pandas as pd
+
+    from ..score.results import RUN_COLUMNS, write_csv_atomic, write_json_atomic
+    from ..score.summary import SUMMARY_COLUMNS, summarise
     from ..study.calibration import CalibrationError, calibrate_contenders, tradeoff_curve
+    from ..study.campaign import run_campaign
     from ..study.compare import (
         COMPARE_COLUMNS,
         compare_frame,
@@ -183,6 +185,10 @@ def sweep_command(
     max_grid: int = typer.Option(1000, "--max-grid", min=1, help="Largest number of grid points allowed."),
 ) -> None:
     """Run the Cartesian product of tuning values; mark the Pareto front of (delay p50, FA rate)."""
+    import pandas as pd
+
+    from ..score.summary import summarise_overall
+    from ..study.campaign import run_campaign
     from ..study.sweep import grid_contenders, sweep_frame
 
     contenders, keys = grid_contenders(detector, tuning, grid, max_grid)

@@ -4,10 +4,7 @@ from __future__ import annotations
 
 import typer
 
-from ..detect.checks import DEFAULT_FAULT_FREE_RUNS, run_checks
-from ..detect.registry import list_tunings, load_detector_class, registered, tuning_files
-from ..detect.sandbox import DetectorRef, describe
-from ..detector import read_tuning_file
+from ..defaults import DEFAULT_FAULT_FREE_RUNS
 from .app import app
 from .list_cmd import list_app
 from .options import Progress, parse_sets
@@ -16,6 +13,8 @@ from .options import Progress, parse_sets
 @list_app.command("detectors")
 def list_detectors() -> None:
     """Registered detectors (entry-point group ``fddbench.detectors``) with their tunings."""
+    from ..detect.registry import list_tunings, registered
+
     for did, spec in registered().items():
         cls = spec.load()
         typer.echo(f"{did:<18} {cls.summary}")
@@ -25,6 +24,9 @@ def list_detectors() -> None:
 @list_app.command("tunings")
 def list_tunings_command(detector: str | None = typer.Argument(None, help="Only this detector.")) -> None:
     """Tunings of each detector (in-tree, or beside a plugin's module), with their descriptions."""
+    from ..detect.registry import load_detector_class, registered, tuning_files
+    from ..detector import read_tuning_file
+
     ids = [detector] if detector else list(registered())
     for did in ids:
         cls = load_detector_class(did)
@@ -46,6 +48,9 @@ def check_detector(
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress line."),
 ) -> None:
     """Run the contract checks on a detector and report each; exit 1 if any fails."""
+    from ..detect.checks import run_checks
+    from ..detect.sandbox import DetectorRef, describe
+
     overrides = parse_sets(set_)
     ref = DetectorRef(detector, tuning, tuple(sorted(overrides.items())))
     describe(ref)  # bad id / tuning / key or a raising constructor: one-line error, exit 2

@@ -8,7 +8,6 @@ from pathlib import Path
 
 import typer
 
-from ..study.leaderboard import check, generate, load_suite
 from .app import app
 from .options import Progress
 
@@ -23,6 +22,8 @@ def leaderboard_command(
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar."),
 ) -> None:
     """Run the leaderboard suite and regenerate (or check) leaderboard/results.csv and README.md."""
+    from ..study.leaderboard import check, generate, load_suite
+
     s = load_suite(suite)
     board = s.path.parent
     progress = Progress("leaderboard runs", quiet)

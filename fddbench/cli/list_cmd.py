@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import typer
 
-from ..sim.scenario import builtin_scenarios, load_scenario
 from .app import app
 
 list_app = typer.Typer(
@@ -16,6 +15,8 @@ app.add_typer(list_app, name="list")
 @list_app.command("scenarios")
 def list_scenarios() -> None:
     """Built-in scenarios with their fault kind and description."""
+    from ..sim.scenario import builtin_scenarios, load_scenario
+
     for sid in sorted(builtin_scenarios()):
         sc = load_scenario(sid)
         typer.echo(f"{sid:<24} {sc.fault.kind:<14} {sc.duration_s:5.1f} s  {sc.description}")

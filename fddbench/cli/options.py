@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 from ..errors import InputError
 
 
@@ -30,8 +32,8 @@ class Progress:
 
         self.label, self.quiet, self.every_s = label, quiet, every_s
         self.stream = stream if stream is not None else sys.stderr
-        self._bar = None
-        self._task = None
+        self._bar: Any = None
+        self._task: Any = None
         self._t0 = self._last_line = 0.0
         self._open = False
 

@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import typer
 
+from ..defaults import DEFAULT_SEED
 from ..errors import InputError
-from ..study.campaign import Contender, build_contenders
 from .app import app
 
 plot_app = typer.Typer(
@@ -16,8 +17,9 @@ plot_app = typer.Typer(
 app.add_typer(plot_app, name="plot")
 
 
-def _contenders(detector: list[str], tuning: list[str], set_: list[str]) -> list[Contender]:
+def _contenders(detector: list[str], tuning: list[str], set_: list[str]) -> list[Any]:
     """Plain ids take --tuning/--set; ``ID=TUNING,KEY=VALUE`` specs (as in compare) stand alone."""
+    from ..study.campaign import build_contenders
     from ..study.compare import parse_contender_spec
 
     plain = [d for d in detector if "=" not in d and "," not in d]
@@ -31,7 +33,7 @@ def plot_run_command(
         "addsafe-disconnection", "--scenario", "-s", help="Scenario id or TOML path."
     ),
     run: int = typer.Option(0, "--run", min=0, help="Run index."),
-    seed: int = typer.Option(2026, "--seed", min=0, help="Master seed."),
+    seed: int = typer.Option(DEFAULT_SEED, "--seed", min=0, help="Master seed."),
     detector: list[str] = typer.Option(
         ["ekf", "aekf"],
         "--detector",

@@ -9,12 +9,12 @@ import re
 import sys
 from datetime import datetime
 from pathlib import Path
+from typing import Any
 
-import pandas as pd
 import typer
 
+from ..defaults import DEFAULT_RUNS, DEFAULT_SCENARIOS, DEFAULT_SEED
 from ..errors import InputError
-from ..study.campaign import DEFAULT_RUNS, DEFAULT_SCENARIOS, DEFAULT_SEED, build_contenders, run_campaign
 from .app import app
 from .options import Progress
 
@@ -23,8 +23,10 @@ def _fmt(v: float, digits: int = 2) -> str:
     return "-" if v is None or (isinstance(v, float) and math.isnan(v)) else f"{v:.{digits}f}"
 
 
-def summary_table(summary: pd.DataFrame) -> str:
+def summary_table(summary: Any) -> str:
     """Human-readable summary: rates and delays with their 95 % intervals (a rich table)."""
+    import pandas as pd
+
     from ..study.tables import render_table
 
     def iv(r: dict, key: str, lo: str, hi: str, digits: int = 2) -> str:
@@ -98,6 +100,8 @@ def run_command(
     ),
 ) -> None:
     """Run a Monte Carlo campaign and write runs.csv, summary.csv and manifest.json."""
+    from ..study.campaign import build_contenders, run_campaign
+
     if fmt not in ("table", "json"):
         raise InputError("--format", "", f"unknown format {fmt!r}", "table, json")
     if resume and out is None:
@@ -134,7 +138,7 @@ def run_command(
     if plot:
         from ..study.plots import plot_campaign
 
-        paths = plot_campaign(result.out)
+        paths = plot_campaign(Path(result.out or out))
         typer.echo(f"figures: {paths[0].parent} ({len(paths)} files)", err=fmt == "json")
     if result.failed:
         typer.echo(f"{result.failed} run(s) failed: see status and message in runs.csv", err=True)

@@ -6,7 +6,6 @@ from pathlib import Path
 
 import typer
 
-from ..detect.scaffold import entry_point_line, new_detector, new_detector_package
 from .app import app
 
 
@@ -20,6 +19,8 @@ def new_detector_command(
     ),
 ) -> None:
     """Write a working detector skeleton: module, tuning and test (in-tree, or an external package)."""
+    from ..detect.scaffold import entry_point_line, new_detector, new_detector_package
+
     if package is not None:
         for p in new_detector_package(name, package, streaming):
             typer.echo(f"wrote {p}")

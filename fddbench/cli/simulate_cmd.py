@@ -5,14 +5,10 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-import numpy as np
-import pandas as pd
 import typer
 
+from ..defaults import DEFAULT_SEED
 from ..errors import InputError
-from ..sim.scenario import load_scenario
-from ..sim.simulate import simulate
-from ..study.campaign import DEFAULT_SEED
 from .app import app
 
 TRACE_COLUMNS = (
@@ -42,6 +38,12 @@ def simulate_command(
     out: Path = typer.Option(Path("trace.csv"), help="CSV file to write; a .json goes beside it."),
 ) -> None:
     """Simulate one run and write its observations and truth."""
+    import numpy as np
+    import pandas as pd
+
+    from ..sim.scenario import load_scenario
+    from ..sim.simulate import simulate
+
     if out.is_dir():
         raise InputError(str(out), "", "--out is a folder, expected a CSV file name", "e.g. --out trace.csv")
     sc = load_scenario(scenario)

@@ -5,12 +5,15 @@ from __future__ import annotations
 import dataclasses
 import functools
 import pickle
+import typing
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
 
+#: Fault-free runs of the false-alarm check (``check-detector --runs``).
+from ..defaults import DEFAULT_FAULT_FREE_RUNS
 from ..detector import Detector, DetectorOutput, NominalModel, output_problem
 from ..score.metrics import false_alarm_episodes
 from ..score.stats import wilson_interval
@@ -19,8 +22,6 @@ from ..sim.simulate import simulate
 from ..sim.trial import Observations
 from .sandbox import DetectorRef, SandboxedDetector, SandboxedFactory
 
-#: Fault-free runs of the false-alarm check (``check-detector --runs``).
-DEFAULT_FAULT_FREE_RUNS = 20
 #: A false-alarm-run rate above this is reported as a warning (a tuning matter, not a broken contract).
 WARN_FALSE_ALARM_RATE = 0.10
 FAULT_FREE_SCENARIO = "addsafe-nominal"
@@ -93,7 +94,8 @@ def check_constructs(factory: Callable[[], Detector]) -> str:
         matches = det.box.start().get("params_match_tuning", True)
     else:
         tuning = getattr(det, "tuning", None)
-        matches = not dataclasses.is_dataclass(tuning) or params == dataclasses.asdict(tuning)
+        is_instance = dataclasses.is_dataclass(tuning) and not isinstance(tuning, type)
+        matches = not is_instance or params == dataclasses.asdict(tuning)  # type: ignore[arg-type]
     if not matches:
         raise AssertionError("params() differs from the tuning it runs with")
     return f"params: {params}"
@@ -219,11 +221,11 @@ def run_checks(
     unit tests). ``fault_free_runs`` and ``progress`` go to the fault-free-alarms check.
     """
     if isinstance(target, DetectorRef):
-        factory = SandboxedFactory(target)
+        boxed = SandboxedFactory(target)
         try:
-            return run_checks(factory, names, fault_free_runs, progress)
+            return run_checks(typing.cast(Callable[[], Detector], boxed), names, fault_free_runs, progress)
         finally:
-            factory.close()
+            boxed.close()
     factory = target
     results = []
     for name in names or list(CHECKS):

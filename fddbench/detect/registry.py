@@ -72,6 +72,8 @@ def _load_from_path(ref: str) -> type[Detector]:
     name = "fddbench_plugin_" + hashlib.sha1(str(path.resolve()).encode()).hexdigest()[:12]
     if name not in sys.modules:
         spec = importlib.util.spec_from_file_location(name, path)
+        if spec is None or spec.loader is None:
+            raise InputError(str(path), "", "cannot be imported as a Python module", "a .py file")
         module = importlib.util.module_from_spec(spec)
         sys.modules[name] = module
         try:

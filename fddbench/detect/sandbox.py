@@ -29,6 +29,7 @@ import struct
 import sys
 import threading
 import time
+import typing
 import zlib
 from dataclasses import dataclass
 from multiprocessing.connection import Connection
@@ -209,7 +210,8 @@ def _serve(conn: Any, ref: DetectorRef) -> None:
         import dataclasses
 
         tuning = getattr(det, "tuning", None)
-        matches = not dataclasses.is_dataclass(tuning) or params == dataclasses.asdict(tuning)
+        is_instance = dataclasses.is_dataclass(tuning) and not isinstance(tuning, type)
+        matches = not is_instance or params == dataclasses.asdict(tuning)  # type: ignore[arg-type]
         info = {
             "ok": True,
             "params": params,
@@ -341,7 +343,7 @@ def zygote_main(path: str) -> None:
 
     while True:
         for key, _ in sel.select():
-            sock = key.fileobj
+            sock = typing.cast(socket.socket, key.fileobj)
             if sock is listener:
                 client, _ = listener.accept()
                 sel.register(client, selectors.EVENT_READ)
@@ -367,7 +369,7 @@ def zygote_main(path: str) -> None:
             pid = os.fork()
             if pid == 0:  # the child: drop every socket of the zygote
                 for k in list(sel.get_map().values()):
-                    k.fileobj.close()
+                    typing.cast(socket.socket, k.fileobj).close()
                 code = 0
                 try:
                     _serve(Connection(fds[0]), ref)

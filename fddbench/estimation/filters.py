@@ -9,8 +9,6 @@ import numpy as np
 from ..detector import DetectorOutput, NominalModel, persistence_samples, persistent
 from ..plant.aero import rod_force
 from ..sim.trial import Observations
-from .kernels import run_filter
-from .reference import filter_reference
 
 INNOVATION_KINDS = ("residual", "prediction")
 NORMALISATIONS = ("none", "baseline")
@@ -34,6 +32,7 @@ class AdaptiveSettings:
     baseline_n: int = 0
     fault_only: bool = False
     prediction_substeps: int = 5
+    prediction_stride: int = 1
 
 
 def state_scales(model: NominalModel) -> np.ndarray:
@@ -141,7 +140,12 @@ def run_augmented_filter(
         a.baseline_n,
         a.fault_only,
         a.prediction_substeps,
+        a.prediction_stride,
     )
+    # Imported here: constructing or listing a detector must not load numba.
+    from .kernels import run_filter
+    from .reference import filter_reference
+
     fn = run_filter if implementation == "compiled" else filter_reference
     try:
         X, Pd, innov, S, theta, I_raw, I_cmp = fn(*args)

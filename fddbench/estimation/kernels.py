@@ -188,7 +188,7 @@ def predict_covariance_step(x, P, h, u, gain, ch, p, mass, n_sub, Phi, F, A2, A3
 @njit(cache=True)
 def run_filter(
     y, u, gain, ch, p, mass, Ts, n_sub, q, R, x0, P0, adaptive, window_n, rise_s, theta1, lam, gamma0,
-    gamma1, innovation_kind, baseline_n, fault_only, pred_sub,
+    gamma1, innovation_kind, baseline_n, fault_only, pred_sub, pred_stride=1,
 ):  # fmt: skip
     """EKF / A-EKF over a whole trial. Returns ``(X, Pdiag, innovation, S, theta, I, I_compared)``."""
     n = y.shape[0]
@@ -256,6 +256,8 @@ def run_filter(
                     for m in range(max(0, k - window_n + 1), k + 1):
                         e2_sum += innov[m] * innov[m]
                 I = e2_sum * Ts
+            elif k >= window_n and (k - window_n) % pred_stride != 0:
+                I = I_out[k - 1]  # held between the stride's samples
             elif k >= window_n:
                 z1 = X[k - window_n, 0]
                 z2 = X[k - window_n, 1]

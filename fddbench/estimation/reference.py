@@ -75,7 +75,7 @@ def _rk4_model(x, h, u, mass, gain, ch, p):
 
 def filter_reference(
     y, u, gain, ch, p, mass, Ts, n_sub, q, R, x0, P0, adaptive, window_n, rise_s, theta1, lam, gamma0, gamma1,
-    innovation_kind, baseline_n=0, fault_only=False, pred_sub=10,
+    innovation_kind, baseline_n=0, fault_only=False, pred_sub=10, pred_stride=1,
 ):  # fmt: skip
     """EKF (``adaptive = False``) or A-EKF over a trial; same outputs as ``kernels.run_filter``.
 
@@ -118,6 +118,8 @@ def filter_reference(
             if innovation_kind == 0:
                 lo = max(0, k - window_n + 1)
                 I = float(np.sum(innov[lo : k + 1] ** 2) * Ts)
+            elif k >= window_n and (k - window_n) % pred_stride != 0:
+                I = I_out[k - 1]  # the open-loop prediction is recomputed every pred_stride samples
             elif k >= window_n:
                 z = X[k - window_n].copy()
                 I = 0.0

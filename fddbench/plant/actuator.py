@@ -6,6 +6,8 @@ they are written for clarity, not speed.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from .aero import rod_force
@@ -66,7 +68,7 @@ def rhs_reference(
     return np.array([x2, accel, dx3, 0.0])
 
 
-def rk4_reference(x: np.ndarray, h: float, *args: object) -> np.ndarray:
+def rk4_reference(x: np.ndarray, h: float, *args: Any) -> np.ndarray:
     """One classical fourth-order Runge-Kutta step of :func:`rhs_reference`."""
     k1 = rhs_reference(x, *args)
     k2 = rhs_reference(x + 0.5 * h * k1, *args)
@@ -94,7 +96,7 @@ def simulate_reference(
     gain: np.ndarray,
     ch_const: np.ndarray,
     p: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Closed-loop truth simulation, the readable oracle of ``kernels.simulate_closed_loop``.
 
     At sample k the computer reads ``y_k = quantise(x1(t_k) + noise_k + y_bias_k)`` and sends

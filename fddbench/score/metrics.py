@@ -67,7 +67,7 @@ def detection_delay(
 ) -> float | None:
     """Detection time minus fault time (>= 0), or None when not detected or fault-free."""
     td = detection_time(t, alarm, t_f, merge_gap_s)
-    return None if td is None else max(0.0, td - t_f)
+    return None if td is None or t_f is None else max(0.0, td - t_f)
 
 
 def false_alarms(t: np.ndarray, alarm: np.ndarray, t_f: float | None) -> int:

@@ -514,7 +514,7 @@ def draw(scenario: Scenario, run: int, seed: int) -> RunSpec:
     )
     aero: AeroParams = replace(
         h,
-        C_H0=h.C_H0 * factors["C_H0"],
+        C_H0=(h.C_H0 if h.C_H0 is not None else calibrate_ch0(h, scenario.flight)) * factors["C_H0"],
         C_Halpha=h.C_Halpha * factors["C_Halpha"],
         C_Hdelta=h.C_Hdelta * factors["C_Hdelta"],
     )

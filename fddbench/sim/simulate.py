@@ -69,7 +69,7 @@ def simulate(scenario: Scenario | str, run: int = 0, seed: int = 0, *, spec: Run
     -------
     Trial
     """
-    if not hasattr(scenario, "fault"):
+    if not isinstance(scenario, Scenario):
         scenario = load_scenario(scenario)
     spec = spec or draw(scenario, run, seed)
     n, Ts = scenario.n_samples, scenario.sample_period_s

@@ -88,7 +88,7 @@ def tradeoff_curve(
         return []
     peaks = np.array([persistent_max(x, samples) for _, x, _ in keyed])
     finite = peaks[np.isfinite(peaks)]
-    grid = np.unique(np.quantile(finite, np.linspace(0.0, 1.0, levels))) if finite.size else []
+    grid: Any = np.unique(np.quantile(finite, np.linspace(0.0, 1.0, levels))) if finite.size else []
     out = []
     for thr in grid:
         scored = [

@@ -28,6 +28,7 @@ from typing import Any
 
 import pandas as pd
 
+from ..defaults import DEFAULT_RUNS, DEFAULT_SCENARIOS, DEFAULT_SEED, DEFAULT_TIME_LIMIT_S
 from ..detect.sandbox import DetectorRef, describe, sandbox_for, trial_payload, watch_parent
 from ..detector import NominalModel
 from ..errors import InputError
@@ -46,11 +47,6 @@ from ..score.summary import SUMMARY_COLUMNS, confusion_matrix, summarise
 from ..sim.scenario import Scenario, load_scenario, parse_scenario
 from ..sim.simulate import simulate
 from ..sim.tables import read_text_file
-
-DEFAULT_SCENARIOS = ("addsafe-disconnection", "addsafe-nominal")
-DEFAULT_RUNS = 50
-DEFAULT_SEED = 2026
-DEFAULT_TIME_LIMIT_S = 60.0
 
 
 @dataclass(frozen=True)
@@ -170,7 +166,7 @@ def execute_task(task: Task) -> list[dict[str, Any]]:
         row = {**base, **params, **_ids(c)}
         outcome = early or box.collect(n, task.time_limit_s)
         row["status"], row["message"] = outcome.status, outcome.message
-        if outcome.status == "ok":
+        if outcome.status == "ok" and outcome.output is not None:
             epsilon = float((box.info or {}).get("params", {}).get("epsilon", 0.02))
             row.update(score_run(trial, outcome.output, outcome.seconds, epsilon, merge_gap, window))
             if task.keep_indicator:
@@ -392,7 +388,7 @@ def run_campaign(
                 try:
                     writer.write(rows)
                 except OSError as exc:
-                    raise _write_error(out_dir / "runs.csv", exc) from None
+                    raise _write_error(Path(out_dir or ".") / "runs.csv", exc) from None
             new_rows.extend(rows)
             if progress is not None:
                 progress(i, len(tasks))

@@ -222,7 +222,9 @@ def load_result_folders(folders: list[Path]) -> tuple[pd.DataFrame, list[str], l
     InputError
         When the folders were not run on the same seed, scenarios (same contents) and runs.
     """
-    frames, contenders, key0 = [], [], None
+    frames: list[pd.DataFrame] = []
+    contenders: list[str] = []
+    key0: Any = None
     scenarios: list[str] = []
     for f in folders:
         f = Path(f)

@@ -257,9 +257,9 @@ def compute(
     rescored: dict[float, pd.DataFrame] = {}
     thresholds: dict[str, dict[str, float]] = {c.name: {} for c in contenders}
     for b in budgets:
-        rows, record = calibrate_contenders_tolerant(contenders, res, cal, b)
+        rows, calibrated = calibrate_contenders_tolerant(contenders, res, cal, b)
         rescored[b] = pd.DataFrame(rows)
-        for name, rec in record.items():
+        for name, rec in calibrated.items():
             thresholds[name][f"{b:g}"] = rec["threshold"]
 
     def at(b: float, sid: str | None, name: str) -> pd.DataFrame:
@@ -285,13 +285,13 @@ def compute(
             scope = None if sid == "overall" else sid
             cal_rows = at(suite.false_alarm_budget, scope, c.name)
             if len(cal_rows):
-                b = summarise_group(cal_rows.assign(status="ok"))
+                at_b = summarise_group(cal_rows.assign(status="ok"))
                 for k in ("detection_rate", "false_alarm_rate"):
                     for suffix in ("", "_lo", "_hi"):
-                        agg[f"{k}_at_budget{suffix}"] = b.get(f"{k}{suffix}")
-                agg["delay_median_at_budget_s"] = b.get("delay_median_s")
-                agg["delay_median_at_budget_lo_s"] = b.get("delay_median_lo_s")
-                agg["delay_median_at_budget_hi_s"] = b.get("delay_median_hi_s")
+                        agg[f"{k}_at_budget{suffix}"] = at_b.get(f"{k}{suffix}")
+                agg["delay_median_at_budget_s"] = at_b.get("delay_median_s")
+                agg["delay_median_at_budget_lo_s"] = at_b.get("delay_median_lo_s")
+                agg["delay_median_at_budget_hi_s"] = at_b.get("delay_median_hi_s")
                 agg["threshold_at_budget"] = thresholds[c.name].get(f"{suite.false_alarm_budget:g}")
             for tb in suite.tradeoff_budgets:
                 t_rows = at(tb, scope, c.name)
@@ -310,7 +310,7 @@ def compute(
             rank = rank if key == prev else i
             prev = key
             out_rows.append({"rank": str(rank), **r})
-    record = {
+    record: dict[str, Any] = {
         "false_alarm_budget": suite.false_alarm_budget,
         "budget_definition": "share of fault-free calibration runs with at least one alarm episode",
         "calibration_scenario": suite.calibration_scenario,

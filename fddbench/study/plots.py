@@ -6,8 +6,10 @@ so it can be redrawn elsewhere.
 
 from __future__ import annotations
 
+import typing
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import matplotlib
 
@@ -29,7 +31,7 @@ from .campaign import Contender
 #: Reserved: the fault marker and band, false alarms and the truth keep these; contenders never.
 FAULT_COLOUR, FALSE_ALARM_COLOUR, TRUTH_COLOUR = "k", "tab:red", "0.4"
 #: tab10 without its red (index 3, false alarms) and grey (index 7, the truth).
-_PALETTE = [c for i, c in enumerate(plt.get_cmap("tab10").colors) if i not in (3, 7)]
+_PALETTE = [c for i, c in enumerate(typing.cast(Any, plt.get_cmap("tab10")).colors) if i not in (3, 7)]
 
 
 def contender_colours(names: list[str]) -> dict[str, tuple]:
@@ -142,7 +144,7 @@ def _draw_episodes(ax, r: RunOutputs, episodes: pd.DataFrame, colours: dict[str,
     t, t_f = r.trial.observations.t, r.trial.fault_time
     labelled: set[tuple[str, str]] = set()
     for e in episodes.itertuples():
-        est = r.outputs[e.contender].estimate
+        est = np.asarray(r.outputs[e.contender].estimate)
         i0 = min(int(np.searchsorted(t, e.start_s)), t.size - 1)
         i1 = min(int(np.searchsorted(t, e.end_s)), t.size - 1)
         col = colours[e.contender]
@@ -186,8 +188,8 @@ def fig_rod_and_force(r: RunOutputs, out: Path, svg: bool = False) -> list[Path]
                                 label=f"fault ({r.trial.fault_time:g} s)"))  # fmt: skip
     ax.set_xlabel("time [s]")
     ax.set_title(f"Rod position and aerodynamic force\n{r.scenario_id}, run {r.run}, seed {r.seed}")
-    ax.legend(lines, [ln.get_label() for ln in lines], loc="upper left", bbox_to_anchor=(1.12, 1.0),
-              fontsize=8, borderaxespad=0.0)  # fmt: skip
+    ax.legend(typing.cast(Any, lines), [str(ln.get_label()) for ln in lines], loc="upper left",
+              bbox_to_anchor=(1.12, 1.0), fontsize=8, borderaxespad=0.0)  # fmt: skip
     ax.grid(alpha=0.3)
     frame = pd.DataFrame(
         {
@@ -221,12 +223,12 @@ def fig_x4_estimates(
     names = list(_estimators(r))
     colours = contender_colours(names)
     fig, ax = plt.subplots(figsize=(8, 4))
-    frame = {"t_s": t, "x4_true": r.trial.truth.x[:, 3]}
+    frame: dict[str, Any] = {"t_s": t, "x4_true": r.trial.truth.x[:, 3]}
     eps = 0.02
     for name in names:
         o = r.outputs[name]
         eps = float(r.params[name].get("epsilon", eps))
-        ax.plot(t, o.estimate, color=colours[name], lw=1.2, label=f"{name}: x4_hat")
+        ax.plot(t, np.asarray(o.estimate), color=colours[name], lw=1.2, label=f"{name}: x4_hat")
         frame[f"{name}.x4_hat"] = o.estimate
         frame[f"{name}.alarm"] = o.alarm.astype(int)
     episodes = episode_table(r, names)
@@ -253,11 +255,11 @@ def fig_error_zoom(
     names = [k for k, o in _estimators(r).items() if o.variance is not None]
     colours = contender_colours(names)
     fig, ax = plt.subplots(figsize=(8, 4))
-    frame = {"t_s": t[win]}
+    frame: dict[str, Any] = {"t_s": t[win]}
     for name in names:
         o, col = r.outputs[name], colours[name]
-        err = (o.estimate - r.trial.truth.x[:, 3])[win]
-        s3 = 3.0 * np.sqrt(np.maximum(o.variance[win], 0.0))
+        err = (np.asarray(o.estimate) - r.trial.truth.x[:, 3])[win]
+        s3 = 3.0 * np.sqrt(np.maximum(np.asarray(o.variance)[win], 0.0))
         ax.plot(t[win], err, color=col, label=f"{name}: x4_hat - x4")
         ax.fill_between(t[win], -s3, s3, color=col, alpha=0.15, label=f"{name}: +-3 sqrt(P44)")
         frame[f"{name}.error"], frame[f"{name}.three_sigma"] = err, s3
@@ -267,9 +269,9 @@ def fig_error_zoom(
     episodes = episodes[(episodes.end_s >= lo) & (episodes.start_s <= hi)]
     labelled: set[tuple[str, str]] = set()
     for e in episodes.itertuples():
-        col = FALSE_ALARM_COLOUR if e.kind == "false alarm" else colours[e.contender]
+        mark: Any = FALSE_ALARM_COLOUR if e.kind == "false alarm" else colours[str(e.contender)]
         key = (e.contender, e.kind)
-        ax.axvspan(max(e.start_s, lo), min(e.end_s, hi) + 0.01, ymin=0.0, ymax=0.04, color=col,
+        ax.axvspan(max(e.start_s, lo), min(e.end_s, hi) + 0.01, ymin=0.0, ymax=0.04, color=mark,
                    alpha=0.8, label=None if key in labelled else f"{e.contender}: {e.kind}")  # fmt: skip
         labelled.add(key)
     _finish(ax, r, "x4 estimation error [-]", "Estimation error of x4 around the fault", names)

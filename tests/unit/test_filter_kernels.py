@@ -73,11 +73,12 @@ CONFIGS = [
         },
     ),
     ("aekf", {"normalisation": "none", "gamma0": "1e-8", "gamma1": "2e-8", "substeps": "4"}),
+    ("aekf", {"prediction_stride": "4", "substeps": "5"}),
 ]
 
 
 # The reference is plain numpy (~20 s per A-EKF trial): the A-EKF variants run with -m slow.
-SLOW_CONFIGS = {2, 4}
+SLOW_CONFIGS = {2, 4, 5}
 
 
 @pytest.mark.parametrize(

@@ -1,0 +1,14 @@
+"""Defaults shared by the commands and the API, in a module that imports nothing heavy."""
+
+from __future__ import annotations
+
+#: Scenarios of ``fddbench run`` when none is given.
+DEFAULT_SCENARIOS = ("addsafe-disconnection", "addsafe-nominal")
+#: Runs per scenario.
+DEFAULT_RUNS = 50
+#: Master seed of every command (run, compare, simulate, plot, sweep).
+DEFAULT_SEED = 2026
+#: Per-run detector time limit [s].
+DEFAULT_TIME_LIMIT_S = 60.0
+#: Fault-free runs of ``check-detector``'s false-alarm check.
+DEFAULT_FAULT_FREE_RUNS = 20
