@@ -1,14 +1,21 @@
-"""Campaign throughput: runs/s of addsafe-disconnection with EKF + A-EKF at --jobs 1 and 2.
+"""Campaign throughput: runs/s of addsafe-disconnection with EKF + A-EKF at --jobs 1 and 2,
+and its ratio to the C -O3 anchor of ``../shared/perf-anchor`` built and run in the same sitting.
 
 Run: ``python benchmarks/bench_campaign.py [RUNS]`` (default 200). Also prints the share of a
 run's time spent outside the simulation and detector kernels (harness: pool, scoring, CSV).
+The anchor's formula (its README): seconds per run = 200 000 / (10 P) + 2 x 20 000 / E, with P
+the C plant's samples/s (10 RK4 steps each) and E its EKF steps/s; runs/s on c cores = c / that.
 """
 
 from __future__ import annotations
 
+import os
+import re
+import subprocess
 import sys
 import tempfile
 import time
+from pathlib import Path
 
 from fddbench import load_scenario, simulate
 from fddbench.detect.registry import make_detector
@@ -32,20 +39,47 @@ def kernel_seconds_per_run(n: int = 20) -> float:
     return (time.perf_counter() - t0) / n
 
 
+ANCHOR = Path(__file__).resolve().parents[2] / "shared" / "perf-anchor" / "ekf.c"
+
+
+def anchor_runs_per_s(cores: int) -> float | None:
+    """Build the C anchor with gcc -O3 and return its runs/s on ``cores`` cores (None if absent)."""
+    if not ANCHOR.is_file():
+        return None
+    with tempfile.TemporaryDirectory() as d:
+        exe = Path(d) / "ekf_bench"
+        subprocess.run(["gcc", "-O3", "-march=native", "-DSTANDALONE", str(ANCHOR), "-o", str(exe), "-lm"],
+                       check=True, capture_output=True)  # fmt: skip
+        out = subprocess.run([str(exe), "7"], check=True, capture_output=True, text=True).stdout
+    P = float(re.search(r"plant_c samples/s median ([0-9.e+]+)", out).group(1))
+    E = float(re.search(r"ekf_c\s+steps/s\s+median ([0-9.e+]+)", out).group(1))
+    seconds = 200_000 / (10 * P) + 2 * 20_000 / E
+    print(f"C anchor: P = {P:.3g} plant samples/s, E = {E:.3g} EKF steps/s")
+    print(f"C anchor: {cores / seconds:.1f} runs/s on {cores} cores")
+    return cores / seconds
+
+
 def main(runs: int = 200) -> None:
-    """Print runs/s at 1 and 2 jobs and the harness share."""
+    """Print runs/s at 1 and 2 jobs, the harness share, and the ratio to the C anchor."""
     per_run = kernel_seconds_per_run()
     print(f"kernels alone (simulate + ekf + aekf): {1 / per_run:.1f} runs/s on one core")
     run_campaign(["ekf", "aekf"], scenarios=["addsafe-disconnection"], runs=2, jobs=1)  # warm caches
+    rates = {}
     for jobs in (1, 2):
         with tempfile.TemporaryDirectory() as d:
             t0 = time.perf_counter()
             run_campaign(["ekf", "aekf"], scenarios=["addsafe-disconnection"], runs=runs, jobs=jobs, out=d)
             dt = time.perf_counter() - t0
+        rates[jobs] = runs / dt
         line = f"--jobs {jobs}: {runs / dt:7.1f} runs/s ({dt:.1f} s for {runs} runs)"
         if jobs == 1:
             line += f"; harness share {max(0.0, 1 - per_run * runs / dt):.0%} of the wall time"
         print(line)
+    print(f"scaling jobs 2 / jobs 1: {rates[2] / rates[1]:.2f}x")
+    cores = min(2, os.cpu_count() or 1)
+    anchor = anchor_runs_per_s(cores)
+    if anchor:
+        print(f"ratio campaign (--jobs {cores}) / C anchor: {rates[cores] / anchor:.2f} (goal >= 0.5)")
 
 
 if __name__ == "__main__":

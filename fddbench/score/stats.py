@@ -21,16 +21,6 @@ def wilson_interval(k: int, n: int, level: float = 0.95) -> tuple[float, float]:
     return (float(ci.low), float(ci.high))
 
 
-def clopper_pearson_interval(k: int, n: int, level: float = 0.95) -> tuple[float, float]:
-    """Exact (Clopper-Pearson) interval of k / n; zero in n gives an upper bound ~3 / n at 95 %."""
-    if n == 0:
-        return (math.nan, math.nan)
-    a = 1.0 - level
-    lo = 0.0 if k == 0 else float(stats.beta.ppf(a / 2, k, n - k + 1))
-    hi = 1.0 if k == n else float(stats.beta.ppf(1 - a / 2, k + 1, n - k))
-    return (lo, hi)
-
-
 def poisson_rate_interval(count: int, exposure: float, level: float = 0.95) -> tuple[float, float]:
     """Exact interval of a Poisson rate count / exposure (e.g. false alarms per flight hour)."""
     if exposure <= 0:

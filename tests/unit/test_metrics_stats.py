@@ -10,7 +10,6 @@ from hypothesis import strategies as st
 from fddbench.score import metrics as m
 from fddbench.score.stats import (
     bootstrap_interval,
-    clopper_pearson_interval,
     clustered_rate_interval,
     poisson_rate_interval,
     wilson_interval,
@@ -160,15 +159,11 @@ def test_clustered_rate_interval_zero_events_is_an_upper_bound() -> None:
 
 def test_zero_in_n_is_an_upper_bound_near_3_over_n() -> None:
     for n in (20, 50, 200):
-        lo, hi = clopper_pearson_interval(0, n)
-        assert lo == 0.0 and 2.5 / n < hi < 3.8 / n
         lo, hi = wilson_interval(0, n)
         assert lo == 0.0 and 2.5 / n < hi < 4.0 / n
 
 
 def test_intervals_against_known_values() -> None:
-    lo, hi = clopper_pearson_interval(5, 20)  # R: binom.test(5, 20)$conf.int
-    assert np.isclose(lo, 0.08657147, atol=1e-6) and np.isclose(hi, 0.49104587, atol=1e-6)
     lo, hi = wilson_interval(5, 20)
     assert np.isclose(lo, 0.111862, atol=2e-6) and np.isclose(hi, 0.468701, atol=2e-6)
     lo, hi = poisson_rate_interval(0, 2.0)

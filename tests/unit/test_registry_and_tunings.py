@@ -156,3 +156,26 @@ def test_persistent_needs_consecutive_samples() -> None:
     cond = np.array([1, 1, 0, 1, 1, 1, 0], dtype=bool)
     assert persistent(cond, 1).tolist() == cond.tolist()
     assert persistent(cond, 3).tolist() == [False, False, False, False, False, True, False]
+
+
+def test_tunings_beside_a_file_plugin_are_found_by_name(tmp_path: Path) -> None:
+    plugin = tmp_path / "mydet.py"
+    plugin.write_text(
+        "import numpy as np\n"
+        "from dataclasses import dataclass\n"
+        "from fddbench.detector import Detector, DetectorOutput\n"
+        "@dataclass(frozen=True)\nclass T:\n    threshold: float = 1.0\n"
+        "class MyDet(Detector):\n    id = 'mydet'\n    summary = 's'\n    Tuning = T\n"
+        "    def run(self, o, m):\n"
+        "        return DetectorOutput(np.zeros(o.n_samples, bool), np.zeros(o.n_samples))\n"
+    )
+    (tmp_path / "mydet_tunings").mkdir()
+    (tmp_path / "mydet_tunings" / "strict.toml").write_text('detector = "mydet"\n[params]\nthreshold = 9.0\n')
+    ref = f"{plugin}:MyDet"
+    det = make_detector(ref, "strict")
+    assert det.params()["threshold"] == 9.0
+    from fddbench.detect.registry import load_detector_class
+
+    assert "strict" in list_tunings("mydet", load_detector_class(ref))
+    with pytest.raises(InputError, match="strict"):
+        make_detector(ref, "lenient")  # the error lists the tunings that exist
