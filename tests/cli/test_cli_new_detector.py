@@ -10,7 +10,8 @@ import pytest
 from .test_cli_simulate import fddbench
 
 
-@pytest.mark.parametrize("streaming", [False, pytest.param(True, marks=pytest.mark.slow)])
+# The streaming skeleton runs by default; the batch one (the same checks) with -m slow.
+@pytest.mark.parametrize("streaming", [pytest.param(False, marks=pytest.mark.slow), True])
 def test_generated_skeleton_passes_check_detector_and_its_own_test(tmp_path, streaming) -> None:
     args = ["new-detector", "my-test-det", "--root", str(tmp_path)] + (["--streaming"] if streaming else [])
     res = fddbench(*args)

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+import pytest
 
 from fddbench.score.metrics import alarm_episodes
 
@@ -79,6 +80,7 @@ def test_plot_run_writes_under_results_by_default(tmp_path: Path) -> None:
     assert not (tmp_path / "figures").exists()
 
 
+@pytest.mark.slow  # a campaign and three figure sets (~15 s)
 def test_plot_campaign_and_run_with_plot(tmp_path: Path) -> None:
     res = fddbench(
         "run", "-d", "ekf", "-d", "aekf", "--runs", "4", "--out", str(tmp_path / "r"), "--quiet", "--plot"

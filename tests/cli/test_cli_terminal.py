@@ -52,11 +52,10 @@ def test_table_sizes_columns_to_long_labels() -> None:
 
 def test_run_label_and_short_file_plugin_labels(tmp_path: Path) -> None:
     plugin = f"{FIXTURES / 'isolating_detector.py'}:TrackingLoss"
-    res = fddbench("run", "-d", plugin, "-d", "ekf", "--runs", "2", "-s", "addsafe-runaway",
-                   "--out", str(tmp_path / "a"), "--quiet")  # fmt: skip
-    assert res.returncode == 0, res.stderr
-    names = set(pd.read_csv(tmp_path / "a" / "runs.csv")["contender"])
-    assert names == {"tracking-loss", "ekf"}  # the plugin's id, not its path
+    from fddbench.study.campaign import build_contenders
+
+    # The plugin's id, not its path; --label replaces every name.
+    assert [c.name for c in build_contenders([plugin, "ekf"])] == ["tracking-loss", "ekf"]
     res = fddbench("run", "-d", plugin, "-d", "ekf", "--label", "tl", "--label", "paper-ekf", "--runs", "1",
                    "-s", "addsafe-runaway", "--out", str(tmp_path / "b"), "--quiet")  # fmt: skip
     assert res.returncode == 0, res.stderr

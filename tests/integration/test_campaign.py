@@ -121,6 +121,7 @@ def test_resume_after_kill_9_gives_the_uninterrupted_rows(tmp_path: Path) -> Non
     _same_rows(read_runs_frame(full / "runs.csv"), read_runs_frame(runs_csv))
 
 
+@pytest.mark.slow  # starts a Dask LocalCluster (~10 s)
 def test_dask_cluster_gives_the_local_rows(tmp_path: Path) -> None:
     distributed = pytest.importorskip("distributed")
     local = run_campaign(["ekf", "aekf"], runs=3, seed=11, jobs=1)

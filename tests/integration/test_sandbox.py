@@ -33,6 +33,7 @@ def _hostile(name: str, label: str, **tuning: str) -> Contender:
     return Contender(f"{HOSTILE}:{name}", overrides=tuple(tuning.items()), label=label)
 
 
+@pytest.mark.slow  # waits out time limits (~10 s)
 def test_time_limit_on_a_compiled_detector_is_a_timeout_row_not_a_segfault(tmp_path: Path) -> None:
     for jobs in ("1", "2"):
         res = _cli("run", "-d", "aekf", "-s", "addsafe-disconnection", "--runs", "3", "--jobs", jobs,
@@ -69,6 +70,7 @@ def test_crashing_plugins_are_rows_and_honest_rows_are_kept(jobs: int) -> None:
     )
 
 
+@pytest.mark.slow  # starts a Dask LocalCluster (~9 s)
 def test_crashing_plugin_on_a_dask_cluster_is_a_row(tmp_path: Path) -> None:
     distributed = pytest.importorskip("distributed")
     with distributed.LocalCluster(
