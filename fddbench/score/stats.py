@@ -7,7 +7,14 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
-from scipy import stats
+
+
+def _scipy_stats() -> Any:
+    """``scipy.stats``, imported on first use: it costs ~1 s, and a campaign needs it only once
+    its runs are done (not before the first run starts)."""
+    from scipy import stats
+
+    return stats
 
 
 def wilson_interval(k: int, n: int, level: float = 0.95) -> tuple[float, float]:
@@ -17,7 +24,7 @@ def wilson_interval(k: int, n: int, level: float = 0.95) -> tuple[float, float]:
     """
     if n == 0:
         return (math.nan, math.nan)
-    ci = stats.binomtest(int(k), int(n)).proportion_ci(confidence_level=level, method="wilson")
+    ci = _scipy_stats().binomtest(int(k), int(n)).proportion_ci(confidence_level=level, method="wilson")
     return (float(ci.low), float(ci.high))
 
 
@@ -26,8 +33,8 @@ def poisson_rate_interval(count: int, exposure: float, level: float = 0.95) -> t
     if exposure <= 0:
         return (math.nan, math.nan)
     a = 1.0 - level
-    lo = 0.0 if count == 0 else float(stats.chi2.ppf(a / 2, 2 * count)) / 2
-    hi = float(stats.chi2.ppf(1 - a / 2, 2 * count + 2)) / 2
+    lo = 0.0 if count == 0 else float(_scipy_stats().chi2.ppf(a / 2, 2 * count)) / 2
+    hi = float(_scipy_stats().chi2.ppf(1 - a / 2, 2 * count + 2)) / 2
     return (lo / exposure, hi / exposure)
 
 
@@ -52,7 +59,7 @@ def bootstrap_interval(
         x = float(statistic(v))
         return (x, x)
     vectorized = statistic in _AXIS_STATISTICS
-    res = stats.bootstrap(
+    res = _scipy_stats().bootstrap(
         (v,),
         statistic,
         n_resamples=n_boot,
@@ -96,12 +103,12 @@ def clustered_rate_interval(
         pos = mu > 0
         phi = max(1.0, float(np.sum((c[pos] - mu[pos]) ** 2 / mu[pos])) / (c.size - 1))
     a = 1.0 - level
-    lo = 0.0 if total_c == 0 else float(stats.chi2.ppf(a / 2, 2 * total_c / phi)) / 2
-    hi = float(stats.chi2.ppf(1 - a / 2, 2 * total_c / phi + 2)) / 2
+    lo = 0.0 if total_c == 0 else float(_scipy_stats().chi2.ppf(a / 2, 2 * total_c / phi)) / 2
+    hi = float(_scipy_stats().chi2.ppf(1 - a / 2, 2 * total_c / phi + 2)) / 2
     lo, hi = lo * phi / total_e, hi * phi / total_e
     if c.size >= 2 and np.count_nonzero(c) >= 2:
         with np.errstate(all="ignore"):
-            res = stats.bootstrap(
+            res = _scipy_stats().bootstrap(
                 (c, e),
                 _ratio_of_sums,
                 paired=True,
@@ -137,7 +144,7 @@ def mcnemar_exact(b: int, c: int) -> float:
     n = b + c
     if n == 0:
         return 1.0
-    return float(stats.binomtest(min(b, c), n, 0.5).pvalue)
+    return float(_scipy_stats().binomtest(min(b, c), n, 0.5).pvalue)
 
 
 def paired_bootstrap(

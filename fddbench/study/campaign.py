@@ -24,9 +24,7 @@ from datetime import UTC, datetime
 from functools import lru_cache
 from multiprocessing import get_context
 from pathlib import Path
-from typing import Any
-
-import pandas as pd
+from typing import TYPE_CHECKING, Any
 
 from ..defaults import DEFAULT_RUNS, DEFAULT_SCENARIOS, DEFAULT_SEED, DEFAULT_TIME_LIMIT_S
 from ..detect.sandbox import DetectorRef, describe, sandbox_for, trial_payload, watch_parent
@@ -43,10 +41,12 @@ from ..score.results import (
     write_json_atomic,
 )
 from ..score.scoring import score_run
-from ..score.summary import SUMMARY_COLUMNS, confusion_matrix, summarise
 from ..sim.scenario import Scenario, load_scenario, parse_scenario
 from ..sim.simulate import simulate
 from ..sim.tables import read_text_file
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 
 @dataclass(frozen=True)
@@ -413,6 +413,9 @@ def run_campaign(
     else:
         # Through the same CSV text as on disk, so the API's rows equal the CLI's.
         frame = read_runs_frame(io.StringIO(rows_to_csv(final, RUN_COLUMNS)))
+    # Imported here: pandas' and scipy.stats' import time is not spent before the first run.
+    from ..score.summary import SUMMARY_COLUMNS, confusion_matrix, summarise
+
     summary = summarise(frame, scenario_order=sids, contender_order=names)
     failed = int((frame["status"] != "ok").sum())
     manifest["complete"] = True
