@@ -28,6 +28,8 @@ from fddbench.detector import (
 )
 from fddbench.estimation.filters import Q_UNITS, AdaptiveSettings, run_augmented_filter
 
+from .ekf import EKFTuning
+
 #: Normalised innovation assigned to samples after the filter diverged.
 DIVERGED_Z = 1e3
 
@@ -98,9 +100,10 @@ class InnovationCusum(Detector):
     def run(self, observations: Observations, model: NominalModel) -> DetectorOutput:
         """Filter, normalise the innovations, accumulate (causal: sample k uses 0..k)."""
         t = self.tuning
+        base = EKFTuning()  # the EKF's initial covariance and substeps
         ekf = run_augmented_filter(
             observations, model, q=t.q, q_units=t.q_units, r_scale=t.r_scale,
-            p0=(1e-9, 1e-4, 1e-3, 1e-2), substeps=10, epsilon=0.0, persistence_s=0.0,
+            p0=base.p0, substeps=base.substeps, epsilon=0.0, persistence_s=0.0,
             adaptive=AdaptiveSettings(enabled=False), allow_divergence=True,
         )  # fmt: skip
         z = ekf.traces["innovation"] / np.sqrt(np.maximum(ekf.traces["innovation_variance"], 1e-300))

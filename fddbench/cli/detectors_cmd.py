@@ -18,7 +18,9 @@ def list_detectors() -> None:
     for did, spec in registered().items():
         cls = spec.load()
         typer.echo(f"{did:<18} {cls.summary}")
-        typer.echo(f"{'':<18} tunings: {', '.join(list_tunings(did))}   [{spec.target}, {spec.distribution}]")
+        typer.echo(
+            f"{'':<18} tunings: {', '.join(list_tunings(did, cls))}   [{spec.target}, {spec.distribution}]"
+        )
 
 
 @list_app.command("tunings")

@@ -6,8 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..detector import DetectorOutput, NominalModel, persistence_samples, persistent
-from ..plant.aero import rod_force
+from ..detector import DetectorOutput, NominalModel, initial_state, persistence_samples, persistent
 from ..sim.trial import Observations
 
 INNOVATION_KINDS = ("residual", "prediction")
@@ -79,14 +78,6 @@ def _longest_finite_prefix(fn, args: tuple) -> tuple[np.ndarray, ...]:
         full[: arr.shape[0]] = arr
         out.append(full)
     return tuple(out)
-
-
-def initial_state(obs: Observations, model: NominalModel) -> np.ndarray:
-    """x0 = (y_0, 0, x3 balancing the nominal aero load at y_0, 1): connected and at rest."""
-    a = model.plant.actuator
-    y0 = float(obs.y[0])
-    f0 = float(rod_force(y0, model.gain[0], model.ch_const[0], model.plant.aero.C_Hdelta, a.r))
-    return np.array([y0, 0.0, -f0 / a.stall_force_n, 1.0])
 
 
 def run_augmented_filter(

@@ -10,14 +10,12 @@ A value is either a plain number (fixed) or a table::
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 
 from .tables import Table
 
 DIST_KINDS = ("fixed", "normal", "uniform", "lognormal")
-_MISSING = object()
 
 
 @dataclass(frozen=True)
@@ -68,14 +66,19 @@ class Distribution:
 
 
 def parse_distribution(
-    parent: Table, name: str, *, min: float | None = None, max: float | None = None, default: Any = _MISSING
+    parent: Table,
+    name: str,
+    *,
+    min: float | None = None,
+    max: float | None = None,
+    default: float | None = None,
 ) -> Distribution:
     """Read key ``name`` of ``parent`` as a number or a distribution table.
 
     ``min`` and ``max`` bound every drawn value (checked against the support); ``default`` is
-    used (as a fixed value) when the key is absent.
+    used (as a fixed value) when the key is absent; None makes the key required.
     """
-    if default is not _MISSING and not parent.has(name):
+    if default is not None and not parent.has(name):
         parent.raw(name, default)
         return Distribution("fixed", float(default))
     raw = parent.raw(name)

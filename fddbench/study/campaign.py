@@ -61,9 +61,11 @@ class Contender:
     @property
     def name(self) -> str:
         """The label, or ``detector[=tuning][,key=value...]``."""
-        if self.label:
-            return self.label
-        s = self.detector
+        return self.label or self.spec(self.detector)
+
+    def spec(self, head: str) -> str:
+        """``head[=tuning][,key=value...]``: this contender's tuning and overrides after ``head``."""
+        s = head
         if self.tuning and self.tuning != "default":
             s += f"={self.tuning}"
         if self.overrides:
@@ -665,7 +667,7 @@ def build_contenders(
     short = {i: _file_plugin_label(c) for i, c in enumerate(out) if ":" in c.detector}
     counts = Counter(short.values())
     return [
-        replace(c, label=_with_tuning(short[i], c)) if i in short and counts[short[i]] == 1 else c
+        replace(c, label=c.spec(short[i])) if i in short and counts[short[i]] == 1 else c
         for i, c in enumerate(out)
     ]
 
@@ -676,11 +678,6 @@ def _file_plugin_label(c: Contender) -> str:
         return str(c.describe().get("id") or c.detector.rsplit(":", 1)[-1])
     except InputError:
         return c.detector
-
-
-def _with_tuning(label: str, c: Contender) -> str:
-    s = label + (f"={c.tuning}" if c.tuning and c.tuning != "default" else "")
-    return s + ("," + ",".join(f"{k}={v}" for k, v in c.overrides) if c.overrides else "")
 
 
 __all__ = [

@@ -21,7 +21,7 @@ import pandas as pd
 from ..detect.sandbox import sandbox_for, trial_payload
 from ..detector import DetectorOutput, NominalModel
 from ..errors import InputError
-from ..score.metrics import DEFAULT_MERGE_GAP_S, alarm_episodes
+from ..score.metrics import DEFAULT_MERGE_GAP_S, alarm_episodes, detection_time
 from ..score.results import read_runs_frame
 from ..sim.scenario import load_scenario
 from ..sim.simulate import simulate
@@ -120,18 +120,21 @@ def episode_table(r: RunOutputs, names: list[str]) -> pd.DataFrame:
 
     ``kind`` is ``false alarm`` (starts before the fault, or anywhere in a fault-free run),
     ``detection`` (the first episode that starts at or after the fault) or ``after detection``.
-    Episodes are merged with the scenario's gap, exactly as the scorer counts them.
+    Episodes are merged with the scenario's gap and the detection is the scorer's own
+    (:func:`~fddbench.score.metrics.detection_time`), so the figure shows what ``runs.csv`` counts.
     """
     t, t_f = r.trial.observations.t, r.trial.fault_time
     rows = []
     for name in names:
-        detected = False
-        for i0, i1 in alarm_episodes(t, r.outputs[name].alarm, r.merge_gap_s):
+        alarm = r.outputs[name].alarm
+        detection = detection_time(t, alarm, t_f, r.merge_gap_s)
+        for i0, i1 in alarm_episodes(t, alarm, r.merge_gap_s):
             start, end = float(t[i0]), float(t[i1])
-            if t_f is None or start < t_f - 1e-9:
+            # Every episode before the detection (or in a run without one) started before the fault.
+            if detection is None or start < detection:
                 kind = "false alarm"
-            elif not detected:
-                kind, detected = "detection", True
+            elif start == detection:
+                kind = "detection"
             else:
                 kind = "after detection"
             rows.append({"contender": name, "start_s": start, "end_s": end, "kind": kind})

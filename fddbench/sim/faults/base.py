@@ -119,10 +119,7 @@ class Fault(ABC):
         """Read the onset and every numeric key; kinds with text keys extend this."""
         time_s = parse_distribution(t, "time_s", min=0.0)
         values = {
-            k.name: parse_distribution(t, k.name, min=k.min, max=k.max, default=k.default)
-            if k.default is not None
-            else parse_distribution(t, k.name, min=k.min, max=k.max)
-            for k in cls.keys
+            k.name: parse_distribution(t, k.name, min=k.min, max=k.max, default=k.default) for k in cls.keys
         }
         return cls(time_s=time_s, values=values, **cls._text_keys(t))
 
