@@ -52,16 +52,25 @@ def main() -> None:
     n = obs.n_samples
     short = obs.head(200)
     short_model = model.head(200)
-    for did in ("ekf", "aekf", "linear-residual"):
-        det = make_detector(did)
+    rates: dict[str, float] = {}
+    for label, did, overrides in (
+        ("ekf", "ekf", {}),
+        ("aekf", "aekf", {}),
+        ("aekf R=1 (exact)", "aekf", {"prediction_restart": "1"}),
+        ("linear-residual", "linear-residual", {}),
+    ):
+        det = make_detector(did, None, overrides)
         det.run(obs, model)  # compile / load from cache
-        t = best_of(lambda det=det: det.run(obs, model))
-        line = f"{did:<16} compiled  {n / t:10.4g} samples/s"
-        if "implementation" in det.params():
+        t = best_of(lambda det=det: det.run(obs, model), repeat=5)
+        rates[label] = n / t
+        line = f"{label:<18} compiled  {n / t:10.4g} samples/s  {t / n * 1e6:6.2f} us/sample"
+        if "implementation" in det.params() and not overrides:
             ref = make_detector(did, None, {"implementation": "reference"})
             tr = best_of(lambda ref=ref: ref.run(short, short_model), repeat=1)
             line += f"   reference {200 / tr:10.4g} samples/s   ratio {(n / t) / (200 / tr):8.0f}x"
         print(line)
+    for label in ("aekf", "aekf R=1 (exact)"):
+        print(f"{label} / ekf samples/s: {rates[label] / rates['ekf']:.2f} (goal >= 0.5)")
 
 
 if __name__ == "__main__":

@@ -37,10 +37,15 @@ class AEKFTuning(EKFTuning):
         Length of that baseline [s].
     prediction_substeps : int
         RK4 steps per sample of the open-loop prediction (``innovation = "prediction"``).
-    prediction_stride : int
-        Recompute the open-loop prediction innovation every this many samples and hold it in
-        between (``innovation = "prediction"``); 1 = every sample (the exact statistic). The
-        cost of the prediction falls by this factor.
+    prediction_restart : int
+        Restart the open-loop prediction from the estimate one window back every this many
+        samples, and run the last one on by one sample in between (``innovation =
+        "prediction"``). I always sums the squared residuals of the last ``window_s``; their
+        prediction started between ``window_s`` and ``window_s + restart - 1`` samples before
+        the newest one. 1 = a fresh prediction at every sample (Boizot's statistic exactly,
+        ``window_s / Ts`` samples of prediction per sample); R costs ``window_s / Ts / R + 1``.
+        The default, 10, is 0.7x the EKF's cost instead of 0.2x, with the same detection, delay
+        and false alarms on 500 paired runs (``detectors/README.md``, "Cost of the prediction").
     q_scaling : str
         ``boizot``: Q_theta = theta Delta Q Delta, Delta = diag(1, 1, 1, theta), as eq. (8)/(16);
         ``fault-only``: only the x4 entry adapts (theta^3 Q44), as the paper's text on eq. (16)
@@ -60,7 +65,7 @@ class AEKFTuning(EKFTuning):
     baseline_s: float = 5.0
     q_scaling: str = "fault-only"
     prediction_substeps: int = 5
-    prediction_stride: int = 1
+    prediction_restart: int = 10
 
     def validate(self) -> tuple[str, str] | None:
         """Return (key, problem) for the first invalid value, or None."""
@@ -71,8 +76,8 @@ class AEKFTuning(EKFTuning):
             return "window_s", "window_s, rise_s and baseline_s must be > 0"
         if self.prediction_substeps < 1:
             return "prediction_substeps", "must be >= 1"
-        if self.prediction_stride < 1:
-            return "prediction_stride", "must be >= 1"
+        if self.prediction_restart < 1:
+            return "prediction_restart", "must be >= 1"
         if self.theta1 <= 1:
             return "theta1", "must be > 1"
         if self.lam < 0:
@@ -114,5 +119,5 @@ class AEKF(EKF):
             baseline_n=round(t.baseline_s / sample_period) if t.normalisation == "baseline" else 0,
             fault_only=t.q_scaling == "fault-only",
             prediction_substeps=t.prediction_substeps,
-            prediction_stride=t.prediction_stride,
+            prediction_restart=t.prediction_restart,
         )

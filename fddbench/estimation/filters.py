@@ -31,7 +31,7 @@ class AdaptiveSettings:
     baseline_n: int = 0
     fault_only: bool = False
     prediction_substeps: int = 5
-    prediction_stride: int = 1
+    prediction_restart: int = 1
 
 
 def state_scales(model: NominalModel) -> np.ndarray:
@@ -131,7 +131,7 @@ def run_augmented_filter(
         a.baseline_n,
         a.fault_only,
         a.prediction_substeps,
-        a.prediction_stride,
+        a.prediction_restart,
     )
     # Imported here: constructing or listing a detector must not load numba.
     from .kernels import run_filter

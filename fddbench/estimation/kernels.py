@@ -64,16 +64,32 @@ def _matmul(A, B, out):
 
 @njit(cache=True, inline="always")
 def _taylor4(A, A2, A3, out):
-    """out = I + A + A^2/2 + A^3/6 + A^4/24 (A2, A3 are scratch)."""
-    _matmul(A, A, A2)
-    _matmul(A2, A, A3)
-    for i in range(4):
+    """out = I + A + A^2/2 + A^3/6 + A^4/24 for an A whose last row is zero (A2, A3 scratch).
+
+    The augmented model's x4 has no dynamics, so row 3 of every power of A is zero and the
+    inner sums skip m = 3: the same sums as the full 4 x 4 products, 44 % fewer terms.
+    """
+    for i in range(3):
+        for j in range(4):
+            s = 0.0
+            for m in range(3):
+                s += A[i, m] * A[m, j]
+            A2[i, j] = s
+    for i in range(3):
+        for j in range(4):
+            s = 0.0
+            for m in range(3):
+                s += A2[i, m] * A[m, j]
+            A3[i, j] = s
+    for i in range(3):
         for j in range(4):
             a4 = 0.0
-            for m in range(4):
+            for m in range(3):
                 a4 += A3[i, m] * A[m, j]
             out[i, j] = A[i, j] + A2[i, j] / 2.0 + A3[i, j] / 6.0 + a4 / 24.0
         out[i, i] += 1.0
+    for j in range(4):
+        out[3, j] = 1.0 if j == 3 else 0.0
 
 
 @njit(cache=True, inline="always")
@@ -137,23 +153,6 @@ def _theta_rate(theta, mu, rise_s, theta1, lam):
     return mu * F + lam * (1.0 - mu) * (1.0 - theta)
 
 
-@njit(cache=True, inline="always")
-def _relative_to_baseline(I_raw, k, window_n, baseline_n):
-    """I_k over the mean of I on the ``baseline_n`` samples that end one window before k.
-
-    Returns 0 (no adaptation) until a quarter of the baseline is available.
-    """
-    hi = k - window_n
-    lo = max(window_n, hi - baseline_n + 1)
-    if hi - lo + 1 < max(1, baseline_n // 4):
-        return 0.0
-    total = 0.0
-    for m in range(lo, hi + 1):
-        total += I_raw[m]
-    mean = total / (hi - lo + 1)
-    return I_raw[k] / mean if mean > 0.0 else 0.0
-
-
 @njit(cache=True)
 def predict_covariance_step(x, P, h, u, gain, ch, p, mass, n_sub, Phi, F, A2, A3, Ps, T):
     """Propagate state ``x`` (in place) over ``n_sub`` RK4 steps and return Phi in ``Phi``.
@@ -166,12 +165,21 @@ def predict_covariance_step(x, P, h, u, gain, ch, p, mass, n_sub, Phi, F, A2, A3
             Phi[i, j] = 1.0 if i == j else 0.0
     for _ in range(n_sub):
         _jacobian(x[0], x[1], x[2], x[3], u, gain, ch, c, F)
-        for i in range(4):
+        for i in range(3):
             for j in range(4):
                 F[i, j] *= h
         _taylor4(F, A2, A3, Ps)
-        _matmul(Ps, Phi, T)
-        for i in range(4):
+        # Phi <- Ps Phi. Row 3 of both is e_4 (x4 is constant), so it stays as it is and the
+        # sum over m = 3 reduces to Ps[i, 3] in column 3.
+        for i in range(3):
+            for j in range(4):
+                s = 0.0
+                for m in range(3):
+                    s += Ps[i, m] * Phi[m, j]
+                if j == 3:
+                    s += Ps[i, 3]
+                T[i, j] = s
+        for i in range(3):
             for j in range(4):
                 Phi[i, j] = T[i, j]
         x[0], x[1], x[2] = _rk4(x[0], x[1], x[2], x[3], h, u, gain, ch, c)
@@ -188,7 +196,7 @@ def predict_covariance_step(x, P, h, u, gain, ch, p, mass, n_sub, Phi, F, A2, A3
 @njit(cache=True)
 def run_filter(
     y, u, gain, ch, p, mass, Ts, n_sub, q, R, x0, P0, adaptive, window_n, rise_s, theta1, lam, gamma0,
-    gamma1, innovation_kind, baseline_n, fault_only, pred_sub, pred_stride=1,
+    gamma1, innovation_kind, baseline_n, fault_only, pred_sub, pred_restart=1,
 ):  # fmt: skip
     """EKF / A-EKF over a whole trial. Returns ``(X, Pdiag, innovation, S, theta, I, I_compared)``."""
     n = y.shape[0]
@@ -214,6 +222,9 @@ def run_filter(
     theta = 1.0
     ts2 = Ts * Ts
     e2_sum = 0.0
+    d2 = np.zeros(n)  # squared open-loop prediction residuals (times Ts), by sample
+    z1 = z2 = z3 = z4 = 0.0
+    base_sum = 0.0
     for k in range(n):
         if k > 0:
             j = k - 1
@@ -256,16 +267,18 @@ def run_filter(
                     for m in range(max(0, k - window_n + 1), k + 1):
                         e2_sum += innov[m] * innov[m]
                 I = e2_sum * Ts
-            elif k >= window_n and (k - window_n) % pred_stride != 0:
-                I = I_out[k - 1]  # held between the stride's samples
             elif k >= window_n:
-                z1 = X[k - window_n, 0]
-                z2 = X[k - window_n, 1]
-                z3 = X[k - window_n, 2]
-                z4 = X[k - window_n, 3]
-                I = 0.0
+                if (k - window_n) % pred_restart == 0:
+                    # Restart the open-loop prediction from the estimate one window back.
+                    z1 = X[k - window_n, 0]
+                    z2 = X[k - window_n, 1]
+                    z3 = X[k - window_n, 2]
+                    z4 = X[k - window_n, 3]
+                    first = k - window_n
+                else:
+                    first = k - 1  # extend the running prediction by one sample
                 hp = Ts / pred_sub
-                for m in range(k - window_n, k):
+                for m in range(first, k):
                     for _ in range(pred_sub):
                         z1, z2, z3 = _rk4(z1, z2, z3, z4, hp, u[m], gain[m], ch[m], c)
                         # The open-loop prediction stays on the physical domain too.
@@ -273,12 +286,34 @@ def run_filter(
                         z2 = min(x2_max, max(-x2_max, z2))
                         z3 = min(X3_MAX, max(-X3_MAX, z3))
                     d = y[m + 1] - z1
-                    I += d * d * Ts
+                    d2[m + 1] = d * d * Ts
+                I = 0.0
+                for m in range(k - window_n + 1, k + 1):
+                    I += d2[m]
             else:
                 I = 0.0
             I_out[k] = I
             if baseline_n > 0:
-                I = _relative_to_baseline(I_out, k, window_n, baseline_n)
+                # I_k over the mean of I on the baseline_n samples that end one window before
+                # k (none until a quarter of them exist). The sum runs on, and is recomputed
+                # exactly every baseline_n samples so that rounding cannot accumulate.
+                hi = k - window_n
+                lo = max(window_n, hi - baseline_n + 1)
+                if hi >= lo:
+                    if hi == lo or hi % baseline_n == 0:
+                        base_sum = 0.0
+                        for m in range(lo, hi + 1):
+                            base_sum += I_out[m]
+                    else:
+                        base_sum += I_out[hi]
+                        if lo > window_n:
+                            base_sum -= I_out[lo - 1]
+                count = hi - lo + 1
+                if count < max(1, baseline_n // 4):
+                    I = 0.0
+                else:
+                    mean = base_sum / count
+                    I = I_out[k] / mean if mean > 0.0 else 0.0
             mu = _smoothstep(I, gamma0, gamma1)
             hs = Ts / 4.0
             for _ in range(4):

@@ -75,7 +75,7 @@ def _rk4_model(x, h, u, mass, gain, ch, p):
 
 def filter_reference(
     y, u, gain, ch, p, mass, Ts, n_sub, q, R, x0, P0, adaptive, window_n, rise_s, theta1, lam, gamma0, gamma1,
-    innovation_kind, baseline_n=0, fault_only=False, pred_sub=10, pred_stride=1,
+    innovation_kind, baseline_n=0, fault_only=False, pred_sub=10, pred_restart=1,
 ):  # fmt: skip
     """EKF (``adaptive = False``) or A-EKF over a trial; same outputs as ``kernels.run_filter``.
 
@@ -118,17 +118,22 @@ def filter_reference(
             if innovation_kind == 0:
                 lo = max(0, k - window_n + 1)
                 I = float(np.sum(innov[lo : k + 1] ** 2) * Ts)
-            elif k >= window_n and (k - window_n) % pred_stride != 0:
-                I = I_out[k - 1]  # the open-loop prediction is recomputed every pred_stride samples
             elif k >= window_n:
-                z = X[k - window_n].copy()
-                I = 0.0
-                for m in range(k - window_n, k):
+                # The open-loop prediction restarts from the estimate one window back every
+                # pred_restart samples; in between, the last one runs on. I sums the squared
+                # residuals of that one prediction over the window's samples.
+                start = k - window_n - (k - window_n) % pred_restart
+                z = X[start].copy()
+                d2 = np.zeros(k + 1)
+                for m in range(start, k):
                     for _ in range(pred_sub):
                         z = _rk4_model(z, Ts / pred_sub, u[m], mass, gain[m], ch[m], p)
                         zmax = [p[P_R] * np.sin(DEFLECTION_LIMIT_RAD), 2.0 * p[P_PHIN] / p[P_AP], X3_MAX]
                         z[:3] = np.clip(z[:3], [-v for v in zmax], zmax)
-                    I += (y[m + 1] - z[0]) ** 2 * Ts
+                    d2[m + 1] = (y[m + 1] - z[0]) ** 2 * Ts
+                I = 0.0
+                for m in range(k - window_n + 1, k + 1):
+                    I += d2[m]
             else:
                 I = 0.0
             I_out[k] = I

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 from ..plant.aero import load_terms, rod_force
 from ..plant.kernels import simulate_closed_loop
@@ -21,12 +22,7 @@ def gauss_markov(n: int, dt: float, sigma: float, tau: float, rng: np.random.Gen
     if sigma == 0.0:
         return np.zeros(n)
     phi = np.exp(-dt / tau)
-    out = np.empty(n)
-    out[0] = sigma * w[0]
-    c = np.sqrt(1.0 - phi * phi) * sigma
-    for k in range(1, n):
-        out[k] = phi * out[k - 1] + c * w[k]
-    return out
+    return _first_order_recursion(phi, np.sqrt(1.0 - phi * phi) * sigma, w, sigma * w[0], 0)
 
 
 def first_order_lag(u: np.ndarray, dt: float, tau: float) -> np.ndarray:
@@ -34,10 +30,16 @@ def first_order_lag(u: np.ndarray, dt: float, tau: float) -> np.ndarray:
     if tau <= 0.0:
         return u.copy()
     a = np.exp(-dt / tau)
-    y = np.empty_like(u)
-    y[0] = u[0]
-    for k in range(1, u.size):
-        y[k] = a * y[k - 1] + (1.0 - a) * u[k - 1]
+    return _first_order_recursion(a, 1.0 - a, np.ascontiguousarray(u, dtype=float), u[0], 1)
+
+
+@njit(cache=True)
+def _first_order_recursion(a, b, x, y0, delay):
+    # y_k = a y_k-1 + b x_(k - delay): compiled, a Python loop cost ~1 ms per 2000-sample run.
+    y = np.empty(x.shape[0])
+    y[0] = y0
+    for k in range(1, x.shape[0]):
+        y[k] = a * y[k - 1] + b * x[k - delay]
     return y
 
 

@@ -128,7 +128,10 @@ def test_defaults_theta_near_1_before_rises_after_and_returns() -> None:
     pre = np.array([r["theta_pre_max"] for r in rows])
     peak = np.array([r["theta_post_max"] for r in rows])
     end = np.array([r["theta_end"] for r in rows])
-    assert np.median(pre) < 1.5 and np.mean(pre < 2.0) >= 0.8, pre
+    # Restarting the open-loop prediction every 10 samples (the default) makes pre-fault
+    # excursions a little more common: share below 2 is 0.78 on these 50 runs, 0.86 with a
+    # fresh prediction every sample (detectors/README.md, "Cost of the prediction innovation").
+    assert np.median(pre) < 1.5 and np.mean(pre < 2.0) >= 0.75, pre
     assert np.mean(peak > 10.0) >= 0.9, peak
     assert np.median(end) < 0.25 * np.median(peak) and np.mean(end < 0.5 * peak) >= 0.8, (end, peak)
 

@@ -73,7 +73,7 @@ CONFIGS = [
         },
     ),
     ("aekf", {"normalisation": "none", "gamma0": "1e-8", "gamma1": "2e-8", "substeps": "4"}),
-    ("aekf", {"prediction_stride": "4", "substeps": "5"}),
+    ("aekf", {"prediction_restart": "4", "substeps": "5"}),
 ]
 
 
@@ -168,3 +168,36 @@ def test_q_in_normalised_units_is_the_same_filter_as_converted_si(detector: str)
     # ... and the units matter: the same numbers read as SI give another filter.
     raw = make_detector(detector, None, {**base, "q": ",".join(map(str, q_z)), "q_units": "si"})
     assert not np.allclose(raw.run(trial.observations, model).estimate, out_n.estimate)
+
+
+def test_prediction_restart_sums_the_last_window_of_one_running_prediction() -> None:
+    """I_k = sum over the last window of the squared residuals of the open-loop prediction
+    started at the newest restart point k - N - ((k - N) mod R), rebuilt here with the plugin
+    kit's one-sample step; at the restart samples it equals the exact statistic (R = 1)."""
+    from fddbench.estimation.kernels import step_at
+
+    trial, model = _trial()
+    obs = trial.observations
+    n_win, restart, ts = 30, 10, model.sample_period
+    assert make_detector("aekf").tuning.prediction_restart == restart  # the default under test
+    out = make_detector("aekf").run(obs, model)
+    X, I_raw = out.states, out.traces["innovation_integral"]
+    p, mass = model.vector, model.plant.actuator.M
+    for k in (30, 31, 39, 40, 517, 1234, 1999):
+        start = k - n_win - (k - n_win) % restart
+        z, total = X[start].copy(), 0.0
+        for m in range(start, k):
+            z = step_at(z, obs.u[m], mass, model.gain[m], model.ch_const[m], p, ts, 5)
+            if m + 1 > k - n_win:
+                total += (obs.y[m + 1] - z[0]) ** 2 * ts
+        np.testing.assert_allclose(I_raw[k], total, rtol=1e-9, err_msg=f"k = {k}")
+    # With theta held at 1 (gamma out of reach) both filters have the same estimates, so the
+    # statistic itself is compared: equal where R = 10 restarts, different in between.
+    still = {"gamma0": "1e9", "gamma1": "2e9"}
+    exact = make_detector("aekf", None, {**still, "prediction_restart": "1"}).run(obs, model)
+    fast = make_detector("aekf", None, still).run(obs, model)
+    i_exact, i_fast = exact.traces["innovation_integral"], fast.traces["innovation_integral"]
+    at_restart = np.arange(n_win, len(i_exact), restart)
+    np.testing.assert_array_equal(i_fast[at_restart], i_exact[at_restart])
+    between = np.setdiff1d(np.arange(n_win, len(i_exact)), at_restart)
+    assert np.mean(i_fast[between] != i_exact[between]) > 0.9
