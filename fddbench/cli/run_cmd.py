@@ -100,6 +100,9 @@ def run_command(
     ),
 ) -> None:
     """Run a Monte Carlo campaign and write runs.csv, summary.csv and manifest.json."""
+    from ..detect.sandbox import prestart_sandbox
+
+    prestart_sandbox()  # its ~1 s start-up overlaps the imports and checks below
     from ..study.campaign import build_contenders, run_campaign
 
     if fmt not in ("table", "json"):

@@ -86,16 +86,17 @@ def _start_watchdog(gone: Any, cleanup: Any = None) -> None:
     threading.Thread(target=loop, name="fddbench-watchdog", daemon=True).start()
 
 
-def watch_parent(cleanup: Any = None) -> None:
+def watch_parent(cleanup: Any = None, parent: int | None = None) -> None:
     """Exit this process soon after its parent exits (a daemon thread watches the parent pid).
 
     Used by campaign workers and the zygote, so that killing the main process (``kill -9`` or
     SIGTERM) leaves no process behind. A dead parent is seen as a change of ``getppid()``
     (re-parenting happens at exit), not by signalling the pid: an exited but unreaped parent
-    would still answer.
+    would still answer. ``parent``: the pid expected as parent (default: the current one), so
+    that a parent that exited before this call is seen too.
     """
-    parent = os.getppid()
-    _start_watchdog(lambda: os.getppid() != parent, cleanup)
+    expected = os.getppid() if parent is None else parent
+    _start_watchdog(lambda: os.getppid() != expected, cleanup)
 
 
 def watch_peer(fd: int) -> None:
@@ -301,7 +302,7 @@ def _warm_builtin_kernels() -> None:
     gc.collect()
 
 
-def zygote_main(path: str) -> None:
+def zygote_main(path: str, parent: int | None = None) -> None:
     """Serve fork requests on the unix socket ``path`` until the process that started it exits.
 
     Every supervisor process connects once. ``s`` + a pickled ``DetectorRef`` with one file
@@ -312,13 +313,6 @@ def zygote_main(path: str) -> None:
     import selectors
     import socket
 
-    for name in _PRELOAD:
-        __import__(name)
-    _warm_builtin_kernels()
-    listener = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
-    listener.bind(path)
-    listener.listen(64)
-
     def remove_socket() -> None:
         for f in (lambda: os.unlink(path), lambda: os.rmdir(os.path.dirname(path))):
             try:
@@ -326,7 +320,15 @@ def zygote_main(path: str) -> None:
             except OSError:
                 pass
 
-    watch_parent(remove_socket)
+    # First, before the ~1 s of imports: a parent that exits meanwhile (a command refused at
+    # once after starting the sandbox early) must not leave this process, and its pipes, behind.
+    watch_parent(remove_socket, parent)
+    for name in _PRELOAD:
+        __import__(name)
+    _warm_builtin_kernels()
+    listener = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+    listener.bind(path)
+    listener.listen(64)
     sel = selectors.DefaultSelector()
     sel.register(listener, selectors.EVENT_READ)
     running: set[int] = set()
@@ -400,23 +402,29 @@ class _Zygote:
         self.lock = threading.Lock()
 
     @classmethod
-    def _ensure_server(cls, fresh: bool = False) -> str:
+    def spawn(cls) -> None:
+        """Start the zygote's interpreter without waiting for it (it takes ~1 s to import and
+        load the kernels: :func:`prestart_sandbox` overlaps that with the caller's own work)."""
         import subprocess
         import tempfile
 
+        path = os.path.join(tempfile.mkdtemp(prefix="fddbench-sandbox-"), "zygote")
+        code = f"from fddbench.detect.sandbox import zygote_main; zygote_main({path!r}, {os.getpid()})"
+        proc = subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.DEVNULL)
+        cls._server = (path, proc, os.getpid())
+
+    @classmethod
+    def _ensure_server(cls, fresh: bool = False) -> str:
         server = cls._server
         alive = server is not None and (server[2] != os.getpid() or server[1].poll() is None)
-        if not fresh and server is not None and alive and os.path.exists(server[0]):
-            return server[0]
-        path = os.path.join(tempfile.mkdtemp(prefix="fddbench-sandbox-"), "zygote")
-        code = f"from fddbench.detect.sandbox import zygote_main; zygote_main({path!r})"
-        proc = subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.DEVNULL)
+        if fresh or server is None or not alive:
+            cls.spawn()
+        path, proc, _ = cls._server  # type: ignore[misc]
         deadline = time.monotonic() + 60
         while not os.path.exists(path):
             if proc.poll() is not None or time.monotonic() > deadline:
                 raise RuntimeError(f"the detector sandbox did not start (exit code {proc.poll()})")
-            time.sleep(0.01)
-        cls._server = (path, proc, os.getpid())
+            time.sleep(0.005)
         return path
 
     def fork(self, ref: DetectorRef, child_fd: int) -> int:
@@ -443,6 +451,17 @@ def _forget_zygote() -> None:
             _ZYGOTE.sock.close()
         _ZYGOTE = None
         _Zygote._server = None
+
+
+def prestart_sandbox() -> None:
+    """Start this process's detector sandbox now, in the background, if none is running.
+
+    Called by the CLI before its heavy imports, so the zygote's start-up (~1 s) runs side by
+    side with them instead of before the first run.
+    """
+    with _LOCK:
+        if _ZYGOTE is None and _Zygote._server is None:
+            _Zygote.spawn()
 
 
 def _zygote() -> _Zygote:

@@ -94,17 +94,20 @@ def _taylor4(A, A2, A3, out):
 
 @njit(cache=True, inline="always")
 def _rk4(x1, x2, x3, x4, h, u, gain, ch, c):
-    hh = 0.5 * h
-    a1, a2, a3 = _rhs_c(x1, x2, x3, x4, u, gain, ch, False, c)
-    b1, b2, b3 = _rhs_c(x1 + hh * a1, x2 + hh * a2, x3 + hh * a3, x4, u, gain, ch, False, c)
-    c1, c2, c3 = _rhs_c(x1 + hh * b1, x2 + hh * b2, x3 + hh * b3, x4, u, gain, ch, False, c)
-    d1, d2, d3 = _rhs_c(x1 + h * c1, x2 + h * c2, x3 + h * c3, x4, u, gain, ch, False, c)
+    # The four stages as one loop over one call of the right-hand side: the same arithmetic
+    # in the same order as four written-out calls, a quarter of the code for numba to inline.
+    s1 = s2 = s3 = 0.0
+    k1 = k2 = k3 = 0.0
+    for stage in range(4):
+        step = 0.0 if stage == 0 else (h if stage == 3 else 0.5 * h)
+        k1, k2, k3 = _rhs_c(x1 + step * k1, x2 + step * k2, x3 + step * k3, x4, u, gain, ch, False, c)
+        w = 2.0 if stage == 1 or stage == 2 else 1.0
+        if stage == 0:
+            s1, s2, s3 = k1, k2, k3
+        else:
+            s1, s2, s3 = s1 + w * k1, s2 + w * k2, s3 + w * k3
     h6 = h / 6.0
-    return (
-        x1 + h6 * (a1 + 2.0 * b1 + 2.0 * c1 + d1),
-        x2 + h6 * (a2 + 2.0 * b2 + 2.0 * c2 + d2),
-        x3 + h6 * (a3 + 2.0 * b3 + 2.0 * c3 + d3),
-    )
+    return x1 + h6 * s1, x2 + h6 * s2, x3 + h6 * s3
 
 
 #: |x3| bound of the projection: below 1, so the valve-flow derivative 1 / sqrt(1 - |x3|) of the

@@ -95,13 +95,23 @@ def rk4_steps(x1, x2, x3, x4, n, h, u, mass, gain, ch_const, p, jammed, leak_fac
     s = supply
     stop = p[P_R] * _SIN_LIMIT
     for _ in range(n):
-        a1, a2, a3 = _rhs_s(x1, x2, x3, x4, u, gain, ch_const, jammed, c, s)
-        b1, b2, b3 = _rhs_s(x1 + hh * a1, x2 + hh * a2, x3 + hh * a3, x4, u, gain, ch_const, jammed, c, s)
-        c1, c2, c3 = _rhs_s(x1 + hh * b1, x2 + hh * b2, x3 + hh * b3, x4, u, gain, ch_const, jammed, c, s)
-        d1, d2, d3 = _rhs_s(x1 + h * c1, x2 + h * c2, x3 + h * c3, x4, u, gain, ch_const, jammed, c, s)
-        x1 = x1 + h6 * (a1 + 2.0 * b1 + 2.0 * c1 + d1)
-        x2 = x2 + h6 * (a2 + 2.0 * b2 + 2.0 * c2 + d2)
-        x3 = x3 + h6 * (a3 + 2.0 * b3 + 2.0 * c3 + d3)
+        # The four stages as one loop over one call of the right-hand side: the same arithmetic
+        # in the same order as four written-out calls, a quarter of the code for numba to inline.
+        k1 = k2 = k3 = 0.0
+        s1 = s2 = s3 = 0.0
+        for stage in range(4):
+            step = 0.0 if stage == 0 else (h if stage == 3 else hh)
+            y1, y2, y3 = x1 + step * k1, x2 + step * k2, x3 + step * k3
+            k1, k2, k3 = _rhs_s(y1, y2, y3, x4, u, gain, ch_const, jammed, c, s)
+            if stage == 0:
+                s1, s2, s3 = k1, k2, k3
+            elif stage == 3:
+                s1, s2, s3 = s1 + k1, s2 + k2, s3 + k3
+            else:
+                s1, s2, s3 = s1 + 2.0 * k1, s2 + 2.0 * k2, s3 + 2.0 * k3
+        x1 = x1 + h6 * s1
+        x2 = x2 + h6 * s2
+        x3 = x3 + h6 * s3
         if jammed:
             x2 = 0.0
         # Mechanical end stops at the deflection limit: an inelastic stop (a runaway or an open

@@ -7,7 +7,8 @@ import io
 import json
 import math
 import os
-from collections.abc import Iterable
+import time
+from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -71,8 +72,14 @@ def _cell(v: Any) -> str:
     return str(v)
 
 
+#: At most one fsync per this many seconds: a killed campaign loses nothing (every batch is
+#: flushed to the OS), a power cut at most this much work; fsync per run cost ~1 ms of each.
+SYNC_INTERVAL_S = 1.0
+
+
 class RowWriter:
-    """Append rows to a CSV with a fixed header, flushing and syncing after each batch.
+    """Append rows to a CSV with a fixed header, flushing each batch and syncing at most once
+    every :data:`SYNC_INTERVAL_S` (and on close).
 
     A file cut by a kill in the middle of a line is repaired on open: the partial last line is
     dropped, so resuming never sees half a row.
@@ -84,22 +91,28 @@ class RowWriter:
         new = not self.path.exists() or self.path.stat().st_size == 0
         self._fh = self.path.open("a", newline="")
         self._writer = csv.writer(self._fh, lineterminator="\n")
+        self._synced = 0.0
         if new:
             self._writer.writerow(columns)
-            self._sync()
+            self._sync(force=True)
 
     def write(self, rows: Iterable[dict[str, Any]]) -> None:
-        """Append rows (missing keys are empty cells) and make them durable."""
+        """Append rows (missing keys are empty cells): flushed now, synced to disk within 1 s."""
         for row in rows:
             self._writer.writerow([_cell(row.get(c)) for c in self.columns])
         self._sync()
 
-    def _sync(self) -> None:
+    def _sync(self, force: bool = False) -> None:
         self._fh.flush()
-        os.fsync(self._fh.fileno())
+        now = time.monotonic()
+        if force or now - self._synced >= SYNC_INTERVAL_S:
+            os.fsync(self._fh.fileno())
+            self._synced = now
 
     def close(self) -> None:
-        """Close the file."""
+        """Sync and close the file."""
+        if not self._fh.closed:
+            self._sync(force=True)
         self._fh.close()
 
     def __enter__(self) -> RowWriter:
@@ -109,17 +122,43 @@ class RowWriter:
         self.close()
 
 
+def iter_records(path: Path) -> Iterator[tuple[int, bytes]]:
+    """``(byte offset, raw bytes)`` of each complete CSV record of ``path``, header included.
+
+    Streams the file: a record ends at a newline outside quotes (a quoted cell may hold a
+    newline), so a trailing record cut by a kill is not yielded.
+    """
+    with Path(path).open("rb") as fh:
+        start, buf, quotes = 0, b"", 0
+        for line in fh:
+            buf += line
+            quotes += line.count(b'"')
+            if quotes % 2 == 0 and buf.endswith(b"\n"):
+                yield start, buf
+                start += len(buf)
+                buf, quotes = b"", 0
+
+
+def parse_record(raw: bytes) -> list[str]:
+    """Cells of one raw record from :func:`iter_records`."""
+    return next(csv.reader(io.StringIO(raw.decode("utf-8"), newline="")))
+
+
 def repair_partial_line(path: Path) -> None:
-    """Drop a trailing line without its newline (left by a kill during a write)."""
+    """Drop a trailing record without its newline (left by a kill during a write)."""
     path = Path(path)
     if not path.exists() or path.stat().st_size == 0:
         return
-    data = path.read_bytes()
-    if data.endswith(b"\n"):
-        return
-    cut = data.rfind(b"\n")
+    with path.open("rb") as fh:
+        fh.seek(max(0, path.stat().st_size - 65536))
+        tail = fh.read()
+    if tail.endswith(b"\n") and b'"' not in tail:
+        return  # the common case, without reading the file: whole records, no quoted cell
+    end = 0
+    for offset, raw in iter_records(path):
+        end = offset + len(raw)
     with path.open("r+b") as fh:
-        fh.truncate(cut + 1 if cut >= 0 else 0)
+        fh.truncate(end)
 
 
 def read_rows(path: Path) -> list[dict[str, str]]:
@@ -130,6 +169,36 @@ def read_rows(path: Path) -> list[dict[str, str]]:
     repair_partial_line(path)
     with path.open(newline="") as fh:
         return list(csv.DictReader(fh))
+
+
+def sort_rows_file(path: Path, key: Callable[[list[str]], Any]) -> int:
+    """Rewrite a results CSV with its rows in ``key(cells)`` order; returns the rows kept.
+
+    Rows whose key is None are dropped; of rows with equal keys the last one in the file is
+    kept (a resumed run's new row replaces an old one). Memory is one (key, offset) pair per
+    row, never the rows themselves: a 100 000-run file is sorted in a few MB.
+    """
+    path = Path(path)
+    header: bytes | None = None
+    where: dict[Any, tuple[int, int]] = {}
+    for offset, raw in iter_records(path):
+        if header is None:
+            header = raw
+            continue
+        k = key(parse_record(raw))
+        if k is not None:
+            where[k] = (offset, len(raw))
+    tmp = path.with_suffix(".csv.tmp")
+    with path.open("rb") as src, tmp.open("wb") as dst:
+        dst.write(header or b"")
+        for k in sorted(where):
+            offset, length = where[k]
+            src.seek(offset)
+            dst.write(src.read(length))
+        dst.flush()
+        os.fsync(dst.fileno())
+    os.replace(tmp, path)
+    return len(where)
 
 
 def rows_to_csv(rows: Iterable[dict[str, Any]], columns: tuple[str, ...]) -> str:

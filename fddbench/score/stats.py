@@ -38,6 +38,17 @@ def poisson_rate_interval(count: int, exposure: float, level: float = 0.95) -> t
     return (lo / exposure, hi / exposure)
 
 
+#: Resampled values held at once by a bootstrap (scipy's ``batch``): ~40 MB, whatever the runs.
+_BOOT_CELLS = 5_000_000
+#: Above this many runs the cluster bootstrap is percentile, not BCa: BCa's jackknife costs
+#: O(runs^2) (1e10 operations at 100 000 runs); at such sizes the two agree closely anyway.
+BCA_MAX_RUNS = 5_000
+
+
+def _batch(n: int) -> int:
+    return max(1, _BOOT_CELLS // max(1, n))
+
+
 def bootstrap_interval(
     values: np.ndarray,
     statistic: Callable[..., Any],
@@ -66,6 +77,7 @@ def bootstrap_interval(
         confidence_level=level,
         method="percentile",
         vectorized=vectorized,
+        batch=_batch(v.size),
         rng=np.random.default_rng(seed),
     )
     return (float(res.confidence_interval.low), float(res.confidence_interval.high))
@@ -87,7 +99,8 @@ def clustered_rate_interval(
     - quasi-Poisson: the exact Poisson interval of the count deflated by the Pearson dispersion
       ``phi = sum((c_i - mu_i)^2 / mu_i) / (N - 1)`` (floored at 1), i.e. of ``C / phi`` events
       over ``E / phi`` exposure;
-    - a seeded cluster bootstrap (BCa, ``scipy.stats.bootstrap``) resampling whole runs.
+    - a seeded cluster bootstrap (BCa, ``scipy.stats.bootstrap``) resampling whole runs
+      (percentile above :data:`BCA_MAX_RUNS` runs).
 
     Zero events give the exact Poisson upper bound (~3.7 / exposure at 95 %): a bound on
     independent events; clustered episodes can only be bounded through the false-alarm-run rate.
@@ -115,7 +128,8 @@ def clustered_rate_interval(
                 vectorized=True,
                 n_resamples=n_boot,
                 confidence_level=level,
-                method="BCa",
+                method="BCa" if c.size <= BCA_MAX_RUNS else "percentile",
+                batch=_batch(c.size),
                 rng=np.random.default_rng(seed),
             )
         b_lo, b_hi = float(res.confidence_interval.low), float(res.confidence_interval.high)

@@ -16,8 +16,8 @@ import subprocess
 import sys
 import tomllib
 from collections import Counter
-from collections.abc import Callable, Iterable, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field, replace
 from datetime import UTC, datetime
@@ -34,9 +34,12 @@ from ..score.results import (
     RUN_COLUMNS,
     SCHEMA_VERSION,
     RowWriter,
-    read_rows,
+    iter_records,
+    parse_record,
     read_runs_frame,
+    repair_partial_line,
     rows_to_csv,
+    sort_rows_file,
     write_csv_atomic,
     write_json_atomic,
 )
@@ -328,9 +331,11 @@ def run_campaign(
         raise InputError("--merge-gap", "", f"expected a finite number of seconds >= 0, got {merge_gap_s}")
     if post_window_s is not None and not (math.isfinite(post_window_s) and post_window_s > 0):
         raise InputError("post_window_s", "", f"expected a finite number of seconds > 0, got {post_window_s}")
+    scen = [load_scenario(s) for s in scenarios]
+    if scheduler is None:
+        _warm_simulation(scen[0])
     for c in contenders:
         c.describe()  # unknown detector, tuning, key or a raising constructor: one line, before any run
-    scen = [load_scenario(s) for s in scenarios]
     sids = [s.id for s in scen]
     if len(set(sids)) != len(sids):
         raise InputError("--scenario", "", f"scenario ids must be unique, got {sids}")
@@ -361,12 +366,11 @@ def run_campaign(
     manifest = _json_roundtrip(manifest)
 
     out_dir = Path(out) if out is not None else None
-    existing: list[dict[str, str]] = []
+    done: set[tuple[str, str, int]] = set()
     if out_dir is not None:
-        existing = _prepare_out(out_dir, manifest, resume, force)
+        done = _prepare_out(out_dir, manifest, resume, force)
         write_json_atomic(out_dir / "manifest.json", manifest)
 
-    done = {(r["scenario"], r["contender"], int(r["run"])) for r in existing}
     tasks = []
     for s in scen:
         ref = ScenarioRef.of(s)
@@ -376,8 +380,11 @@ def run_campaign(
                 tasks.append(
                     Task(ref, run, seed, missing, time_limit_s, keep_indicators, merge_gap_s, post_window_s)
                 )
+    del done
 
-    new_rows: list[dict[str, Any]] = []
+    # With an output folder the rows go to runs.csv as they come and are not kept here: the
+    # parent's memory stays flat in the number of runs.
+    kept: list[dict[str, Any]] = []
     indicators: dict[tuple[str, str, int], tuple[Any, float]] = {}
     writer = RowWriter(out_dir / "runs.csv") if out_dir is not None else None
     try:
@@ -391,7 +398,8 @@ def run_campaign(
                     writer.write(rows)
                 except OSError as exc:
                     raise _write_error(Path(out_dir or ".") / "runs.csv", exc) from None
-            new_rows.extend(rows)
+            else:
+                kept.extend(rows)
             if progress is not None:
                 progress(i, len(tasks))
     finally:
@@ -400,21 +408,28 @@ def run_campaign(
 
     order_s = {s: i for i, s in enumerate(sids)}
     order_c = {c: i for i, c in enumerate(names)}
-    keyed: dict[tuple, dict[str, Any]] = {}
-    for r in [*existing, *new_rows]:
-        key = (r["scenario"], r["contender"], int(r["run"]))
-        if key[0] in order_s and key[1] in order_c and first_run <= key[2] < first_run + runs:
-            keyed[key] = r
-    final = [keyed[k] for k in sorted(keyed, key=lambda k: (order_s[k[0]], k[2], order_c[k[1]]))]
+
+    def order(scenario: str, contender: str, run: str | int) -> tuple[int, int, int] | None:
+        """Row order (scenario, run, contender); None for a row outside this campaign."""
+        r = int(run)
+        if scenario in order_s and contender in order_c and first_run <= r < first_run + runs:
+            return (order_s[scenario], r, order_c[contender])
+        return None
+
     if out_dir is not None:
+        path = out_dir / "runs.csv"
+        cols = [RUN_COLUMNS.index(c) for c in ("scenario", "contender", "run")]
         try:
-            write_csv_atomic(out_dir / "runs.csv", final, RUN_COLUMNS)
+            sort_rows_file(path, lambda cells: order(*(cells[j] for j in cols)))
         except OSError as exc:
-            raise _write_error(out_dir / "runs.csv", exc) from None
-        frame = read_runs_frame(out_dir / "runs.csv")
+            raise _write_error(path, exc) from None
+        frame = read_runs_frame(path)
     else:
+        keyed = {k: r for r in kept if (k := order(r["scenario"], r["contender"], r["run"])) is not None}
+        final = [keyed[k] for k in sorted(keyed)]
         # Through the same CSV text as on disk, so the API's rows equal the CLI's.
         frame = read_runs_frame(io.StringIO(rows_to_csv(final, RUN_COLUMNS)))
+        del kept, keyed, final
     # Imported here: pandas' and scipy.stats' import time is not spent before the first run.
     from ..score.summary import SUMMARY_COLUMNS, confusion_matrix, summarise
 
@@ -436,6 +451,18 @@ def run_campaign(
     return CampaignResult(frame, summary, out_dir, failed, len(tasks), manifest, indicators)
 
 
+def _warm_simulation(scenario: Scenario) -> None:
+    """Load numba and the simulation kernels here, once, before the workers are forked.
+
+    Every worker inherits them instead of spending its first run on it (~0.7 s), and this runs
+    while the detector sandbox (started by the CLI) is still starting on the other core.
+    """
+    try:
+        simulate(scenario, run=0, seed=0)
+    except Exception:  # an optimisation only: a broken scenario is reported by its own runs
+        pass
+
+
 def _write_error(path: Path, exc: OSError) -> InputError:
     """One line for a failed write (disk full, permissions): what was written stays."""
     return InputError(
@@ -446,8 +473,11 @@ def _write_error(path: Path, exc: OSError) -> InputError:
     )
 
 
-def _prepare_out(out_dir: Path, manifest: dict[str, Any], resume: bool, force: bool) -> list[dict[str, str]]:
-    """Check the output folder; return the rows already there when resuming.
+def _prepare_out(
+    out_dir: Path, manifest: dict[str, Any], resume: bool, force: bool
+) -> set[tuple[str, str, int]]:
+    """Check the output folder; return the (scenario, contender, run) of the rows already
+    there when resuming.
 
     Resume refuses (one line, naming what differs) a campaign whose seed, scenarios, contenders
     (labels, tunings, resolved parameters, code hashes), scoring settings or first run differ,
@@ -486,7 +516,7 @@ def _prepare_out(out_dir: Path, manifest: dict[str, Any], resume: bool, force: b
                 "(resume never deletes rows)",
                 f">= {old['runs']}",
             )
-        return _existing_rows(out_dir / "runs.csv", manifest)
+        return _existing_keys(out_dir / "runs.csv", manifest)
     if non_empty and not force:
         raise InputError(
             str(out_dir), "", "--out is not empty", "--resume to continue it or --force to overwrite"
@@ -501,36 +531,48 @@ def _prepare_out(out_dir: Path, manifest: dict[str, Any], resume: bool, force: b
         probe.unlink()
     except OSError as exc:
         raise InputError(str(out_dir), "", f"cannot write the output folder: {exc.strerror or exc}") from None
-    return []
+    return set()
 
 
-def _existing_rows(path: Path, manifest: dict[str, Any]) -> list[dict[str, str]]:
-    """Rows of a ``runs.csv`` being resumed; a corrupt one is refused, never silently dropped."""
-    try:
-        rows = read_rows(path)
-    except (OSError, UnicodeDecodeError, csv.Error) as exc:
-        raise InputError(str(path), "", f"cannot read the rows to resume: {exc}") from None
+def _existing_keys(path: Path, manifest: dict[str, Any]) -> set[tuple[str, str, int]]:
+    """(scenario, contender, run) of the rows of a ``runs.csv`` being resumed, read as a stream;
+    a corrupt one is refused, never silently dropped."""
     columns = manifest["columns"]
     labels = {c["label"] for c in manifest["contenders"]}
     scenarios = {s["id"] for s in manifest["scenarios"]}
-    for i, r in enumerate(rows, start=2):
-        if None in r or None in r.values() or list(r) != columns:
-            raise InputError(str(path), f"line {i}", "corrupt row (wrong number of cells or header)")
-        try:
-            int(r["run"])
-        except ValueError:
-            raise InputError(
-                str(path), f"line {i}", f"corrupt row: run {r['run']!r} is not an integer"
-            ) from None
-        if r["contender"] not in labels or r["scenario"] not in scenarios:
-            raise InputError(str(path), f"line {i}", "row of a contender or scenario not in the manifest")
-        if r["seed"] != str(manifest["seed"]):
-            raise InputError(
-                str(path),
-                f"line {i}",
-                f"row computed with seed {r['seed']}, the manifest says {manifest['seed']}",
-            )
-    return rows
+    at = {c: columns.index(c) for c in ("scenario", "contender", "run", "seed")}
+    keys: set[tuple[str, str, int]] = set()
+    if not path.exists():
+        return keys
+    try:
+        repair_partial_line(path)
+        for i, (_, raw) in enumerate(iter_records(path), start=1):
+            cells = parse_record(raw)
+            if i == 1:
+                if cells != columns:
+                    raise InputError(str(path), "line 1", "corrupt header (not the manifest's columns)")
+                continue
+            if len(cells) != len(columns):
+                raise InputError(str(path), f"line {i}", "corrupt row (wrong number of cells or header)")
+            r = {c: cells[j] for c, j in at.items()}
+            try:
+                run = int(r["run"])
+            except ValueError:
+                raise InputError(
+                    str(path), f"line {i}", f"corrupt row: run {r['run']!r} is not an integer"
+                ) from None
+            if r["contender"] not in labels or r["scenario"] not in scenarios:
+                raise InputError(str(path), f"line {i}", "row of a contender or scenario not in the manifest")
+            if r["seed"] != str(manifest["seed"]):
+                raise InputError(
+                    str(path),
+                    f"line {i}",
+                    f"row computed with seed {r['seed']}, the manifest says {manifest['seed']}",
+                )
+            keys.add((r["scenario"], r["contender"], run))
+    except (OSError, UnicodeDecodeError, csv.Error) as exc:
+        raise InputError(str(path), "", f"cannot read the rows to resume: {exc}") from None
+    return keys
 
 
 def _short(v: Any) -> str:
@@ -548,6 +590,9 @@ def _crashed_rows(task: Task, message: str) -> list[dict[str, Any]]:
 
 #: A campaign worker that dies (not a detector: those are sandboxed) is replaced this often.
 MAX_POOL_RESTARTS = 3
+#: Tasks queued per worker: enough that no worker waits for the parent, few enough that the
+#: parent holds a handful of results at a time.
+IN_FLIGHT_PER_WORKER = 4
 #: Seconds to reach a Dask scheduler before giving up with one line.
 SCHEDULER_TIMEOUT_S = 10
 
@@ -565,27 +610,49 @@ def _execute(tasks: list[Task], jobs: int | None, scheduler: str | None) -> Iter
             yield execute_task(t)
         return
     ctx = get_context("fork") if sys.platform.startswith("linux") else None
-    pending = list(tasks)
+    pending = dict(enumerate(tasks))
     restarts = 0
     while pending:
         broken = False
         # watch_parent: workers exit with the main process, even after kill -9 of it.
         with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=watch_parent) as pool:
-            futures = {pool.submit(execute_task, t): t for t in pending}
-            for fut in as_completed(futures):
-                try:
-                    rows = fut.result()
-                except BrokenProcessPool:
-                    broken = True
-                    continue
-                pending.remove(futures[fut])
-                yield rows
+            # A bounded number in flight: 100 000 runs do not become 100 000 futures holding
+            # their rows (memory flat in the number of runs).
+            queue = iter(list(pending))
+            futures: dict[Any, int] = {}
+            limit = IN_FLIGHT_PER_WORKER * jobs
+            _top_up(pool, futures, queue, pending, limit)
+            while futures:
+                done, _ = wait(futures, return_when=FIRST_COMPLETED)
+                for fut in done:
+                    i = futures.pop(fut)
+                    try:
+                        rows = fut.result()
+                    except BrokenProcessPool:
+                        broken = True
+                        continue
+                    del pending[i]
+                    yield rows
+                if broken:
+                    break
+                _top_up(pool, futures, queue, pending, limit)
         if broken:
             restarts += 1
             if restarts > MAX_POOL_RESTARTS:
-                for t in pending:
+                for t in pending.values():
                     yield _crashed_rows(t, "campaign worker process died repeatedly on this run")
                 return
+
+
+def _top_up(
+    pool: Any, futures: dict[Any, int], queue: Iterator[int], pending: dict[int, Task], limit: int
+) -> None:
+    """Submit queued tasks until ``limit`` are in flight."""
+    while len(futures) < limit:
+        i = next(queue, None)
+        if i is None:
+            return
+        futures[pool.submit(execute_task, pending[i])] = i
 
 
 def _execute_dask(tasks: list[Task], scheduler: str) -> Iterable[list[dict[str, Any]]]:
@@ -609,13 +676,32 @@ def _execute_dask(tasks: list[Task], scheduler: str) -> Iterable[list[dict[str, 
             "--scheduler", scheduler, f"bad scheduler address ({exc})", "tcp://HOST:PORT"
         ) from None
     with client:
-        futures = client.map(execute_task, tasks, pure=False)
-        index = {f.key: t for f, t in zip(futures, tasks, strict=True)}
-        for fut in dask_completed(futures):
+        # As many in flight as the cluster has threads (times IN_FLIGHT_PER_WORKER), topped up
+        # as tasks finish: the scheduler and this process hold a bounded number of results.
+        limit = IN_FLIGHT_PER_WORKER * max(1, sum(client.nthreads().values()))
+        queue = iter(tasks)
+        index: dict[str, Task] = {}
+
+        def submit() -> Any:
+            t = next(queue, None)
+            if t is None:
+                return None
+            fut = client.submit(execute_task, t, pure=False)
+            index[fut.key] = t
+            return fut
+
+        first = [f for f in (submit() for _ in range(limit)) if f is not None]
+        running = dask_completed(first)
+        for fut in running:
+            t = index.pop(fut.key)
             try:
                 yield fut.result()
             except Exception as exc:  # a Dask worker that died on this task
-                yield _crashed_rows(index[fut.key], f"Dask task failed: {type(exc).__name__}: {exc}")
+                yield _crashed_rows(t, f"Dask task failed: {type(exc).__name__}: {exc}")
+            fut.release()
+            nxt = submit()
+            if nxt is not None:
+                running.add(nxt)
 
 
 def parse_tuning_args(items: Iterable[str]) -> dict[str, str]:

@@ -170,3 +170,36 @@ def _alive(pid: int) -> bool:
             return fh.read().split()[2] != "Z"
     except FileNotFoundError:
         return False
+
+
+def _marked(mark: str) -> list[int]:
+    """Live processes whose environment holds ``mark`` (the CLI and whatever it started)."""
+    found = []
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            if mark.encode() in (d / "environ").read_bytes() and _alive(int(d.name)):
+                found.append(int(d.name))
+        except OSError:
+            continue
+    return found
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ("run", "-d", "no-such-detector", "--quiet"),  # refused after ~1 s of imports
+        ("run", "--resume", "--quiet"),  # refused at once, while the zygote is still importing
+    ],
+)
+def test_bad_input_after_the_sandbox_prestart_leaves_no_process_behind(args: tuple[str, ...]) -> None:
+    # `run` starts the sandbox before checking its arguments (start-up overlap); a run refused
+    # with exit 2 must not leave that zygote running (nor hold the caller's pipes open).
+    mark = f"FDDBENCH_TEST_MARK_{os.getpid()}_{time.time_ns()}"
+    res = _cli(*args, env={**os.environ, mark: "1"}, timeout=60)
+    assert res.returncode == 2 and "Traceback" not in res.stderr, res.stderr
+    deadline = time.time() + 20
+    while time.time() < deadline and _marked(mark):
+        time.sleep(0.2)
+    assert not _marked(mark)
