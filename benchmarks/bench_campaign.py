@@ -1,8 +1,9 @@
 """Campaign throughput: runs/s of addsafe-disconnection with EKF + A-EKF at --jobs 1 and 2,
 and its ratio to the C -O3 anchor of ``../shared/perf-anchor`` built and run in the same sitting.
 
-Run: ``python benchmarks/bench_campaign.py [RUNS]`` (default 200). Also prints the share of a
-run's time spent outside the simulation and detector kernels (harness: pool, scoring, CSV).
+Run: ``python benchmarks/bench_campaign.py [RUNS]`` (default 200) on an idle machine. Also
+prints the harness share: the machine's busy CPU time during the campaign that is not the
+simulation and detector kernels (pool, sandbox messages, scoring, CSV, summary).
 The anchor's formula (its README): seconds per run = 200 000 / (10 P) + 2 x 20 000 / E, with P
 the C plant's samples/s (10 RK4 steps each) and E its EKF steps/s; runs/s on c cores = c / that.
 """
@@ -39,6 +40,16 @@ def kernel_seconds_per_run(n: int = 20) -> float:
     return (time.perf_counter() - t0) / n
 
 
+def busy_core_seconds() -> float:
+    """CPU time the whole machine has spent busy since boot [core-s] (Linux; 0 elsewhere)."""
+    try:
+        fields = Path("/proc/stat").read_text().split("\n", 1)[0].split()[1:]
+    except OSError:
+        return 0.0
+    user, nice, system, _idle, _iowait, irq, softirq = (int(f) for f in fields[:7])
+    return (user + nice + system + irq + softirq) / os.sysconf("SC_CLK_TCK")
+
+
 ANCHOR = Path(__file__).resolve().parents[2] / "shared" / "perf-anchor" / "ekf.c"
 
 
@@ -67,13 +78,17 @@ def main(runs: int = 200) -> None:
     rates = {}
     for jobs in (1, 2):
         with tempfile.TemporaryDirectory() as d:
+            busy0 = busy_core_seconds()
             t0 = time.perf_counter()
             run_campaign(["ekf", "aekf"], scenarios=["addsafe-disconnection"], runs=runs, jobs=jobs, out=d)
             dt = time.perf_counter() - t0
+            busy = busy_core_seconds() - busy0
         rates[jobs] = runs / dt
         line = f"--jobs {jobs}: {runs / dt:7.1f} runs/s ({dt:.1f} s for {runs} runs)"
-        if jobs == 1:
-            line += f"; harness share {max(0.0, 1 - per_run * runs / dt):.0%} of the wall time"
+        if busy > 0:
+            # The detectors run in their own sandbox processes (side by side even at --jobs 1),
+            # so the harness is measured in CPU time of the whole machine, not in wall time.
+            line += f"; CPU {busy:.1f} core-s, harness share {max(0.0, 1 - per_run * runs / busy):.0%}"
         print(line)
     print(f"scaling jobs 2 / jobs 1: {rates[2] / rates[1]:.2f}x")
     cores = min(2, os.cpu_count() or 1)

@@ -44,8 +44,9 @@ class AEKFTuning(EKFTuning):
         prediction started between ``window_s`` and ``window_s + restart - 1`` samples before
         the newest one. 1 = a fresh prediction at every sample (Boizot's statistic exactly,
         ``window_s / Ts`` samples of prediction per sample); R costs ``window_s / Ts / R + 1``.
-        The default, 10, is 0.7x the EKF's cost instead of 0.2x, with the same detection, delay
-        and false alarms on 500 paired runs (``detectors/README.md``, "Cost of the prediction").
+        The default, 10, runs at 0.5x the EKF's samples/s instead of 0.12x, with the same
+        detection, delay and false alarms on 500 paired runs (``detectors/README.md``, "Cost of
+        the prediction innovation").
     q_scaling : str
         ``boizot``: Q_theta = theta Delta Q Delta, Delta = diag(1, 1, 1, theta), as eq. (8)/(16);
         ``fault-only``: only the x4 entry adapts (theta^3 Q44), as the paper's text on eq. (16)
