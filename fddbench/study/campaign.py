@@ -680,7 +680,7 @@ def _execute_dask(tasks: list[Task], scheduler: str) -> Iterable[list[dict[str, 
         # as tasks finish: the scheduler and this process hold a bounded number of results.
         limit = IN_FLIGHT_PER_WORKER * max(1, sum(client.nthreads().values()))
         queue = iter(tasks)
-        index: dict[str, Task] = {}
+        index: dict[Any, Task] = {}
 
         def submit() -> Any:
             t = next(queue, None)
