@@ -63,24 +63,25 @@ def _matmul(A, B, out):
 
 
 @njit(cache=True, inline="always")
+def _top_rows_product(A, B, out):
+    """Rows 0-2 of A B for a B whose last row is zero (the term m = 3 vanishes)."""
+    for i in range(3):
+        for j in range(4):
+            s = 0.0
+            for m in range(3):
+                s += A[i, m] * B[m, j]
+            out[i, j] = s
+
+
+@njit(cache=True, inline="always")
 def _taylor4(A, A2, A3, out):
     """out = I + A + A^2/2 + A^3/6 + A^4/24 for an A whose last row is zero (A2, A3 scratch).
 
     The augmented model's x4 has no dynamics, so row 3 of every power of A is zero and the
     inner sums skip m = 3: the same sums as the full 4 x 4 products, 44 % fewer terms.
     """
-    for i in range(3):
-        for j in range(4):
-            s = 0.0
-            for m in range(3):
-                s += A[i, m] * A[m, j]
-            A2[i, j] = s
-    for i in range(3):
-        for j in range(4):
-            s = 0.0
-            for m in range(3):
-                s += A2[i, m] * A[m, j]
-            A3[i, j] = s
+    _top_rows_product(A, A, A2)
+    _top_rows_product(A2, A, A3)
     for i in range(3):
         for j in range(4):
             a4 = 0.0
