@@ -161,16 +161,6 @@ def repair_partial_line(path: Path) -> None:
         fh.truncate(end)
 
 
-def read_rows(path: Path) -> list[dict[str, str]]:
-    """Rows of a results CSV as strings (complete lines only)."""
-    path = Path(path)
-    if not path.exists():
-        return []
-    repair_partial_line(path)
-    with path.open(newline="") as fh:
-        return list(csv.DictReader(fh))
-
-
 def sort_rows_file(path: Path, key: Callable[[list[str]], Any]) -> int:
     """Rewrite a results CSV with its rows in ``key(cells)`` order; returns the rows kept.
 

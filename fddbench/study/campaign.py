@@ -37,7 +37,6 @@ from ..score.results import (
     iter_records,
     parse_record,
     read_runs_frame,
-    repair_partial_line,
     rows_to_csv,
     sort_rows_file,
     write_csv_atomic,
@@ -332,8 +331,8 @@ def run_campaign(
     if post_window_s is not None and not (math.isfinite(post_window_s) and post_window_s > 0):
         raise InputError("post_window_s", "", f"expected a finite number of seconds > 0, got {post_window_s}")
     scen = [load_scenario(s) for s in scenarios]
-    if scheduler is None:
-        _warm_simulation(scen[0])
+    if scheduler is None and (jobs or os.cpu_count() or 1) > 1:
+        _warm_simulation(scen[0])  # only worth it when workers are forked from this process
     for c in contenders:
         c.describe()  # unknown detector, tuning, key or a raising constructor: one line, before any run
     sids = [s.id for s in scen]
@@ -545,7 +544,7 @@ def _existing_keys(path: Path, manifest: dict[str, Any]) -> set[tuple[str, str, 
     if not path.exists():
         return keys
     try:
-        repair_partial_line(path)
+        # A record cut by a kill is not yielded here, and RowWriter drops it before appending.
         for i, (_, raw) in enumerate(iter_records(path), start=1):
             cells = parse_record(raw)
             if i == 1:
