@@ -46,6 +46,26 @@ def alarm_episodes(t: np.ndarray, alarm: np.ndarray, merge_gap_s: float = DEFAUL
     return np.column_stack([starts, ends[last]])
 
 
+def _episode_starts(t: np.ndarray, alarm: np.ndarray, merge_gap_s: float) -> np.ndarray:
+    """Start times [s] of the alarm episodes (see :func:`alarm_episodes`)."""
+    return t[alarm_episodes(t, alarm, merge_gap_s)[:, 0]]
+
+
+def _first_at_or_after(starts: np.ndarray, t_f: float | None) -> float | None:
+    if t_f is None:
+        return None
+    after = starts[starts >= t_f - _TOL]
+    return float(after[0]) if after.size else None
+
+
+def _count_before(times: np.ndarray, t_f: float | None) -> int:
+    return int(times.size if t_f is None else np.count_nonzero(times < t_f - _TOL))
+
+
+def _delay(td: float | None, t_f: float | None) -> float | None:
+    return None if td is None or t_f is None else max(0.0, td - t_f)
+
+
 def detection_time(
     t: np.ndarray, alarm: np.ndarray, t_f: float | None, merge_gap_s: float = DEFAULT_MERGE_GAP_S
 ) -> float | None:
@@ -56,47 +76,46 @@ def detection_time(
     """
     if t_f is None:
         return None
-    t = np.asarray(t, dtype=float)
-    starts = t[alarm_episodes(t, alarm, merge_gap_s)[:, 0]]
-    after = starts[starts >= t_f - _TOL]
-    return float(after[0]) if after.size else None
+    return _first_at_or_after(_episode_starts(np.asarray(t, dtype=float), alarm, merge_gap_s), t_f)
 
 
 def detection_delay(
     t: np.ndarray, alarm: np.ndarray, t_f: float | None, merge_gap_s: float = DEFAULT_MERGE_GAP_S
 ) -> float | None:
     """Detection time minus fault time (>= 0), or None when not detected or fault-free."""
-    td = detection_time(t, alarm, t_f, merge_gap_s)
-    return None if td is None or t_f is None else max(0.0, td - t_f)
+    return _delay(detection_time(t, alarm, t_f, merge_gap_s), t_f)
 
 
 def false_alarms(t: np.ndarray, alarm: np.ndarray, t_f: float | None) -> int:
     """Raw alarm onsets before the fault (anywhere in a fault-free run), without merging."""
-    on = alarm_onsets(alarm)
-    if t_f is None:
-        return int(on.size)
-    return int(np.sum(np.asarray(t)[on] < t_f - _TOL))
+    return _count_before(np.asarray(t, dtype=float)[alarm_onsets(alarm)], t_f)
 
 
 def false_alarm_episodes(
     t: np.ndarray, alarm: np.ndarray, t_f: float | None, merge_gap_s: float = DEFAULT_MERGE_GAP_S
 ) -> int:
     """Alarm episodes that start before the fault (every episode of a fault-free run)."""
-    t = np.asarray(t, dtype=float)
-    starts = t[alarm_episodes(t, alarm, merge_gap_s)[:, 0]]
-    return int(starts.size if t_f is None else np.sum(starts < t_f - _TOL))
+    return _count_before(_episode_starts(np.asarray(t, dtype=float), alarm, merge_gap_s), t_f)
 
 
 def detection_metrics(
     t: np.ndarray, alarm: np.ndarray, t_f: float | None, merge_gap_s: float = DEFAULT_MERGE_GAP_S
 ) -> dict[str, object]:
-    """Every alarm-based column of a ``runs.csv`` row (see README, "Results")."""
-    delay = detection_delay(t, alarm, t_f, merge_gap_s)
+    """Every alarm-based column of a ``runs.csv`` row (see README, "Results").
+
+    The same definitions as the functions above, with the episodes found once per run (the
+    scorer runs for every row of a campaign).
+    """
+    t = np.asarray(t, dtype=float)
+    alarm = np.asarray(alarm, dtype=bool)
+    starts = _episode_starts(t, alarm, merge_gap_s)
+    td = _first_at_or_after(starts, t_f)
+    delay = _delay(td, t_f)
     return {
         "detected": None if t_f is None else delay is not None,
-        "detection_time_s": detection_time(t, alarm, t_f, merge_gap_s),
+        "detection_time_s": td,
         "detection_delay_s": delay,
-        "false_alarm_episodes": false_alarm_episodes(t, alarm, t_f, merge_gap_s),
+        "false_alarm_episodes": _count_before(starts, t_f),
         "alarm_onsets_pre_fault": false_alarms(t, alarm, t_f),
         "false_alarm_fraction": false_alarm_fraction(t, alarm, t_f),
         "true_detection_fraction": true_detection_fraction(t, alarm, t_f),

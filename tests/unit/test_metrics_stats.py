@@ -64,6 +64,21 @@ def test_false_alarms_count_onsets_before_the_fault(alarm, t_f) -> None:
         assert fa == 0
 
 
+@given(alarms, fault_times, st.sampled_from([0.0, 0.3, 1.0]))
+@settings(max_examples=200, deadline=None)
+def test_the_row_columns_are_the_metric_functions(alarm, t_f, gap) -> None:
+    # detection_metrics finds the episodes once per row; its columns must be the definitions.
+    row = m.detection_metrics(T, alarm, t_f, gap)
+    assert row["detection_time_s"] == m.detection_time(T, alarm, t_f, gap)
+    assert row["detection_delay_s"] == m.detection_delay(T, alarm, t_f, gap)
+    assert row["detected"] == (None if t_f is None else m.detection_delay(T, alarm, t_f, gap) is not None)
+    assert row["false_alarm_episodes"] == m.false_alarm_episodes(T, alarm, t_f, gap)
+    assert row["alarm_onsets_pre_fault"] == m.false_alarms(T, alarm, t_f)
+    starts = T[m.alarm_episodes(T, alarm, gap)[:, 0]]
+    limit = np.inf if t_f is None else t_f - 1e-9
+    assert row["false_alarm_episodes"] == int(np.sum(starts < limit))
+
+
 def test_metric_examples() -> None:
     alarm = np.zeros(200, bool)
     alarm[[5, 6, 7, 40, 120, 121]] = True
