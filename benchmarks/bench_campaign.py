@@ -1,43 +1,68 @@
 """Campaign throughput: runs/s of addsafe-disconnection with EKF + A-EKF at --jobs 1 and 2,
 and its ratio to the C -O3 anchor of ``../shared/perf-anchor`` built and run in the same sitting.
 
-Run: ``python benchmarks/bench_campaign.py [RUNS]`` (default 200) on an idle machine. Also
-prints the harness share: the machine's busy CPU time during the campaign that is not the
-simulation and detector kernels (pool, sandbox messages, scoring, CSV, summary).
-The anchor's formula (its README): seconds per run = 200 000 / (10 P) + 2 x 20 000 / E, with P
-the C plant's samples/s (10 RK4 steps each) and E its EKF steps/s; runs/s on c cores = c / that.
+Run: ``python benchmarks/bench_campaign.py [RUNS] [ROUNDS]`` (defaults 200 and 2) on an idle
+machine. The development VM's speed drifts by 10-20 % within minutes, so every figure is a
+median over ROUNDS rounds, and each round measures its own references next to its campaigns:
+the work per run (below), the campaign at ``--jobs 1`` and ``--jobs 2``, and the anchor. The
+ratio to the anchor is taken within a round, then the median over rounds is printed.
+
+Harness share: the machine's busy CPU time during a campaign that is not *work*. Work is what
+a run needs even without fddbench around it: the compiled plant (``simulate_closed_loop``) and
+each detector's ``run`` (its own code, in its sandbox process). Everything else is harness: the
+simulation's Python set-up, the sandbox messages, checks of the outputs, scoring, the CSV, the
+pool. The anchor's formula (its README): seconds per run = 200 000 / (10 P) + 2 x 20 000 / E,
+with P the C plant's samples/s (10 RK4 steps each) and E its EKF steps/s; runs/s on c cores =
+c / that.
 """
 
 from __future__ import annotations
 
 import os
 import re
+import statistics
 import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 
+import fddbench.sim.simulate as simulate_module
 from fddbench import load_scenario, simulate
 from fddbench.detect.registry import make_detector
 from fddbench.detector import NominalModel
 from fddbench.study.campaign import run_campaign
 
+DETECTORS = ["ekf", "aekf"]
+SCENARIO = "addsafe-disconnection"
 
-def kernel_seconds_per_run(n: int = 20) -> float:
-    """Simulation + both detectors for one run, measured directly (no harness) [s]."""
-    sc = load_scenario("addsafe-disconnection")
-    dets = [make_detector("ekf"), make_detector("aekf")]
-    trial = simulate(sc, run=0, seed=0)
-    for d in dets:
-        d.run(trial.observations, NominalModel.from_scenario(sc, trial.observations))
-    t0 = time.perf_counter()
-    for run in range(n):
-        trial = simulate(sc, run=run, seed=1)
-        model = NominalModel.from_scenario(sc, trial.observations)
+
+def work_cpu_per_run(n: int = 20) -> float:
+    """CPU seconds per run of the plant kernel and both detectors' ``run``, no harness [s]."""
+    sc = load_scenario(SCENARIO)
+    dets = [make_detector(d) for d in DETECTORS]
+    kernel = simulate_module.simulate_closed_loop
+    plant = [0.0]
+
+    def timed(*args):
+        t0 = time.process_time()
+        out = kernel(*args)
+        plant[0] += time.process_time() - t0
+        return out
+
+    trials = []
+    simulate_module.simulate_closed_loop = timed
+    try:
+        for run in range(n):
+            trials.append(simulate(sc, run=run, seed=1))
+    finally:
+        simulate_module.simulate_closed_loop = kernel
+    models = [NominalModel.from_scenario(sc, t.observations) for t in trials]
+    t0 = time.process_time()
+    for trial, model in zip(trials, models, strict=True):
         for d in dets:
             d.run(trial.observations, model)
-    return (time.perf_counter() - t0) / n
+    return (plant[0] + time.process_time() - t0) / n
 
 
 def busy_core_seconds() -> float:
@@ -53,49 +78,76 @@ def busy_core_seconds() -> float:
 ANCHOR = Path(__file__).resolve().parents[2] / "shared" / "perf-anchor" / "ekf.c"
 
 
-def anchor_runs_per_s(cores: int) -> float | None:
-    """Build the C anchor with gcc -O3 and return its runs/s on ``cores`` cores (None if absent)."""
+def build_anchor(folder: str) -> Path | None:
+    """Compile the C anchor with gcc -O3 into ``folder`` (None when its source is absent)."""
     if not ANCHOR.is_file():
         return None
-    with tempfile.TemporaryDirectory() as d:
-        exe = Path(d) / "ekf_bench"
-        subprocess.run(["gcc", "-O3", "-march=native", "-DSTANDALONE", str(ANCHOR), "-o", str(exe), "-lm"],
-                       check=True, capture_output=True)  # fmt: skip
-        out = subprocess.run([str(exe), "7"], check=True, capture_output=True, text=True).stdout
+    exe = Path(folder) / "ekf_bench"
+    subprocess.run(["gcc", "-O3", "-march=native", "-DSTANDALONE", str(ANCHOR), "-o", str(exe), "-lm"],
+                   check=True, capture_output=True)  # fmt: skip
+    return exe
+
+
+def anchor_runs_per_s(exe: Path, cores: int) -> float:
+    """The anchor's runs/s on ``cores`` cores, from one execution of its benchmark."""
+    out = subprocess.run([str(exe), "7"], check=True, capture_output=True, text=True).stdout
     P = float(re.search(r"plant_c samples/s median ([0-9.e+]+)", out).group(1))
     E = float(re.search(r"ekf_c\s+steps/s\s+median ([0-9.e+]+)", out).group(1))
-    seconds = 200_000 / (10 * P) + 2 * 20_000 / E
-    print(f"C anchor: P = {P:.3g} plant samples/s, E = {E:.3g} EKF steps/s")
-    print(f"C anchor: {cores / seconds:.1f} runs/s on {cores} cores")
-    return cores / seconds
+    return cores / (200_000 / (10 * P) + 2 * 20_000 / E)
 
 
-def main(runs: int = 200) -> None:
+def campaign(runs: int, jobs: int) -> tuple[float, float]:
+    """(runs/s, busy core-seconds per run) of one campaign written to a temporary folder."""
+    with tempfile.TemporaryDirectory() as d:
+        busy0 = busy_core_seconds()
+        t0 = time.perf_counter()
+        run_campaign(DETECTORS, scenarios=[SCENARIO], runs=runs, jobs=jobs, out=d)
+        dt = time.perf_counter() - t0
+        busy = busy_core_seconds() - busy0
+    return runs / dt, busy / runs
+
+
+def main(runs: int = 200, rounds: int = 2) -> None:
     """Print runs/s at 1 and 2 jobs, the harness share, and the ratio to the C anchor."""
-    per_run = kernel_seconds_per_run()
-    print(f"kernels alone (simulate + ekf + aekf): {1 / per_run:.1f} runs/s on one core")
-    run_campaign(["ekf", "aekf"], scenarios=["addsafe-disconnection"], runs=2, jobs=1)  # warm caches
-    rates = {}
+    cores = min(2, os.cpu_count() or 1)
+    run_campaign(DETECTORS, scenarios=[SCENARIO], runs=2, jobs=1)  # compile caches, start the sandbox
+    work_cpu_per_run(2)
+    fig: dict[str, list[float]] = {k: [] for k in ("work", "r1", "r2", "c1", "c2", "anchor", "ratio")}
+    with tempfile.TemporaryDirectory() as build:
+        exe = build_anchor(build)
+        for i in range(rounds):
+            fig["work"].append(work_cpu_per_run())
+            for jobs in (1, 2):
+                rate, cpu = campaign(runs, jobs)
+                fig[f"r{jobs}"].append(rate)
+                fig[f"c{jobs}"].append(cpu)
+            fig["work"].append(work_cpu_per_run())
+            line = f"round {i + 1}: work {1e3 * fig['work'][-1]:.1f}-{1e3 * fig['work'][-2]:.1f} ms CPU/run; "
+            line += f"jobs 1 {fig['r1'][-1]:.1f}, jobs 2 {fig['r2'][-1]:.1f} runs/s"
+            if exe is not None:
+                fig["anchor"].append(anchor_runs_per_s(exe, cores))
+                fig["ratio"].append(fig[f"r{cores}"][-1] / fig["anchor"][-1])
+                line += f"; anchor {fig['anchor'][-1]:.1f} runs/s, ratio {fig['ratio'][-1]:.2f}"
+            print(line, flush=True)
+    med = {k: statistics.median(v) for k, v in fig.items() if v}
+    print(f"\nmedians over {rounds} rounds of {runs} runs ({SCENARIO}, {' + '.join(DETECTORS)}):")
+    print(f"work (plant kernel + both detectors' run): {1e3 * med['work']:.1f} ms CPU per run")
     for jobs in (1, 2):
-        with tempfile.TemporaryDirectory() as d:
-            busy0 = busy_core_seconds()
-            t0 = time.perf_counter()
-            run_campaign(["ekf", "aekf"], scenarios=["addsafe-disconnection"], runs=runs, jobs=jobs, out=d)
-            dt = time.perf_counter() - t0
-            busy = busy_core_seconds() - busy0
-        rates[jobs] = runs / dt
-        line = f"--jobs {jobs}: {runs / dt:7.1f} runs/s ({dt:.1f} s for {runs} runs)"
-        if busy > 0:
+        cpu = med[f"c{jobs}"]
+        line = f"--jobs {jobs}: {med[f'r{jobs}']:7.1f} runs/s"
+        if cpu > 0:
             # The detectors run in their own sandbox processes (side by side even at --jobs 1),
             # so the harness is measured in CPU time of the whole machine, not in wall time.
-            line += f"; CPU {busy:.1f} core-s, harness share {max(0.0, 1 - per_run * runs / busy):.0%}"
+            busy_cores = cpu * med[f"r{jobs}"]
+            line += f"; {1e3 * cpu:.1f} ms CPU/run ({busy_cores:.2f} cores busy),"
+            line += f" harness share {max(0.0, 1 - med['work'] / cpu):.0%}"
         print(line)
-    print(f"scaling jobs 2 / jobs 1: {rates[2] / rates[1]:.2f}x")
-    cores = min(2, os.cpu_count() or 1)
-    anchor = anchor_runs_per_s(cores)
-    if anchor:
-        print(f"ratio campaign (--jobs {cores}) / C anchor: {rates[cores] / anchor:.2f} (goal >= 0.5)")
+    print(f"scaling jobs 2 / jobs 1: {med['r2'] / med['r1']:.2f}x")
+    if "ratio" in med:
+        print(f"C anchor: {med['anchor']:.1f} runs/s on {cores} cores")
+        print(f"ratio campaign (--jobs {cores}) / C anchor: {med['ratio']:.2f} "
+              f"(per round {', '.join(f'{r:.2f}' for r in fig['ratio'])}; goal >= 0.5)")  # fmt: skip
 
 
 if __name__ == "__main__":
-    main(int(sys.argv[1]) if len(sys.argv) > 1 else 200)
+    main(*(int(a) for a in sys.argv[1:3]))

@@ -62,9 +62,13 @@ def q_in_si(q: tuple[float, ...], q_units: str, model: NominalModel) -> np.ndarr
 
 def _longest_finite_prefix(fn, args: tuple) -> tuple[np.ndarray, ...]:
     """Run ``fn`` on the longest prefix of the record it completes (bisection over the sample
-    count; the series arguments are the first four), padded with NaN to the full length."""
+    count; the series arguments are the first four), padded with NaN to the full length.
+
+    All NaN when not even the first sample completes. The outputs' shapes are the kernel's:
+    ``X`` and ``Pdiag`` (n, 4), five series (n,).
+    """
     n = len(args[0])
-    lo, hi, best = 1, n - 1, None
+    lo, hi, best = 1, n - 1, None  # the whole record already failed
     while lo <= hi:
         mid = (lo + hi) // 2
         try:
@@ -73,9 +77,10 @@ def _longest_finite_prefix(fn, args: tuple) -> tuple[np.ndarray, ...]:
         except ArithmeticError:
             hi = mid - 1
     out = []
-    for arr in best or fn(*(a[:1] for a in args[:4]), *args[4:]):
-        full = np.full((n, *arr.shape[1:]), np.nan)
-        full[: arr.shape[0]] = arr
+    for i, shape in enumerate([(n, 4), (n, 4)] + [(n,)] * 5):
+        full = np.full(shape, np.nan)
+        if best is not None:
+            full[: best[i].shape[0]] = best[i]
         out.append(full)
     return tuple(out)
 
@@ -140,7 +145,7 @@ def run_augmented_filter(
     fn = run_filter if implementation == "compiled" else filter_reference
     try:
         X, Pd, innov, S, theta, I_raw, I_cmp = fn(*args)
-    except ArithmeticError:
+    except ArithmeticError:  # the reference's Python floats raise; the kernel gives inf / nan
         if not allow_divergence:
             raise FloatingPointError("filter diverged: arithmetic error in the filter") from None
         X, Pd, innov, S, theta, I_raw, I_cmp = _longest_finite_prefix(fn, args)

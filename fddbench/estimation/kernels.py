@@ -2,6 +2,11 @@
 
 :func:`run_filter` is the compiled twin of :func:`.reference.filter_reference`; see there for
 the definition. Matrices are 4 x 4 arrays allocated once per trial and updated in place.
+
+The kernels use numba's ``error_model="numpy"``: a division by zero gives inf or nan instead
+of raising, which spares a test and branch per division (6-7 % of the EKF's time). The filters
+check their outputs for non-finite values (:func:`.filters.run_augmented_filter`), so a
+diverging filter is still reported as diverged; the values of a finite run are unchanged.
 """
 
 from __future__ import annotations
@@ -17,6 +22,12 @@ from ..plant.params import P_AP, P_PHIN, P_R
 
 @njit(cache=True, inline="always")
 def _jacobian(x1, x2, x3, x4, u, gain, ch, c, F):
+    """Fill ``F`` with the Jacobian at x and return the derivative there (RK4's first stage).
+
+    The two share the deflection, the valve's square root and the compressibility: one asin,
+    two square roots and a division fewer per filter substep. The derivative is written as in
+    :func:`fddbench.plant.kernels._rhs_s`, term for term, so it is that function's value.
+    """
     stall, inv_m, b, v_max, comp_num, vm2, ap2, leak, inv_r, chd = c
     s, delta, cosd = deflection(x1, inv_r)
     force = gain * (ch + chd * delta) / cosd
@@ -25,7 +36,8 @@ def _jacobian(x1, x2, x3, x4, u, gain, ch, c, F):
     comp = comp_num / den
     dcomp = comp_num * 2.0 * ap2 * x1 / (den * den)
     sgn = 1.0 if u > 0.0 else (-1.0 if u < 0.0 else 0.0)
-    arg = 1.0 - sgn * x3
+    arg0 = 1.0 - sgn * x3
+    arg = arg0
     if arg < 1e-12:
         arg = 1e-12
     sq = math.sqrt(arg)
@@ -42,9 +54,16 @@ def _jacobian(x1, x2, x3, x4, u, gain, ch, c, F):
     F[2, 0] = dcomp * bracket
     F[2, 1] = -comp
     F[2, 2] = comp * (dflow - leak)
+    # The right-hand side at x: the Jacobian's clip of the valve argument (1e-12) is the
+    # right-hand side's (0) wherever the argument is at least 1e-12.
+    accel = (stall * x3 - b * x2 + x4 * gain * (ch + chd * delta) / cosd) * inv_m
+    if arg0 < 1e-12:
+        flow = v_max * math.sqrt(max(arg0, 0.0)) * u
+        bracket = flow - leak * x3 - x2
+    return x2, accel, comp * bracket
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def jacobian_at(x, u, mass, gain, ch, p):
     """Jacobian of eq. (14) at ``x`` as a new 4 x 4 array (for plugins; the filters use ``_jacobian``)."""
     F = np.zeros((4, 4))
@@ -95,18 +114,22 @@ def _taylor4(A, A2, A3, out):
 
 @njit(cache=True, inline="always")
 def _rk4(x1, x2, x3, x4, h, u, gain, ch, c):
-    # The four stages as one loop over one call of the right-hand side: the same arithmetic
-    # in the same order as four written-out calls, a quarter of the code for numba to inline.
-    s1 = s2 = s3 = 0.0
-    k1 = k2 = k3 = 0.0
-    for stage in range(4):
-        step = 0.0 if stage == 0 else (h if stage == 3 else 0.5 * h)
+    d1, d2, d3 = _rhs_c(x1, x2, x3, x4, u, gain, ch, False, c)
+    return _rk4_from(x1, x2, x3, x4, h, u, gain, ch, c, d1, d2, d3)
+
+
+@njit(cache=True, inline="always")
+def _rk4_from(x1, x2, x3, x4, h, u, gain, ch, c, d1, d2, d3):
+    """One RK4 step from x given the derivative there ``(d1, d2, d3)`` (the first stage)."""
+    # Stages 2-4 as one loop over one call of the right-hand side: the same arithmetic in the
+    # same order as written-out calls, a third of the code for numba to inline.
+    s1, s2, s3 = d1, d2, d3
+    k1, k2, k3 = d1, d2, d3
+    for stage in range(1, 4):
+        step = h if stage == 3 else 0.5 * h
         k1, k2, k3 = _rhs_c(x1 + step * k1, x2 + step * k2, x3 + step * k3, x4, u, gain, ch, False, c)
-        w = 2.0 if stage == 1 or stage == 2 else 1.0
-        if stage == 0:
-            s1, s2, s3 = k1, k2, k3
-        else:
-            s1, s2, s3 = s1 + w * k1, s2 + w * k2, s3 + w * k3
+        w = 1.0 if stage == 3 else 2.0
+        s1, s2, s3 = s1 + w * k1, s2 + w * k2, s3 + w * k3
     h6 = h / 6.0
     return x1 + h6 * s1, x2 + h6 * s2, x3 + h6 * s3
 
@@ -157,7 +180,7 @@ def _theta_rate(theta, mu, rise_s, theta1, lam):
     return mu * F + lam * (1.0 - mu) * (1.0 - theta)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def predict_covariance_step(x, P, h, u, gain, ch, p, mass, n_sub, Phi, F, A2, A3, Ps, T):
     """Propagate state ``x`` (in place) over ``n_sub`` RK4 steps and return Phi in ``Phi``.
 
@@ -168,7 +191,7 @@ def predict_covariance_step(x, P, h, u, gain, ch, p, mass, n_sub, Phi, F, A2, A3
         for j in range(4):
             Phi[i, j] = 1.0 if i == j else 0.0
     for _ in range(n_sub):
-        _jacobian(x[0], x[1], x[2], x[3], u, gain, ch, c, F)
+        d1, d2, d3 = _jacobian(x[0], x[1], x[2], x[3], u, gain, ch, c, F)
         for i in range(3):
             for j in range(4):
                 F[i, j] *= h
@@ -186,7 +209,7 @@ def predict_covariance_step(x, P, h, u, gain, ch, p, mass, n_sub, Phi, F, A2, A3
         for i in range(3):
             for j in range(4):
                 Phi[i, j] = T[i, j]
-        x[0], x[1], x[2] = _rk4(x[0], x[1], x[2], x[3], h, u, gain, ch, c)
+        x[0], x[1], x[2] = _rk4_from(x[0], x[1], x[2], x[3], h, u, gain, ch, c, d1, d2, d3)
     # P <- Phi P Phi^T
     _matmul(Phi, P, T)
     for i in range(4):
@@ -197,7 +220,7 @@ def predict_covariance_step(x, P, h, u, gain, ch, p, mass, n_sub, Phi, F, A2, A3
             P[i, j] = s
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def run_filter(
     y, u, gain, ch, p, mass, Ts, n_sub, q, R, x0, P0, adaptive, window_n, rise_s, theta1, lam, gamma0,
     gamma1, innovation_kind, baseline_n, fault_only, pred_sub, pred_restart=1,
@@ -335,7 +358,7 @@ def run_filter(
     return X, Pd, innov, S_out, theta_out, I_out, I_cmp
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def transition_at(x, u, mass, gain, ch, p, Ts, n_sub):
     """One sample of the built-in filters' prediction, for plugins: ``(x_next, Phi)``.
 
@@ -354,7 +377,7 @@ def transition_at(x, u, mass, gain, ch, p, Ts, n_sub):
     return xn, Phi
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def step_at(x, u, mass, gain, ch, p, Ts, n_sub):
     """The state one sample later under ``u`` held: the filters' RK4 prediction, for plugins."""
     c = _constants(p, mass)

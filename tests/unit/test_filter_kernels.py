@@ -12,10 +12,12 @@ from scipy.linalg import expm
 from fddbench import load_scenario, simulate
 from fddbench.detect.registry import make_detector
 from fddbench.detector import NominalModel
+from fddbench.estimation.filters import AdaptiveSettings, _longest_finite_prefix, run_augmented_filter
 from fddbench.estimation.kernels import _constants, _jacobian
 from fddbench.estimation.linear import linear_predictor, linear_predictor_reference
 from fddbench.estimation.reference import jacobian_reference, taylor4
 from fddbench.plant.actuator import rhs_reference
+from fddbench.plant.kernels import rhs
 from fddbench.plant.params import PlantParams
 
 
@@ -38,8 +40,10 @@ def test_jacobian_matches_finite_differences_and_reference() -> None:
         args = (u, plant.actuator.M, 75000.0, -0.12, p)
         ref = jacobian_reference(x, *args)
         F = np.zeros((4, 4))
-        _jacobian(x[0], x[1], x[2], x[3], u, 75000.0, -0.12, _constants(p, plant.actuator.M), F)
+        d = _jacobian(x[0], x[1], x[2], x[3], u, 75000.0, -0.12, _constants(p, plant.actuator.M), F)
         np.testing.assert_allclose(F, ref, rtol=1e-12, atol=1e-12)
+        # The derivative it returns is RK4's first stage: the right-hand side itself, to the bit.
+        assert d == rhs(*x, u, plant.actuator.M, 75000.0, -0.12, p, False)
         fd = np.zeros((4, 4))
         for j in range(4):
             h = 1e-7 * max(1e-3, abs(x[j]))
@@ -47,6 +51,55 @@ def test_jacobian_matches_finite_differences_and_reference() -> None:
             dx[j] = h
             fd[:, j] = (rhs_reference(x + dx, *args) - rhs_reference(x - dx, *args)) / (2 * h)
         np.testing.assert_allclose(ref, fd, rtol=1e-5, atol=1e-6 * np.abs(fd).max())
+
+
+@pytest.mark.parametrize("x3", [0.999999999999, 1.0, 1.2])
+def test_jacobian_returns_the_right_hand_side_where_the_valve_argument_is_clipped(x3: float) -> None:
+    # 1 - x3 below the Jacobian's clip (1e-12) and below zero: the right-hand side clips at 0.
+    plant = PlantParams.nominal()
+    p, m = plant.vector(), plant.actuator.M
+    x = (0.01, 0.02, x3, 1.0)
+    d = _jacobian(*x, 0.5, 75000.0, -0.12, _constants(p, m), np.zeros((4, 4)))
+    assert d == rhs(*x, 0.5, m, 75000.0, -0.12, p, False)
+
+
+@pytest.mark.parametrize("implementation", ["compiled", "reference"])
+def test_a_diverging_filter_is_reported_or_held_with_its_trace(implementation: str) -> None:
+    # A zero innovation variance (P0[0, 0] = -R) divides by zero at the first update. Neither
+    # implementation raises there (the kernel runs with numba's numpy error model): the run
+    # must still end as a FloatingPointError, or as a held, finite output with a `diverged`
+    # trace from the first bad sample on.
+    trial, model = _trial()
+    obs = trial.observations.head(50)
+    model = model.head(50)
+    r = model.measurement_variance
+    kw = dict(q=(1e-4, 1e-2, 1e-2, 1e-4), r_scale=1.0, p0=(-r, 1e-4, 1e-4, 1e-2), substeps=10,
+              epsilon=0.02, persistence_s=0.1, adaptive=AdaptiveSettings(),
+              implementation=implementation)  # fmt: skip
+    with np.errstate(all="ignore"):
+        with pytest.raises(FloatingPointError, match="filter diverged"):
+            run_augmented_filter(obs, model, **kw)
+        out = run_augmented_filter(obs, model, allow_divergence=True, **kw)
+    assert (out.traces["diverged"] == 1.0).all()
+    assert np.isfinite(out.estimate).all()
+
+
+@pytest.mark.parametrize("fails_from", [0, 1, 17, 49])
+def test_longest_finite_prefix_keeps_what_completes_and_pads_with_nan(fails_from: int) -> None:
+    # A stand-in kernel that raises once its record reaches sample `fails_from`.
+    def kernel(y, u, gain, ch, *rest):
+        if len(y) > fails_from:
+            raise ZeroDivisionError
+        n = len(y)
+        return (np.ones((n, 4)), np.ones((n, 4)), *(np.arange(n, dtype=float) for _ in range(5)))
+
+    n = 50
+    series = tuple(np.zeros(n) for _ in range(4))
+    out = _longest_finite_prefix(kernel, (*series, "rest"))
+    assert [a.shape for a in out] == [(n, 4), (n, 4)] + [(n,)] * 5
+    assert (out[0][:fails_from] == 1.0).all() and np.isnan(out[0][fails_from:]).all()
+    np.testing.assert_array_equal(out[2][:fails_from], np.arange(fails_from))
+    assert np.isnan(out[6][fails_from:]).all()
 
 
 def test_taylor4_close_to_expm_at_the_filter_substep() -> None:
