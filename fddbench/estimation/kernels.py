@@ -16,7 +16,7 @@ import math
 import numpy as np
 from numba import njit
 
-from ..plant.kernels import _SIN_LIMIT, _constants, _rhs_c, deflection
+from ..plant.kernels import _SIN_LIMIT, _constants_l, _rhs_s, deflection
 from ..plant.params import P_AP, P_PHIN, P_R
 
 
@@ -67,7 +67,7 @@ def _jacobian(x1, x2, x3, x4, u, gain, ch, c, F):
 def jacobian_at(x, u, mass, gain, ch, p):
     """Jacobian of eq. (14) at ``x`` as a new 4 x 4 array (for plugins; the filters use ``_jacobian``)."""
     F = np.zeros((4, 4))
-    _jacobian(x[0], x[1], x[2], x[3], u, gain, ch, _constants(p, mass), F)
+    _jacobian(x[0], x[1], x[2], x[3], u, gain, ch, _constants_l(p, mass, 1.0), F)
     return F
 
 
@@ -114,20 +114,30 @@ def _taylor4(A, A2, A3, out):
 
 @njit(cache=True, inline="always")
 def _rk4(x1, x2, x3, x4, h, u, gain, ch, c):
-    d1, d2, d3 = _rhs_c(x1, x2, x3, x4, u, gain, ch, False, c)
-    return _rk4_from(x1, x2, x3, x4, h, u, gain, ch, c, d1, d2, d3)
+    # The four stages as one loop over one call of the right-hand side: the same arithmetic
+    # in the same order as four written-out calls, a quarter of the code for numba to inline.
+    s1 = s2 = s3 = 0.0
+    k1 = k2 = k3 = 0.0
+    for stage in range(4):
+        step = 0.0 if stage == 0 else (h if stage == 3 else 0.5 * h)
+        k1, k2, k3 = _rhs_s(x1 + step * k1, x2 + step * k2, x3 + step * k3, x4, u, gain, ch, False, c, 1.0)
+        w = 2.0 if stage == 1 or stage == 2 else 1.0
+        if stage == 0:
+            s1, s2, s3 = k1, k2, k3
+        else:
+            s1, s2, s3 = s1 + w * k1, s2 + w * k2, s3 + w * k3
+    h6 = h / 6.0
+    return x1 + h6 * s1, x2 + h6 * s2, x3 + h6 * s3
 
 
 @njit(cache=True, inline="always")
 def _rk4_from(x1, x2, x3, x4, h, u, gain, ch, c, d1, d2, d3):
-    """One RK4 step from x given the derivative there ``(d1, d2, d3)`` (the first stage)."""
-    # Stages 2-4 as one loop over one call of the right-hand side: the same arithmetic in the
-    # same order as written-out calls, a third of the code for numba to inline.
+    """:func:`_rk4` given the derivative at x, ``(d1, d2, d3)``: its first stage."""
     s1, s2, s3 = d1, d2, d3
     k1, k2, k3 = d1, d2, d3
     for stage in range(1, 4):
         step = h if stage == 3 else 0.5 * h
-        k1, k2, k3 = _rhs_c(x1 + step * k1, x2 + step * k2, x3 + step * k3, x4, u, gain, ch, False, c)
+        k1, k2, k3 = _rhs_s(x1 + step * k1, x2 + step * k2, x3 + step * k3, x4, u, gain, ch, False, c, 1.0)
         w = 1.0 if stage == 3 else 2.0
         s1, s2, s3 = s1 + w * k1, s2 + w * k2, s3 + w * k3
     h6 = h / 6.0
@@ -186,7 +196,7 @@ def predict_covariance_step(x, P, h, u, gain, ch, p, mass, n_sub, Phi, F, A2, A3
 
     Used by :func:`run_filter` and by the benchmarks (one call = ``n_sub`` filter substeps).
     """
-    c = _constants(p, mass)
+    c = _constants_l(p, mass, 1.0)
     for i in range(4):
         for j in range(4):
             Phi[i, j] = 1.0 if i == j else 0.0
@@ -244,7 +254,7 @@ def run_filter(
     Ps = np.zeros((4, 4))
     T = np.zeros((4, 4))
     K = np.zeros(4)
-    c = _constants(p, mass)
+    c = _constants_l(p, mass, 1.0)
     x1_max, x2_max = _bounds(p)
     theta = 1.0
     ts2 = Ts * Ts
@@ -344,11 +354,18 @@ def run_filter(
             mu = _smoothstep(I, gamma0, gamma1)
             hs = Ts / 4.0
             for _ in range(4):
-                a = _theta_rate(theta, mu, rise_s, theta1, lam)
-                b = _theta_rate(theta + 0.5 * hs * a, mu, rise_s, theta1, lam)
-                cc = _theta_rate(theta + 0.5 * hs * b, mu, rise_s, theta1, lam)
-                d = _theta_rate(theta + hs * cc, mu, rise_s, theta1, lam)
-                theta = theta + hs / 6.0 * (a + 2.0 * b + 2.0 * cc + d)
+                # RK4 of theta's eq. (12), its stages as one loop (see _rk4).
+                rate = acc = 0.0
+                for stage in range(4):
+                    step = 0.0 if stage == 0 else (hs if stage == 3 else 0.5 * hs)
+                    rate = _theta_rate(theta + step * rate, mu, rise_s, theta1, lam)
+                    if stage == 0:
+                        acc = rate
+                    elif stage == 3:
+                        acc = acc + rate
+                    else:
+                        acc = acc + 2.0 * rate
+                theta = theta + hs / 6.0 * acc
                 if theta < 1.0:
                     theta = 1.0
                 elif theta > 2.0 * theta1:
@@ -380,7 +397,7 @@ def transition_at(x, u, mass, gain, ch, p, Ts, n_sub):
 @njit(cache=True, error_model="numpy")
 def step_at(x, u, mass, gain, ch, p, Ts, n_sub):
     """The state one sample later under ``u`` held: the filters' RK4 prediction, for plugins."""
-    c = _constants(p, mass)
+    c = _constants_l(p, mass, 1.0)
     h = Ts / n_sub
     x1, x2, x3 = x[0], x[1], x[2]
     for _ in range(n_sub):

@@ -13,11 +13,11 @@ from fddbench import load_scenario, simulate
 from fddbench.detect.registry import make_detector
 from fddbench.detector import NominalModel
 from fddbench.estimation.filters import AdaptiveSettings, _longest_finite_prefix, run_augmented_filter
-from fddbench.estimation.kernels import _constants, _jacobian
+from fddbench.estimation.kernels import _jacobian
 from fddbench.estimation.linear import linear_predictor, linear_predictor_reference
 from fddbench.estimation.reference import jacobian_reference, taylor4
 from fddbench.plant.actuator import rhs_reference
-from fddbench.plant.kernels import rhs
+from fddbench.plant.kernels import _constants, rhs
 from fddbench.plant.params import PlantParams
 
 
