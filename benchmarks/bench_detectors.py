@@ -69,8 +69,27 @@ def main() -> None:
             tr = best_of(lambda ref=ref: ref.run(short, short_model), repeat=1)
             line += f"   reference {200 / tr:10.4g} samples/s   ratio {(n / t) / (200 / tr):8.0f}x"
         print(line)
-    for label in ("aekf", "aekf R=1 (exact)"):
-        print(f"{label} / ekf samples/s: {rates[label] / rates['ekf']:.2f} (goal >= 0.5)")
+    # The VM's speed drifts by 10-20 % within seconds, so the ratios come from alternating
+    # runs: per round one run of each, the ratio of that round, the median over rounds.
+    dets = {
+        "aekf": make_detector("aekf"),
+        "aekf R=1 (exact)": make_detector("aekf", None, {"prediction_restart": "1"}),
+    }
+    ekf = make_detector("ekf")
+    ratios: dict[str, list[float]] = {label: [] for label in dets}
+    for _ in range(ROUNDS):
+        for label, det in dets.items():
+            te = best_of(lambda: ekf.run(obs, model), repeat=1)
+            ta = best_of(lambda det=det: det.run(obs, model), repeat=1)
+            ratios[label].append(te / ta)
+    for label, r in ratios.items():
+        q = np.percentile(r, [25, 50, 75])
+        print(f"{label} / ekf samples/s: {q[1]:.2f} (interquartile {q[0]:.2f}-{q[2]:.2f} over "
+              f"{ROUNDS} alternating rounds; goal >= 0.5)")  # fmt: skip
+
+
+#: Alternating EKF / A-EKF rounds behind the printed ratios.
+ROUNDS = 41
 
 
 if __name__ == "__main__":
