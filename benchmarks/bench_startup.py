@@ -57,13 +57,23 @@ def main() -> None:
     print(f"{'python -c pass':<28} {time.perf_counter() - t0:6.3f} s  (interpreter alone)")
     for args in COMMANDS:
         print(f"{'fddbench ' + ' '.join(args):<28} {wall(args):6.3f} s")
-    warm = [first_row(None) for _ in range(3)]
+    # Warm and cold runs alternate, and the cold start's cost is the median of the pairs'
+    # differences: the VM's speed drifts within minutes.
+    warm, cold = [], []
+    for _ in range(PAIRS):
+        warm.append(first_row(None))
+        with tempfile.TemporaryDirectory() as cache:
+            cold.append(first_row(cache))
     print(f"run -d aekf --runs 5, warm:   first row {statistics.median(w[0] for w in warm):.2f} s, "
-          f"done {statistics.median(w[1] for w in warm):.2f} s (median of 3)")  # fmt: skip
-    with tempfile.TemporaryDirectory() as cache:
-        cold = first_row(cache)
-    print(f"run -d aekf --runs 5, cold:   first row {cold[0]:.2f} s, done {cold[1]:.2f} s (empty cache)")
+          f"done {statistics.median(w[1] for w in warm):.2f} s (median of {PAIRS})")  # fmt: skip
+    print(f"run -d aekf --runs 5, cold:   first row {statistics.median(c[0] for c in cold):.2f} s, "
+          f"done {statistics.median(c[1] for c in cold):.2f} s (empty cache, median of {PAIRS})")  # fmt: skip
+    extra = statistics.median(c[0] - w[0] for w, c in zip(warm, cold, strict=True))
+    print(f"cold start costs {extra:.2f} s more before the first row (median of {PAIRS} pairs; goal <= 4 s)")
 
+
+#: Alternating warm / cold first-row measurements.
+PAIRS = 3
 
 if __name__ == "__main__":
     main()
