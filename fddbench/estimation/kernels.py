@@ -72,22 +72,16 @@ def jacobian_at(x, u, mass, gain, ch, p):
 
 
 @njit(cache=True, inline="always")
-def _matmul(A, B, out):
-    for i in range(4):
+def _product(A, B, out, rows, inner):
+    """``out[:rows] = A[:rows, :inner] @ B[:inner]`` over B's 4 columns (in place, no allocation).
+
+    ``rows = inner = 3`` for matrices whose last row is zero (x4 has no dynamics): the term
+    m = 3 vanishes and row 3 of the product is zero.
+    """
+    for i in range(rows):
         for j in range(4):
             s = 0.0
-            for m in range(4):
-                s += A[i, m] * B[m, j]
-            out[i, j] = s
-
-
-@njit(cache=True, inline="always")
-def _top_rows_product(A, B, out):
-    """Rows 0-2 of A B for a B whose last row is zero (the term m = 3 vanishes)."""
-    for i in range(3):
-        for j in range(4):
-            s = 0.0
-            for m in range(3):
+            for m in range(inner):
                 s += A[i, m] * B[m, j]
             out[i, j] = s
 
@@ -99,8 +93,8 @@ def _taylor4(A, A2, A3, out):
     The augmented model's x4 has no dynamics, so row 3 of every power of A is zero and the
     inner sums skip m = 3: the same sums as the full 4 x 4 products, 44 % fewer terms.
     """
-    _top_rows_product(A, A, A2)
-    _top_rows_product(A2, A, A3)
+    _product(A, A, A2, 3, 3)
+    _product(A2, A, A3, 3, 3)
     for i in range(3):
         for j in range(4):
             a4 = 0.0
@@ -114,25 +108,16 @@ def _taylor4(A, A2, A3, out):
 
 @njit(cache=True, inline="always")
 def _rk4(x1, x2, x3, x4, h, u, gain, ch, c):
-    # The four stages as one loop over one call of the right-hand side: the same arithmetic
-    # in the same order as four written-out calls, a quarter of the code for numba to inline.
-    s1 = s2 = s3 = 0.0
-    k1 = k2 = k3 = 0.0
-    for stage in range(4):
-        step = 0.0 if stage == 0 else (h if stage == 3 else 0.5 * h)
-        k1, k2, k3 = _rhs_s(x1 + step * k1, x2 + step * k2, x3 + step * k3, x4, u, gain, ch, False, c, 1.0)
-        w = 2.0 if stage == 1 or stage == 2 else 1.0
-        if stage == 0:
-            s1, s2, s3 = k1, k2, k3
-        else:
-            s1, s2, s3 = s1 + w * k1, s2 + w * k2, s3 + w * k3
-    h6 = h / 6.0
-    return x1 + h6 * s1, x2 + h6 * s2, x3 + h6 * s3
+    """One RK4 step of eq. (14) with x4 held (the filters' model: not jammed, full supply)."""
+    d1, d2, d3 = _rhs_s(x1, x2, x3, x4, u, gain, ch, False, c, 1.0)
+    return _rk4_from(x1, x2, x3, x4, h, u, gain, ch, c, d1, d2, d3)
 
 
 @njit(cache=True, inline="always")
 def _rk4_from(x1, x2, x3, x4, h, u, gain, ch, c, d1, d2, d3):
     """:func:`_rk4` given the derivative at x, ``(d1, d2, d3)``: its first stage."""
+    # Stages 2-4 as one loop over one call of the right-hand side: the same arithmetic in the
+    # same order as written-out calls, a third of the code for numba to inline.
     s1, s2, s3 = d1, d2, d3
     k1, k2, k3 = d1, d2, d3
     for stage in range(1, 4):
@@ -221,7 +206,7 @@ def predict_covariance_step(x, P, h, u, gain, ch, p, mass, n_sub, Phi, F, A2, A3
                 Phi[i, j] = T[i, j]
         x[0], x[1], x[2] = _rk4_from(x[0], x[1], x[2], x[3], h, u, gain, ch, c, d1, d2, d3)
     # P <- Phi P Phi^T
-    _matmul(Phi, P, T)
+    _product(Phi, P, T, 4, 4)
     for i in range(4):
         for j in range(4):
             s = 0.0
@@ -354,7 +339,7 @@ def run_filter(
             mu = _smoothstep(I, gamma0, gamma1)
             hs = Ts / 4.0
             for _ in range(4):
-                # RK4 of theta's eq. (12), its stages as one loop (see _rk4).
+                # RK4 of theta's eq. (12), its stages as one loop (see _rk4_from).
                 rate = acc = 0.0
                 for stage in range(4):
                     step = 0.0 if stage == 0 else (hs if stage == 3 else 0.5 * hs)
