@@ -102,7 +102,9 @@ def run_command(
     """Run a Monte Carlo campaign and write runs.csv, summary.csv and manifest.json."""
     from ..detect.sandbox import prestart_sandbox
 
-    prestart_sandbox()  # its ~1 s start-up overlaps the imports and checks below
+    # fddbench.cli.main has started it already; this covers the typer app invoked directly
+    # (a no-op when one runs). Its ~1 s start-up overlaps the imports and checks below.
+    prestart_sandbox()
     from ..study.campaign import build_contenders, run_campaign
 
     if fmt not in ("table", "json"):
