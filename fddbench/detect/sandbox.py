@@ -611,11 +611,13 @@ class Sandbox:
         ``scoring_only`` asks for what scoring needs (alarm, indicator, estimate, variance),
         not the state estimates and traces that figures use.
         """
-        self._sent = time.perf_counter()
         try:
             self.start()
         except SandboxError as exc:
             return Outcome("error", None, str(exc), 0.0)
+        # The time limit counts from here, the send: a child's start-up (fork, the detector's
+        # construction, its code identity) is not its run, and took over 1 s on a loaded machine.
+        self._sent = time.perf_counter()
         try:
             self._conn.send_bytes((b"s" if scoring_only else b"r") + payload)
         except (OSError, ValueError):
