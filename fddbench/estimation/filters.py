@@ -138,11 +138,16 @@ def run_augmented_filter(
         a.prediction_substeps,
         a.prediction_restart,
     )
-    # Imported here: constructing or listing a detector must not load numba.
-    from .kernels import run_filter
-    from .reference import filter_reference
+    # Imported here: constructing or listing a detector must not load numba (nor does the
+    # ahead-of-time compiled copy of the kernel, fddbench.aot).
+    if implementation == "compiled":
+        from ..aot import kernel
 
-    fn = run_filter if implementation == "compiled" else filter_reference
+        fn = kernel("run_filter")
+    else:
+        from .reference import filter_reference
+
+        fn = filter_reference
     try:
         X, Pd, innov, S, theta, I_raw, I_cmp = fn(*args)
     except ArithmeticError:  # the reference's Python floats raise; the kernel gives inf / nan

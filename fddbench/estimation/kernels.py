@@ -18,6 +18,7 @@ from numba import njit
 
 from ..plant.kernels import _SIN_LIMIT, _constants_l, _rhs_s, deflection
 from ..plant.params import P_AP, P_PHIN, P_R
+from .bounds import X3_MAX, X4_MAX, X4_MIN
 
 
 @njit(cache=True, inline="always")
@@ -127,13 +128,6 @@ def _rk4_from(x1, x2, x3, x4, h, u, gain, ch, c, d1, d2, d3):
         s1, s2, s3 = s1 + w * k1, s2 + w * k2, s3 + w * k3
     h6 = h / 6.0
     return x1 + h6 * s1, x2 + h6 * s2, x3 + h6 * s3
-
-
-#: |x3| bound of the projection: below 1, so the valve-flow derivative 1 / sqrt(1 - |x3|) of the
-#: Jacobian stays finite (a chamber at full supply pressure makes the covariance blow up).
-X3_MAX = 0.95
-#: x4 bounds: wide enough that no healthy estimate reaches them (the paper EKF wanders to ~2.5).
-X4_MIN, X4_MAX = -2.0, 4.0
 
 
 @njit(cache=True, inline="always")

@@ -10,7 +10,7 @@ import numpy as np
 
 from ..plant.actuator import rhs_reference
 from ..plant.params import DEFLECTION_LIMIT_RAD, P_AP, P_B, P_CHD, P_E, P_L, P_PHIN, P_PS, P_R, P_VM
-from .kernels import X3_MAX, X4_MAX, X4_MIN
+from .bounds import X3_MAX, X4_MAX, X4_MIN
 
 
 def jacobian_reference(

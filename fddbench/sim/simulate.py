@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
-import numpy as np
-from numba import njit
+from typing import Any
 
+import numpy as np
+
+from ..aot import kernel
 from ..plant.aero import load_terms, rod_force
-from ..plant.kernels import simulate_closed_loop
 from .faults import Effects
 from .scenario import RunSpec, Scenario, draw, load_scenario
 from .trial import Observations, Trial, Truth
@@ -33,14 +34,14 @@ def first_order_lag(u: np.ndarray, dt: float, tau: float) -> np.ndarray:
     return _first_order_recursion(a, 1.0 - a, np.ascontiguousarray(u, dtype=float), u[0], 1)
 
 
-@njit(cache=True)
-def _first_order_recursion(a, b, x, y0, delay):
-    # y_k = a y_k-1 + b x_(k - delay): compiled, a Python loop cost ~1 ms per 2000-sample run.
-    y = np.empty(x.shape[0])
-    y[0] = y0
-    for k in range(1, x.shape[0]):
-        y[k] = a * y[k - 1] + b * x[k - delay]
-    return y
+def _first_order_recursion(a: float, b: float, x: np.ndarray, y0: float, delay: int) -> np.ndarray:
+    # Looked up per call: the compiled copy when installed, else numba's JIT (fddbench.aot).
+    return kernel("first_order_recursion")(a, b, x, y0, delay)
+
+
+def simulate_closed_loop(*args: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`fddbench.plant.kernels.simulate_closed_loop`, compiled ahead of time if installed."""
+    return kernel("simulate_closed_loop")(*args)
 
 
 def roll_rate(scenario: Scenario, x_cmd: np.ndarray, p0: float) -> np.ndarray:

@@ -1,0 +1,282 @@
+"""Ahead-of-time compiled copies of the hot kernels, built when fddbench is installed.
+
+Why: with an empty numba cache, the first ``fddbench run`` spent ~5 s compiling the filter in
+the detector sandbox and ~1 s compiling the plant before its first trial. ``pip install``
+(``setup.py``) now compiles the same Python sources with ``numba.pycc`` into two extension
+modules, ``fddbench._aot_filters`` and ``fddbench._aot_plant``. At run time, :func:`kernel`
+returns the compiled copy of a kernel when
+
+- the extension was built from the kernel sources now on disk (a fingerprint of those files is
+  compiled into it: an edited kernel uses numba's JIT until the next install),
+- every argument has the exact type the copy was compiled for (float64 C-contiguous writable
+  arrays, ...; anything else goes to the JIT, which specialises as usual), and
+- the environment variable ``FDDBENCH_AOT`` is not ``0``;
+
+otherwise it returns the JIT dispatcher. Both are the same code compiled by the same compiler
+with the same error model, so their outputs are identical bit for bit (a test holds them to
+it). Importing this module does not import numba.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib
+import os
+from collections.abc import Callable
+from dataclasses import dataclass
+from functools import cache
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+#: Environment variable: ``0`` makes :func:`kernel` always return the JIT dispatcher.
+ENV_SWITCH = "FDDBENCH_AOT"
+
+_PACKAGE = Path(__file__).resolve().parent
+
+#: The sources compiled into the extensions (the kernels and the constants they inline).
+SOURCES = (
+    "plant/kernels.py",
+    "plant/params.py",
+    "sim/kernels.py",
+    "estimation/kernels.py",
+    "estimation/bounds.py",
+)
+
+# Argument kinds: numba type of the compiled copy, and the check of a Python value against it.
+_KINDS: dict[str, str] = {
+    "a1": "f8[::1]",
+    "a2": "f8[:,::1]",
+    "m1": "b1[::1]",
+    "f": "f8",
+    "i": "i8",
+    "b": "b1",
+}
+_ARRAY_KINDS = {"a1": (np.float64, 1), "a2": (np.float64, 2), "m1": (np.bool_, 1)}
+
+
+@dataclass(frozen=True)
+class Export:
+    """One compiled kernel: its JIT dispatcher (``module:attr``), argument kinds and result."""
+
+    name: str
+    jit: str
+    args: tuple[str, ...]
+    returns: str
+
+    @property
+    def signature(self) -> str:
+        """The numba signature string the extension is compiled for."""
+        return f"{self.returns}({', '.join(_KINDS[a] for a in self.args)})"
+
+
+_FILTER_ARGS = "a1 a1 a1 a1 a1 f f i a1 f a1 a2 b i f f f f f i i b i i"
+_PLANT_ARGS = "a1 i f a1 a1 f f a1 a1 a1 a1 a1 m1 a1 a1 a1 a1 a1 m1"
+
+#: Extension name -> (numba error model, kernels). The filters run with numpy's error model (a
+#: division by zero gives inf / nan, caught by the filters' finite check), the plant with
+#: Python's (a truth simulation that divides by zero fails loudly): as their JIT dispatchers.
+EXTENSIONS: dict[str, tuple[str, tuple[Export, ...]]] = {
+    "_aot_filters": (
+        "numpy",
+        (
+            Export(
+                "run_filter",
+                "fddbench.estimation.kernels:run_filter",
+                tuple(_FILTER_ARGS.split()),
+                "Tuple((f8[:,::1], f8[:,::1], f8[::1], f8[::1], f8[::1], f8[::1], f8[::1]))",
+            ),
+        ),
+    ),
+    "_aot_plant": (
+        "python",
+        (
+            Export(
+                "simulate_closed_loop",
+                "fddbench.plant.kernels:simulate_closed_loop",
+                tuple(_PLANT_ARGS.split()),
+                "Tuple((f8[:,::1], f8[::1], f8[::1], f8[::1]))",
+            ),
+            Export(
+                "first_order_recursion",
+                "fddbench.sim.kernels:first_order_recursion",
+                ("f", "f", "a1", "f", "i"),
+                "f8[::1]",
+            ),
+        ),
+    ),
+}
+
+
+def source_fingerprint() -> int:
+    """A 60-bit hash of the kernel sources (:data:`SOURCES`), compiled into the extensions."""
+    h = hashlib.sha256()
+    for rel in SOURCES:
+        h.update(rel.encode())
+        h.update((_PACKAGE / rel).read_bytes())
+    return int(h.hexdigest()[:15], 16)
+
+
+def _conforms(args: tuple[Any, ...], kinds: tuple[str, ...]) -> bool:
+    """True when every argument has exactly the type its compiled copy unboxes without a check."""
+    if len(args) != len(kinds):
+        return False
+    for value, kind in zip(args, kinds, strict=True):
+        spec = _ARRAY_KINDS.get(kind)
+        if spec is not None:
+            if not (
+                isinstance(value, np.ndarray)
+                and value.dtype == spec[0]
+                and value.ndim == spec[1]
+                and value.flags.c_contiguous
+                and value.flags.writeable
+                and value.flags.aligned
+            ):
+                return False
+        elif kind == "b":
+            if not isinstance(value, bool | np.bool_):
+                return False
+        elif kind == "i":
+            if not isinstance(value, int | np.integer) or isinstance(value, bool | np.bool_):
+                return False
+        elif not isinstance(value, float | int | np.floating | np.integer) or isinstance(value, bool):
+            return False
+    return True
+
+
+def _jit(export: Export) -> Callable[..., Any]:
+    module, attr = export.jit.split(":")
+    return getattr(importlib.import_module(module), attr)
+
+
+class _Kernel:
+    """The compiled copy of a kernel, handing calls it was not compiled for to the JIT."""
+
+    def __init__(self, export: Export, compiled: Callable[..., Any]) -> None:
+        self.export = export
+        self.compiled = compiled
+        self.__name__ = export.name
+        self.__doc__ = f"Ahead-of-time compiled {export.jit} (see fddbench.aot)."
+
+    def __call__(self, *args: Any) -> Any:
+        if _conforms(args, self.export.args):
+            return self.compiled(*args)
+        return _jit(self.export)(*args)
+
+
+def _find(name: str) -> tuple[str, Export]:
+    for ext, (_, exports) in EXTENSIONS.items():
+        for export in exports:
+            if export.name == name:
+                return ext, export
+    raise KeyError(f"no ahead-of-time kernel named {name!r}")
+
+
+@cache
+def _extension(ext: str) -> Any:
+    """The built extension if it matches the sources on disk, else None."""
+    try:
+        module = importlib.import_module(f"fddbench.{ext}")
+        built = int(module.fingerprint())
+    except (ImportError, AttributeError, OSError):
+        return None
+    return module if built == source_fingerprint() else None
+
+
+def kernel(name: str) -> Callable[..., Any]:
+    """The kernel ``name`` of :data:`EXTENSIONS`: its compiled copy if usable, else the JIT.
+
+    Parameters
+    ----------
+    name : str
+        ``run_filter``, ``simulate_closed_loop`` or ``first_order_recursion``.
+
+    Returns
+    -------
+    callable
+        Same arguments and results as the JIT dispatcher.
+    """
+    return _kernel(name, os.environ.get(ENV_SWITCH, "1") != "0")
+
+
+@cache
+def _kernel(name: str, enabled: bool) -> Callable[..., Any]:
+    ext, export = _find(name)
+    module = _extension(ext) if enabled else None
+    if module is None:
+        return _jit(export)
+    return _Kernel(export, getattr(module, export.name))
+
+
+def status() -> dict[str, str]:
+    """For each extension: ``"compiled"``, ``"stale"`` (built from other sources), ``"absent"``
+    or ``"disabled"`` (``FDDBENCH_AOT=0``)."""
+    out = {}
+    for ext in EXTENSIONS:
+        if os.environ.get(ENV_SWITCH, "1") == "0":
+            out[ext] = "disabled"
+            continue
+        try:
+            importlib.import_module(f"fddbench.{ext}")
+        except ImportError:
+            out[ext] = "absent"
+            continue
+        out[ext] = "compiled" if _extension(ext) is not None else "stale"
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# Build time (setup.py)
+
+
+def extensions() -> list[Any]:
+    """The setuptools extensions that compile :data:`EXTENSIONS` (imports numba; for setup.py)."""
+    fingerprint = source_fingerprint()
+    out = []
+    for ext, (error_model, exports) in EXTENSIONS.items():
+        cc = _error_model_cc()(ext, error_model)
+        for export in exports:
+            cc.export(export.name, export.signature)(_jit(export).py_func)  # type: ignore[attr-defined]
+        cc.export("fingerprint", "i8()")(_constant(fingerprint))
+        out.append(cc.distutils_extension())
+    return out
+
+
+def _constant(value: int) -> Callable[[], int]:
+    namespace: dict[str, Any] = {"__name__": __name__}
+    exec(f"def fingerprint():\n    return {value}\n", namespace)
+    return namespace["fingerprint"]
+
+
+def _error_model_cc() -> type:
+    from numba.pycc import CC
+
+    class ErrorModelCC(CC):
+        """numba.pycc's compiler with the error model of the JIT dispatchers it copies."""
+
+        def __init__(self, name: str, error_model: str) -> None:
+            import sys
+
+            super().__init__(name, source_module=sys.modules[__name__])
+            self.error_model = error_model
+
+        def _compile_object_files(self, build_dir: str) -> Any:
+            # pycc builds its compilation flags inside; its default error model is Python's.
+            import numba.pycc.compiler as pcc
+
+            base = pcc.Flags
+            model = self.error_model
+
+            class Flags(base):  # type: ignore[misc, valid-type]
+                def __init__(self, *args: Any, **kwargs: Any) -> None:
+                    super().__init__(*args, **kwargs)
+                    self.error_model = model
+
+            pcc.Flags = Flags  # type: ignore[misc]
+            try:
+                return super()._compile_object_files(build_dir)
+            finally:
+                pcc.Flags = base  # type: ignore[misc]
+
+    return ErrorModelCC

@@ -1,0 +1,223 @@
+"""The ahead-of-time compiled kernels (fddbench.aot) against numba's JIT of the same sources."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from functools import lru_cache
+
+import numpy as np
+import pytest
+
+from fddbench import aot, load_scenario, simulate
+from fddbench.detect.registry import make_detector
+from fddbench.detector import NominalModel
+
+BUILT = all(v == "compiled" for v in aot.status().values())
+# CI installs the package from scratch: there the extensions must have been built.
+needs_build = pytest.mark.skipif(
+    not BUILT and not os.environ.get("CI"), reason=f"ahead-of-time kernels not built: {aot.status()}"
+)
+
+
+def _pair(name: str):
+    """(compiled copy, JIT dispatcher) of kernel ``name``."""
+    k = aot.kernel(name)
+    assert isinstance(k, aot._Kernel), f"{name}: {aot.status()}"
+    return k.compiled, aot._jit(k.export)
+
+
+def _same(a: tuple, b: tuple) -> None:
+    assert len(a) == len(b)
+    for x, y in zip(a, b, strict=True):
+        assert x.dtype == y.dtype and x.shape == y.shape
+        assert np.array_equal(x, y, equal_nan=True)  # bit for bit, nan where nan
+
+
+@lru_cache(maxsize=4)
+def _filter_args(scenario: str, detector: str, overrides: tuple = ()) -> list[tuple]:
+    """The arguments the filters pass to run_filter on two trials of ``scenario``."""
+    seen: list[tuple] = []
+    sc = load_scenario(scenario)
+
+    def spy(*args):
+        seen.append(args)
+        return aot._jit(aot._find("run_filter")[1])(*args)
+
+    mp = pytest.MonkeyPatch()
+    mp.setattr(aot, "kernel", lambda name: spy)
+    try:
+        for run in range(2):
+            trial = simulate(sc, run=run, seed=5)
+            model = NominalModel.from_scenario(sc, trial.observations)
+            make_detector(detector, None, dict(overrides)).run(trial.observations, model)
+    finally:
+        mp.undo()
+    return seen
+
+
+@needs_build
+@pytest.mark.parametrize(
+    ("scenario", "detector", "overrides"),
+    [
+        ("addsafe-disconnection", "ekf", ()),
+        ("addsafe-disconnection", "aekf", ()),
+        ("addsafe-nominal", "aekf", (("innovation", "residual"), ("normalisation", "none"))),
+        ("addsafe-disconnection", "aekf", (("prediction_restart", "1"), ("substeps", "4"))),
+    ],
+)
+def test_compiled_filter_is_the_jit_bit_for_bit(scenario, detector, overrides) -> None:
+    compiled, jit = _pair("run_filter")
+    for args in _filter_args(scenario, detector, overrides):
+        _same(compiled(*args), jit(*args))
+
+
+@needs_build
+def test_compiled_filter_divides_by_zero_as_the_jit() -> None:
+    # Both use numpy's error model: a zero innovation variance gives inf / nan, not an exception.
+    compiled, jit = _pair("run_filter")
+    args = list(_filter_args("addsafe-disconnection", "ekf")[0])
+    P0 = args[11].copy()
+    P0[0, 0] = -args[9]  # S = P[0, 0] + R = 0 at the first update
+    args[11] = P0
+    with np.errstate(all="ignore"):
+        got, want = compiled(*args), jit(*args)
+    _same(got, want)
+    assert not all(np.isfinite(a).all() for a in got)
+
+
+@needs_build
+@pytest.mark.parametrize(
+    "scenario", ["addsafe-disconnection", "addsafe-jamming", "addsafe-pressure-loss", "addsafe-runaway"]
+)
+def test_compiled_plant_is_the_jit_bit_for_bit(scenario: str, monkeypatch) -> None:
+    from fddbench.sim import simulate as sim_module
+
+    compiled, jit = _pair("simulate_closed_loop")
+    rec_compiled, rec_jit = _pair("first_order_recursion")
+    seen: list[tuple] = []
+    monkeypatch.setattr(sim_module, "simulate_closed_loop", lambda *a: seen.append(a) or jit(*a))
+    sc = load_scenario(scenario)
+    simulate(sc, run=0, seed=2)
+    (args,) = seen
+    _same(compiled(*args), jit(*args))
+    x = np.random.default_rng(1).standard_normal(500)
+    for delay in (0, 1):
+        _same((rec_compiled(0.9, 0.1, x, 0.3, delay),), (rec_jit(0.9, 0.1, x, 0.3, delay),))
+
+
+@needs_build
+def test_a_plant_division_by_zero_still_raises_in_the_compiled_copy() -> None:
+    # The truth simulation keeps Python's error model: mass zero must fail loudly, as in the JIT.
+    compiled, jit = _pair("simulate_closed_loop")
+    sc = load_scenario("addsafe-disconnection")
+    seen: list[tuple] = []
+    mp = pytest.MonkeyPatch()
+    from fddbench.sim import simulate as sim_module
+
+    mp.setattr(sim_module, "simulate_closed_loop", lambda *a: seen.append(a) or jit(*a))
+    try:
+        simulate(sc, run=0, seed=2)
+    finally:
+        mp.undo()
+    args = list(seen[0])
+    args[8] = np.zeros_like(args[8])  # mass
+    for fn in (compiled, jit):
+        with pytest.raises(ZeroDivisionError):
+            fn(*args)
+
+
+def test_arguments_it_was_not_compiled_for_go_to_the_jit(monkeypatch) -> None:
+    calls = []
+    export = aot._find("first_order_recursion")[1]
+    k = aot._Kernel(export, lambda *a: calls.append(a) or "compiled")
+    x = np.linspace(0.0, 1.0, 50)
+    assert k(0.9, 0.1, x, 0.0, 1) == "compiled"
+    want = aot._jit(export)(0.9, 0.1, x, 0.0, 1)
+    readonly = x.copy()
+    readonly.flags.writeable = False
+    for odd in (x[::2].copy()[::-1], x.astype(np.float32), readonly, np.arange(50)):
+        got = k(0.9, 0.1, odd, 0.0, 1)
+        assert not isinstance(got, str)
+        ref = aot._jit(export)(0.9, 0.1, odd, 0.0, 1)
+        np.testing.assert_array_equal(got, ref)
+    np.testing.assert_array_equal(k(0.9, 0.1, x, 0.0, True), want)  # a bool is not an int here
+    assert len(calls) == 1
+
+
+@pytest.mark.parametrize(
+    ("value", "kind", "ok"),
+    [
+        (np.zeros(3), "a1", True),
+        (np.zeros((3, 4)), "a2", True),
+        (np.zeros((3, 4), order="F"), "a2", False),
+        (np.zeros(3, dtype=bool), "m1", True),
+        (np.zeros(3), "m1", False),
+        (1.5, "f", True),
+        (np.float64(1.5), "f", True),
+        (2, "f", True),
+        (True, "f", False),
+        (3, "i", True),
+        (np.int64(3), "i", True),
+        (3.0, "i", False),
+        (False, "i", False),
+        (True, "b", True),
+        (np.bool_(False), "b", True),
+        (1, "b", False),
+    ],
+)
+def test_the_argument_check_accepts_exactly_the_compiled_types(value, kind, ok) -> None:
+    assert aot._conforms((value,), (kind,)) is ok
+
+
+def test_a_stale_or_disabled_extension_gives_the_jit(monkeypatch) -> None:
+    jit = aot._jit(aot._find("run_filter")[1])
+    monkeypatch.setenv(aot.ENV_SWITCH, "0")
+    assert aot.kernel("run_filter") is jit
+    assert set(aot.status().values()) == {"disabled"}
+    monkeypatch.delenv(aot.ENV_SWITCH)
+    monkeypatch.setattr(aot, "source_fingerprint", lambda: -1)  # as if a kernel were edited
+    aot._extension.cache_clear()
+    aot._kernel.cache_clear()
+    try:
+        assert aot.kernel("run_filter") is jit
+        assert set(aot.status().values()) <= {"stale", "absent"}
+    finally:
+        aot._extension.cache_clear()
+        aot._kernel.cache_clear()
+
+
+def test_the_fingerprint_covers_every_compiled_source() -> None:
+    mods = {e.jit.split(":")[0] for _, exports in aot.EXTENSIONS.values() for e in exports}
+    files = {m.removeprefix("fddbench.").replace(".", "/") + ".py" for m in mods}
+    assert files <= set(aot.SOURCES)
+
+
+@needs_build
+def test_the_filters_run_without_importing_numba() -> None:
+    code = (
+        "import sys\n"
+        "from fddbench.sim.simulate import simulate\n"
+        "from fddbench.detector import NominalModel\n"
+        "from fddbench.detect.registry import make_detector\n"
+        "from fddbench import load_scenario\n"
+        "sc = load_scenario('addsafe-disconnection')\n"
+        "t = simulate(sc, run=0, seed=1)\n"
+        "make_detector('aekf').run(t.observations, NominalModel.from_scenario(sc, t.observations))\n"
+        "print('numba' in sys.modules)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
+
+
+def test_the_filter_uses_the_kernel_lookup(monkeypatch) -> None:
+    # run_augmented_filter asks fddbench.aot for its kernel on every call (not an import-time copy).
+    names = []
+    real = aot.kernel
+    monkeypatch.setattr(aot, "kernel", lambda name: names.append(name) or real(name))
+    sc = load_scenario("addsafe-nominal")
+    trial = simulate(sc, run=0, seed=1)
+    obs, model = trial.observations.head(40), NominalModel.from_scenario(sc, trial.observations).head(40)
+    make_detector("ekf").run(obs, model)
+    assert names == ["run_filter"]
