@@ -30,7 +30,6 @@ import sys
 import threading
 import time
 import typing
-import zlib
 from dataclasses import dataclass
 from multiprocessing.connection import Connection
 from typing import Any
@@ -183,11 +182,12 @@ def _output_arrays(out: Any, scoring_only: bool) -> dict[str, np.ndarray]:
     return arrays
 
 
-def _digest(obs: Observations, model: NominalModel) -> list[int]:
-    """Checksums of the inputs, to tell a detector that changed them (a contract violation)."""
-    return [
-        zlib.adler32(np.ascontiguousarray(a).data) for a in (*vars(obs).values(), model.gain, model.ch_const)
-    ]
+def _digest(obs: Observations, model: NominalModel) -> list[bytes]:
+    """The inputs' bytes, to tell a detector that changed them (a contract violation).
+
+    A copy compared byte for byte: exact, and ~10x cheaper than checksumming them twice.
+    """
+    return [a.tobytes() for a in (*vars(obs).values(), model.gain, model.ch_const)]
 
 
 def _serve(conn: Any, ref: DetectorRef) -> None:
