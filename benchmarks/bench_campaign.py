@@ -8,7 +8,8 @@ the work per run (below), the campaign at ``--jobs 1`` and ``--jobs 2``, and the
 ratio to the anchor is taken within a round, then the median over rounds is printed.
 
 Harness share: the machine's busy CPU time during a campaign that is not *work*. Work is what
-a run needs even without fddbench around it: the compiled plant (``simulate_closed_loop``) and
+a run needs even without fddbench around it: the compiled plant (``simulate_closed_loop_pair``, as
+campaigns integrate their runs two at a time) and
 each detector's ``run`` (its own code, in its sandbox process). Everything else is harness: the
 simulation's Python set-up, the sandbox messages, checks of the outputs, scoring, the CSV, the
 pool. The anchor's formula (its README): seconds per run = 200 000 / (10 P) + 2 x 20 000 / E,
@@ -28,9 +29,10 @@ import time
 from pathlib import Path
 
 import fddbench.sim.simulate as simulate_module
-from fddbench import load_scenario, simulate
+from fddbench import load_scenario
 from fddbench.detect.registry import make_detector
 from fddbench.detector import NominalModel
+from fddbench.sim.simulate import simulate_pair
 from fddbench.study.campaign import run_campaign
 
 DETECTORS = ["ekf", "aekf"]
@@ -41,7 +43,8 @@ def work_cpu_per_run(n: int = 20) -> float:
     """CPU seconds per run of the plant kernel and both detectors' ``run``, no harness [s]."""
     sc = load_scenario(SCENARIO)
     dets = [make_detector(d) for d in DETECTORS]
-    kernel = simulate_module.simulate_closed_loop
+    # Campaigns integrate their runs' plants in pairs (fddbench.study.campaign.execute_tasks).
+    kernel = simulate_module.simulate_closed_loop_pair
     plant = [0.0]
 
     def timed(*args):
@@ -51,12 +54,12 @@ def work_cpu_per_run(n: int = 20) -> float:
         return out
 
     trials = []
-    simulate_module.simulate_closed_loop = timed
+    simulate_module.simulate_closed_loop_pair = timed
     try:
-        for run in range(n):
-            trials.append(simulate(sc, run=run, seed=1))
+        for run in range(0, n, 2):
+            trials.extend(simulate_pair(sc, (run, run + 1), seed=1))
     finally:
-        simulate_module.simulate_closed_loop = kernel
+        simulate_module.simulate_closed_loop_pair = kernel
     models = [NominalModel.from_scenario(sc, t.observations) for t in trials]
     t0 = time.process_time()
     for trial, model in zip(trials, models, strict=True):
@@ -111,7 +114,7 @@ def main(runs: int = 200, rounds: int = 2) -> None:
     """Print runs/s at 1 and 2 jobs, the harness share, and the ratio to the C anchor."""
     cores = min(2, os.cpu_count() or 1)
     run_campaign(DETECTORS, scenarios=[SCENARIO], runs=2, jobs=1)  # compile caches, start the sandbox
-    work_cpu_per_run(2)
+    work_cpu_per_run(4)
     fig: dict[str, list[float]] = {k: [] for k in ("work", "r1", "r2", "c1", "c2", "anchor", "ratio")}
     with tempfile.TemporaryDirectory() as build:
         exe = build_anchor(build)

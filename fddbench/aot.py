@@ -49,11 +49,12 @@ _KINDS: dict[str, str] = {
     "a1": "f8[::1]",
     "a2": "f8[:,::1]",
     "m1": "b1[::1]",
+    "m2": "b1[:,::1]",
     "f": "f8",
     "i": "i8",
     "b": "b1",
 }
-_ARRAY_KINDS = {"a1": (np.float64, 1), "a2": (np.float64, 2), "m1": (np.bool_, 1)}
+_ARRAY_KINDS = {"a1": (np.float64, 1), "a2": (np.float64, 2), "m1": (np.bool_, 1), "m2": (np.bool_, 2)}
 
 
 @dataclass(frozen=True)
@@ -73,6 +74,7 @@ class Export:
 
 _FILTER_ARGS = "a1 a1 a1 a1 a1 f f i a1 f a1 a2 b i f f f f f i i b i i"
 _PLANT_ARGS = "a1 i f a1 a1 f f a1 a1 a1 a1 a1 m1 a1 a1 a1 a1 a1 m1"
+_PLANT_PAIR_ARGS = "a2 i f a2 a2 f a1 a2 a2 a2 a2 a2 m2 a2 a2 a2 a2 a2 m2"
 
 #: Extension name -> (numba error model, kernels). The filters run with numpy's error model (a
 #: division by zero gives inf / nan, caught by the filters' finite check), the plant with
@@ -97,6 +99,12 @@ EXTENSIONS: dict[str, tuple[str, tuple[Export, ...]]] = {
                 "fddbench.plant.kernels:simulate_closed_loop",
                 tuple(_PLANT_ARGS.split()),
                 "Tuple((f8[:,::1], f8[::1], f8[::1], f8[::1]))",
+            ),
+            Export(
+                "simulate_closed_loop_pair",
+                "fddbench.plant.kernels:simulate_closed_loop_pair",
+                tuple(_PLANT_PAIR_ARGS.split()),
+                "Tuple((f8[:,:,::1], f8[:,::1], f8[:,::1], f8[:,::1]))",
             ),
             Export(
                 "first_order_recursion",
@@ -190,7 +198,8 @@ def kernel(name: str) -> Callable[..., Any]:
     Parameters
     ----------
     name : str
-        ``run_filter``, ``simulate_closed_loop`` or ``first_order_recursion``.
+        ``run_filter``, ``simulate_closed_loop``, ``simulate_closed_loop_pair`` or
+        ``first_order_recursion``.
 
     Returns
     -------

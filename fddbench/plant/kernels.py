@@ -103,28 +103,75 @@ def rk4_steps(x1, x2, x3, x4, n, h, u, mass, gain, ch_const, p, jammed, leak_fac
             step = 0.0 if stage == 0 else (h if stage == 3 else hh)
             y1, y2, y3 = x1 + step * k1, x2 + step * k2, x3 + step * k3
             k1, k2, k3 = _rhs_s(y1, y2, y3, x4, u, gain, ch_const, jammed, c, s)
-            if stage == 0:
-                s1, s2, s3 = k1, k2, k3
-            elif stage == 3:
-                s1, s2, s3 = s1 + k1, s2 + k2, s3 + k3
-            else:
-                s1, s2, s3 = s1 + 2.0 * k1, s2 + 2.0 * k2, s3 + 2.0 * k3
-        x1 = x1 + h6 * s1
-        x2 = x2 + h6 * s2
+            s1, s2, s3 = _accumulate(stage, s1, s2, s3, k1, k2, k3)
+        x1, x2 = _end_stops(x1 + h6 * s1, x2 + h6 * s2, stop, jammed)
         x3 = x3 + h6 * s3
-        if jammed:
-            x2 = 0.0
-        # Mechanical end stops at the deflection limit: an inelastic stop (a runaway or an open
-        # loop drives the rod there; normal commands stay inside the stroke).
-        if x1 > stop:
-            x1 = stop
-            if x2 > 0.0:
-                x2 = 0.0
-        elif x1 < -stop:
-            x1 = -stop
-            if x2 < 0.0:
-                x2 = 0.0
     return x1, x2, x3
+
+
+@njit(cache=True, inline="always")
+def _accumulate(stage, s1, s2, s3, k1, k2, k3):
+    # RK4's weighted sum k1 + 2 k2 + 2 k3 + k4, one stage at a time.
+    if stage == 0:
+        return k1, k2, k3
+    if stage == 3:
+        return s1 + k1, s2 + k2, s3 + k3
+    return s1 + 2.0 * k1, s2 + 2.0 * k2, s3 + 2.0 * k3
+
+
+@njit(cache=True, inline="always")
+def _end_stops(x1, x2, stop, jammed):
+    if jammed:
+        x2 = 0.0
+    # Mechanical end stops at the deflection limit: an inelastic stop (a runaway or an open
+    # loop drives the rod there; normal commands stay inside the stroke).
+    if x1 > stop:
+        x1 = stop
+        if x2 > 0.0:
+            x2 = 0.0
+    elif x1 < -stop:
+        x1 = -stop
+        if x2 < 0.0:
+            x2 = 0.0
+    return x1, x2
+
+
+@njit(cache=True, inline="always")
+def rk4_steps_pair(a, b, n, h):
+    """:func:`rk4_steps` of two independent trials, stage by stage side by side.
+
+    ``a`` and ``b``: ``(x1, x2, x3, x4, u, mass, gain, ch_const, p, jammed, leak_factor,
+    supply)`` of each. Each trial's arithmetic is :func:`rk4_steps`' in the same order (the same
+    numbers bit for bit); interleaving the two dependency chains lets the processor overlap
+    them (the plant's step is bound by the latency of asin, sqrt and division): ~20 % less time
+    than two calls.
+    """
+    x1, x2, x3, x4, u, mass, gain, ch, p, jam, leak, s = a
+    w1, w2, w3, w4, v, mass_b, gain_b, ch_b, p_b, jam_b, leak_b, s_b = b
+    c = _constants_l(p, mass, leak)
+    c_b = _constants_l(p_b, mass_b, leak_b)
+    hh = 0.5 * h
+    h6 = h / 6.0
+    stop = p[P_R] * _SIN_LIMIT
+    stop_b = p_b[P_R] * _SIN_LIMIT
+    for _ in range(n):
+        k1 = k2 = k3 = 0.0
+        s1 = s2 = s3 = 0.0
+        m1 = m2 = m3 = 0.0
+        t1 = t2 = t3 = 0.0
+        for stage in range(4):
+            step = 0.0 if stage == 0 else (h if stage == 3 else hh)
+            y1, y2, y3 = x1 + step * k1, x2 + step * k2, x3 + step * k3
+            z1, z2, z3 = w1 + step * m1, w2 + step * m2, w3 + step * m3
+            k1, k2, k3 = _rhs_s(y1, y2, y3, x4, u, gain, ch, jam, c, s)
+            m1, m2, m3 = _rhs_s(z1, z2, z3, w4, v, gain_b, ch_b, jam_b, c_b, s_b)
+            s1, s2, s3 = _accumulate(stage, s1, s2, s3, k1, k2, k3)
+            t1, t2, t3 = _accumulate(stage, t1, t2, t3, m1, m2, m3)
+        x1, x2 = _end_stops(x1 + h6 * s1, x2 + h6 * s2, stop, jam)
+        x3 = x3 + h6 * s3
+        w1, w2 = _end_stops(w1 + h6 * t1, w2 + h6 * t2, stop_b, jam_b)
+        w3 = w3 + h6 * t3
+    return x1, x2, x3, w1, w2, w3
 
 
 @njit(cache=True)
@@ -164,30 +211,8 @@ def simulate_closed_loop(
     x3 = x0[2]
     for k in range(n):
         x4 = connection[k]
-        X[k, 0] = x1
-        X[k, 1] = x2
-        X[k, 2] = x3
-        X[k, 3] = x4
-        if y_hold[k] and k > 0:
-            v = y[k - 1]  # the sensor is stuck: it repeats its last reading
-        else:
-            v = x1 + noise[k] + y_bias[k]
-            if quant_step > 0.0:
-                v = quant_step * math.floor(v / quant_step + 0.5)
-        y[k] = v
-        uc = K * (x_cmd[k] - v)
-        # The computer's command (what it records, and a detector sees) ...
-        u[k] = min(1.0, max(-1.0, uc))
-        # ... and what the valve does: a fault may add to it or override it downstream.
-        if math.isnan(u_override[k]):
-            uk = uc + u_offset[k]
-        else:
-            uk = u_override[k]
-        if uk > 1.0:
-            uk = 1.0
-        elif uk < -1.0:
-            uk = -1.0
-        ua[k] = uk
+        uk = _sample(k, x1, x2, x3, x4, X, y, u, ua, x_cmd, noise, quant_step, K, u_offset, u_override,
+                     y_bias, y_hold)  # fmt: skip
         x1, x2, x3 = rk4_steps(
             x1,
             x2,
@@ -204,6 +229,95 @@ def simulate_closed_loop(
             leak_factor[k],
             supply[k],
         )
+    return X, y, u, ua
+
+
+@njit(cache=True, inline="always")
+def _sample(
+    k, x1, x2, x3, x4, X, y, u, ua, x_cmd, noise, quant_step, K, u_offset, u_override, y_bias, y_hold
+):
+    """Record sample ``k``: the state, the sensor reading and the commands; return the valve's."""
+    X[k, 0] = x1
+    X[k, 1] = x2
+    X[k, 2] = x3
+    X[k, 3] = x4
+    if y_hold[k] and k > 0:
+        v = y[k - 1]  # the sensor is stuck: it repeats its last reading
+    else:
+        v = x1 + noise[k] + y_bias[k]
+        if quant_step > 0.0:
+            v = quant_step * math.floor(v / quant_step + 0.5)
+    y[k] = v
+    uc = K * (x_cmd[k] - v)
+    # The computer's command (what it records, and a detector sees) ...
+    u[k] = min(1.0, max(-1.0, uc))
+    # ... and what the valve does: a fault may add to it or override it downstream.
+    if math.isnan(u_override[k]):
+        uk = uc + u_offset[k]
+    else:
+        uk = u_override[k]
+    if uk > 1.0:
+        uk = 1.0
+    elif uk < -1.0:
+        uk = -1.0
+    ua[k] = uk
+    return uk
+
+
+@njit(cache=True)
+def simulate_closed_loop_pair(
+    x0,
+    n_sub,
+    h,
+    x_cmd,
+    noise,
+    quant_step,
+    K,
+    connection,
+    mass,
+    u_offset,
+    u_override,
+    y_bias,
+    jammed,
+    gain,
+    ch_const,
+    p,
+    leak_factor,
+    supply,
+    y_hold,
+):
+    """:func:`simulate_closed_loop` of two trials at once, the same numbers bit for bit.
+
+    Every per-trial argument gains a leading axis of 2 (``x0`` (2, 3), ``K`` (2,), ``p``
+    (2, n_params), the series (2, n)); ``n_sub``, ``h`` and ``quant_step`` are shared. The
+    substeps of the two run side by side (:func:`rk4_steps_pair`). Returns ``(X, y, u,
+    u_valve)`` with the same leading axis.
+    """
+    n = x_cmd.shape[1]
+    X = np.empty((2, n, 4))
+    y = np.empty((2, n))
+    u = np.empty((2, n))
+    ua = np.empty((2, n))
+    Xa, ya, u_a, ua_a = X[0], y[0], u[0], ua[0]
+    Xb, yb, u_b, ua_b = X[1], y[1], u[1], ua[1]
+    x1, x2, x3 = x0[0, 0], x0[0, 1], x0[0, 2]
+    w1, w2, w3 = x0[1, 0], x0[1, 1], x0[1, 2]
+    pa, pb = p[0], p[1]
+    for k in range(n):
+        x4 = connection[0, k]
+        w4 = connection[1, k]
+        uk = _sample(k, x1, x2, x3, x4, Xa, ya, u_a, ua_a, x_cmd[0], noise[0], quant_step, K[0], u_offset[0],
+                     u_override[0], y_bias[0], y_hold[0])  # fmt: skip
+        vk = _sample(k, w1, w2, w3, w4, Xb, yb, u_b, ua_b, x_cmd[1], noise[1], quant_step, K[1], u_offset[1],
+                     u_override[1], y_bias[1], y_hold[1])  # fmt: skip
+        x1, x2, x3, w1, w2, w3 = rk4_steps_pair(
+            (x1, x2, x3, x4, uk, mass[0, k], gain[0, k], ch_const[0, k], pa, jammed[0, k], leak_factor[0, k],
+             supply[0, k]),
+            (w1, w2, w3, w4, vk, mass[1, k], gain[1, k], ch_const[1, k], pb, jammed[1, k], leak_factor[1, k],
+             supply[1, k]),
+            n_sub,
+            h,
+        )  # fmt: skip
     return X, y, u, ua
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -74,6 +75,63 @@ def simulate(scenario: Scenario | str, run: int = 0, seed: int = 0, *, spec: Run
     """
     if not isinstance(scenario, Scenario):
         scenario = load_scenario(scenario)
+    setup = _prepare(scenario, run, seed, spec)
+    return _finish(setup, simulate_closed_loop(*setup.kernel_args))
+
+
+def simulate_pair(scenario: Scenario | str, runs: tuple[int, int], seed: int = 0) -> tuple[Trial, Trial]:
+    """Two runs of one scenario: the same trials as two :func:`simulate` calls, bit for bit.
+
+    Their plants are integrated side by side in one compiled loop
+    (:func:`fddbench.plant.kernels.simulate_closed_loop_pair`), which takes ~35 % less time than
+    two: the truth plant's step is bound by the latency of its asin, square roots and
+    divisions, and the two trials' chains overlap. Campaigns simulate their runs in pairs.
+    """
+    if not isinstance(scenario, Scenario):
+        scenario = load_scenario(scenario)
+    a, b = (_prepare(scenario, r, seed, None) for r in runs)
+    args = []
+    for i, (va, vb) in enumerate(zip(a.kernel_args, b.kernel_args, strict=True)):
+        if i in _SHARED_KERNEL_ARGS:
+            args.append(va)
+        else:
+            args.append(np.stack([va, vb]) if isinstance(va, np.ndarray) else np.array([va, vb], dtype=float))
+    out = simulate_closed_loop_pair(*args)
+    return _finish(a, tuple(o[0] for o in out)), _finish(b, tuple(o[1] for o in out))
+
+
+def simulate_closed_loop_pair(*args: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`fddbench.plant.kernels.simulate_closed_loop_pair`, compiled ahead of time if installed."""
+    return kernel("simulate_closed_loop_pair")(*args)
+
+
+#: Arguments of the closed-loop kernel that are the scenario's, not the run's: substeps,
+#: integrator step and quantisation step (the pair kernel takes them once).
+_SHARED_KERNEL_ARGS = (1, 2, 5)
+
+
+@dataclass
+class _Setup:
+    """A run's inputs to the plant kernel, and what :func:`_finish` needs to build its Trial."""
+
+    scenario: Scenario
+    run: int
+    seed: int
+    spec: RunSpec
+    t: np.ndarray
+    x_cmd: np.ndarray
+    fault_on: np.ndarray
+    alpha_aircraft: np.ndarray
+    alpha_true: np.ndarray
+    qbar_true: np.ndarray
+    p_true: np.ndarray
+    v_true: np.ndarray
+    gain: np.ndarray
+    ch_const: np.ndarray
+    kernel_args: tuple[Any, ...]
+
+
+def _prepare(scenario: Scenario, run: int, seed: int, spec: RunSpec | None) -> _Setup:
     spec = spec or draw(scenario, run, seed)
     n, Ts = scenario.n_samples, scenario.sample_period_s
     t = np.arange(n) * Ts
@@ -116,7 +174,7 @@ def simulate(scenario: Scenario | str, run: int = 0, seed: int = 0, *, spec: Run
     x1_0 = float(x_cmd[0])
     f0 = effects.connection[0] * float(rod_force(x1_0, gain[0], ch_const[0], aero.C_Hdelta, act.r))
     x0 = np.array([x1_0, 0.0, -f0 / act.stall_force_n])
-    X, y, u, u_valve = simulate_closed_loop(
+    kernel_args = (
         x0,
         scenario.substeps,
         scenario.integrator_dt_s,
@@ -137,7 +195,18 @@ def simulate(scenario: Scenario | str, run: int = 0, seed: int = 0, *, spec: Run
         effects.supply,
         effects.y_hold,
     )
+    series = (t, x_cmd, fault_on, alpha_aircraft, alpha_true, qbar_true, p_true, v_true, gain, ch_const)
+    return _Setup(scenario, run, seed, spec, *series, kernel_args)
 
+
+def _finish(setup: _Setup, out: tuple[np.ndarray, ...]) -> Trial:
+    X, y, u, u_valve = out
+    scenario, spec, run, seed = setup.scenario, setup.spec, setup.run, setup.seed
+    n, Ts = scenario.n_samples, scenario.sample_period_s
+    act, aero = spec.plant.actuator, spec.plant.aero
+    t, x_cmd, fault_on = setup.t, setup.x_cmd, setup.fault_on
+    alpha_aircraft, alpha_true, qbar_true = setup.alpha_aircraft, setup.alpha_true, setup.qbar_true
+    p_true, v_true, gain, ch_const = setup.p_true, setup.v_true, setup.gain, setup.ch_const
     s = scenario.sensor
     frng = spec.rng("flight")
     obs = Observations(

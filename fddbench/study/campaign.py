@@ -44,7 +44,7 @@ from ..score.results import (
 )
 from ..score.scoring import score_run
 from ..sim.scenario import Scenario, load_scenario, parse_scenario
-from ..sim.simulate import simulate
+from ..sim.simulate import simulate, simulate_pair
 from ..sim.tables import read_text_file
 
 if TYPE_CHECKING:
@@ -142,13 +142,50 @@ def execute_task(task: Task) -> list[dict[str, Any]]:
     Each contender runs in its own sandboxed process (:mod:`fddbench.detect.sandbox`) that
     receives only the observations and the nominal model; this process keeps the truth.
     """
+    return execute_tasks((task,))[0]
+
+
+def execute_tasks(tasks: Sequence[Task]) -> list[list[dict[str, Any]]]:
+    """:func:`execute_task` of each task; two runs of one scenario share one plant integration.
+
+    The pair's trials are the ones each run alone gives, bit for bit
+    (:func:`fddbench.sim.simulate.simulate_pair`); if the pair fails, each run is simulated
+    alone, so that a failing run's error is its own rows only.
+    """
+    trials: list[Any] = []
+    if len(tasks) == 2 and _pairable(tasks[0], tasks[1]):
+        try:
+            scenario = tasks[0].scenario.load()
+            trials = list(simulate_pair(scenario, (tasks[0].run, tasks[1].run), tasks[0].seed))
+        except Exception:  # one of them is broken: find which, alone
+            trials = []
+    if not trials:
+        trials = [_simulate_task(t) for t in tasks]
+    return [_score_task(t, trial) for t, trial in zip(tasks, trials, strict=True)]
+
+
+def _pairable(a: Task, b: Task) -> bool:
+    return a.scenario == b.scenario and a.seed == b.seed
+
+
+def _simulate_task(task: Task) -> Any:
+    """The task's Trial, or the exception that stopped its simulation."""
+    try:
+        return simulate(task.scenario.load(), run=task.run, seed=task.seed)
+    except Exception as exc:  # a broken scenario or plant must not stop the campaign
+        return exc
+
+
+def _score_task(task: Task, trial: Any) -> list[dict[str, Any]]:
+    """Score every contender of ``task`` on its simulated ``trial`` (or its simulation error)."""
     scenario = task.scenario.load()
     base = {"scenario": scenario.id, "run": task.run, "seed": task.seed, "fault_kind": scenario.fault.kind}
     merge_gap = scenario.scoring.merge_gap_s if task.merge_gap_s is None else task.merge_gap_s
     window = scenario.scoring.post_window_s if task.post_window_s is None else task.post_window_s
     rows = []
     try:
-        trial = simulate(scenario, run=task.run, seed=task.seed)
+        if isinstance(trial, Exception):
+            raise trial
         params = trial.parameters
         model = NominalModel.from_scenario(scenario, trial.observations)
         payload = trial_payload(trial.observations, model)
@@ -596,6 +633,18 @@ IN_FLIGHT_PER_WORKER = 4
 SCHEDULER_TIMEOUT_S = 10
 
 
+def _units(tasks: Sequence[Task], pair: bool = True) -> list[tuple[Task, ...]]:
+    """The tasks in order, consecutive runs of one scenario and seed paired (see execute_tasks)."""
+    units: list[tuple[Task, ...]] = []
+    for t in tasks:
+        last = units[-1] if units else ()
+        if pair and len(last) == 1 and _pairable(last[0], t):
+            units[-1] = (last[0], t)
+        else:
+            units.append((t,))
+    return units
+
+
 def _execute(tasks: list[Task], jobs: int | None, scheduler: str | None) -> Iterable[list[dict[str, Any]]]:
     """Yield the rows of each task as it finishes (order of completion)."""
     if not tasks:
@@ -604,12 +653,16 @@ def _execute(tasks: list[Task], jobs: int | None, scheduler: str | None) -> Iter
         yield from _execute_dask(tasks, scheduler)
         return
     jobs = min(jobs or os.cpu_count() or 1, len(tasks))  # never more workers than tasks
+    # Pairs only when they still keep every worker busy: a small campaign on many cores runs
+    # faster one run per worker.
+    units = _units(tasks, pair=len(tasks) >= 2 * jobs)
+    jobs = min(jobs, len(units))
     if jobs <= 1:
-        for t in tasks:
-            yield execute_task(t)
+        for unit in units:
+            yield from execute_tasks(unit)
         return
     ctx = get_context("fork") if sys.platform.startswith("linux") else None
-    pending = dict(enumerate(tasks))
+    pending = dict(enumerate(units))
     restarts = 0
     while pending:
         broken = False
@@ -631,27 +684,35 @@ def _execute(tasks: list[Task], jobs: int | None, scheduler: str | None) -> Iter
                         broken = True
                         continue
                     del pending[i]
-                    yield rows
+                    yield from rows
                 if broken:
                     break
                 _top_up(pool, futures, queue, pending, limit)
         if broken:
             restarts += 1
             if restarts > MAX_POOL_RESTARTS:
-                for t in pending.values():
-                    yield _crashed_rows(t, "campaign worker process died repeatedly on this run")
+                for unit in pending.values():
+                    for t in unit:
+                        yield _crashed_rows(t, "campaign worker process died repeatedly on this run")
                 return
+            # Alone from now on: a run that kills its worker must not take its partner with it.
+            singles = [(t,) for unit in pending.values() for t in unit]
+            pending = dict(enumerate(singles))
 
 
 def _top_up(
-    pool: Any, futures: dict[Any, int], queue: Iterator[int], pending: dict[int, Task], limit: int
+    pool: Any,
+    futures: dict[Any, int],
+    queue: Iterator[int],
+    pending: dict[int, tuple[Task, ...]],
+    limit: int,
 ) -> None:
-    """Submit queued tasks until ``limit`` are in flight."""
+    """Submit queued work units until ``limit`` are in flight."""
     while len(futures) < limit:
         i = next(queue, None)
         if i is None:
             return
-        futures[pool.submit(execute_task, pending[i])] = i
+        futures[pool.submit(execute_tasks, pending[i])] = i
 
 
 def _execute_dask(tasks: list[Task], scheduler: str) -> Iterable[list[dict[str, Any]]]:
@@ -677,26 +738,28 @@ def _execute_dask(tasks: list[Task], scheduler: str) -> Iterable[list[dict[str, 
     with client:
         # As many in flight as the cluster has threads (times IN_FLIGHT_PER_WORKER), topped up
         # as tasks finish: the scheduler and this process hold a bounded number of results.
-        limit = IN_FLIGHT_PER_WORKER * max(1, sum(client.nthreads().values()))
-        queue = iter(tasks)
-        index: dict[Any, Task] = {}
+        threads = max(1, sum(client.nthreads().values()))
+        limit = IN_FLIGHT_PER_WORKER * threads
+        queue = iter(_units(tasks, pair=len(tasks) >= 2 * threads))
+        index: dict[Any, tuple[Task, ...]] = {}
 
         def submit() -> Any:
-            t = next(queue, None)
-            if t is None:
+            unit = next(queue, None)
+            if unit is None:
                 return None
-            fut = client.submit(execute_task, t, pure=False)
-            index[fut.key] = t
+            fut = client.submit(execute_tasks, unit, pure=False)
+            index[fut.key] = unit
             return fut
 
         first = [f for f in (submit() for _ in range(limit)) if f is not None]
         running = dask_completed(first)
         for fut in running:
-            t = index.pop(fut.key)
+            unit = index.pop(fut.key)
             try:
-                yield fut.result()
-            except Exception as exc:  # a Dask worker that died on this task
-                yield _crashed_rows(t, f"Dask task failed: {type(exc).__name__}: {exc}")
+                yield from fut.result()
+            except Exception as exc:  # a Dask worker that died on this unit
+                for t in unit:
+                    yield _crashed_rows(t, f"Dask task failed: {type(exc).__name__}: {exc}")
             fut.release()
             nxt = submit()
             if nxt is not None:
@@ -774,5 +837,6 @@ __all__ = [
     "Task",
     "build_contenders",
     "execute_task",
+    "execute_tasks",
     "run_campaign",
 ]

@@ -13,8 +13,10 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
+from fddbench import load_scenario
 from fddbench.errors import InputError
 from fddbench.score.results import RUN_COLUMNS, SCHEMA_VERSION, TIMING_COLUMNS, read_runs_frame
+from fddbench.study import campaign
 from fddbench.study.campaign import Contender, run_campaign
 
 FIXTURES = Path(__file__).resolve().parents[1] / "fixtures" / "broken_detectors.py"
@@ -44,6 +46,49 @@ def test_rows_do_not_depend_on_jobs_and_match_the_files(tmp_path: Path) -> None:
     assert len(summary) == 4 and {"detection_rate_lo", "false_alarm_rate_hi", "delay_median_s"} <= set(
         summary
     )
+
+
+def test_runs_simulated_in_pairs_give_the_rows_of_runs_alone(monkeypatch) -> None:
+    # Campaigns pair consecutive runs of a scenario in one plant integration (execute_tasks).
+    paired = run_campaign(["ekf", "aekf"], scenarios=["addsafe-disconnection"], runs=3, seed=5, jobs=1)
+    singles = campaign._units
+    monkeypatch.setattr(campaign, "_units", lambda tasks, pair=True: singles(tasks, pair=False))
+    alone = run_campaign(["ekf", "aekf"], scenarios=["addsafe-disconnection"], runs=3, seed=5, jobs=1)
+    _same_rows(paired.runs, alone.runs)
+
+
+def test_a_run_that_fails_to_simulate_does_not_fail_its_partner(monkeypatch) -> None:
+    sc = load_scenario("addsafe-nominal")
+    tasks = [campaign.Task(campaign.ScenarioRef.of(sc), run, 1, (Contender("ekf"),)) for run in (0, 1)]
+    real = campaign.simulate
+
+    def simulate(scenario, run, seed):
+        if run == 1:
+            raise ZeroDivisionError("made up")
+        return real(scenario, run=run, seed=seed)
+
+    def simulate_pair(*args, **kwargs):
+        raise ZeroDivisionError("made up")
+
+    monkeypatch.setattr(campaign, "simulate", simulate)
+    monkeypatch.setattr(campaign, "simulate_pair", simulate_pair)
+    first, second = campaign.execute_tasks(tasks)
+    assert [r["status"] for r in first] == ["ok"]
+    assert [r["status"] for r in second] == ["error"] and "made up" in second[0]["message"]
+
+
+def test_work_units_pair_consecutive_runs_of_one_scenario_and_seed() -> None:
+    a, b = (campaign.ScenarioRef.of(load_scenario(s)) for s in ("addsafe-nominal", "addsafe-disconnection"))
+    tasks = [campaign.Task(ref, run, seed, ()) for ref, run, seed in
+             [(a, 0, 1), (a, 1, 1), (a, 2, 1), (b, 0, 1), (b, 1, 1), (b, 2, 2)]]  # fmt: skip
+    units = campaign._units(tasks)
+    assert [[(t.scenario.id, t.run) for t in u] for u in units] == [
+        [("addsafe-nominal", 0), ("addsafe-nominal", 1)],
+        [("addsafe-nominal", 2)],
+        [("addsafe-disconnection", 0), ("addsafe-disconnection", 1)],
+        [("addsafe-disconnection", 2)],
+    ]
+    assert [len(u) for u in campaign._units(tasks, pair=False)] == [1] * 6
 
 
 def test_out_folder_rules(tmp_path: Path) -> None:

@@ -102,6 +102,12 @@ def test_compiled_plant_is_the_jit_bit_for_bit(scenario: str, monkeypatch) -> No
     simulate(sc, run=0, seed=2)
     (args,) = seen
     _same(compiled(*args), jit(*args))
+    pair_compiled, pair_jit = _pair("simulate_closed_loop_pair")
+    pairs: list[tuple] = []
+    monkeypatch.setattr(sim_module, "simulate_closed_loop_pair", lambda *a: pairs.append(a) or pair_jit(*a))
+    sim_module.simulate_pair(sc, (3, 4), seed=2)
+    (args,) = pairs
+    _same(pair_compiled(*args), pair_jit(*args))
     x = np.random.default_rng(1).standard_normal(500)
     for delay in (0, 1):
         _same((rec_compiled(0.9, 0.1, x, 0.3, delay),), (rec_jit(0.9, 0.1, x, 0.3, delay),))

@@ -5,9 +5,11 @@ from __future__ import annotations
 from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
+import pytest
 
 from fddbench import draw, load_scenario, simulate
 from fddbench.sim.scenario import run_seed_sequence
+from fddbench.sim.simulate import simulate_pair
 
 
 def _y(run: int) -> np.ndarray:
@@ -35,3 +37,28 @@ def test_different_seeds_differ_and_draws_are_stable() -> None:
     a, b = draw(sc, 0, 1), draw(sc, 0, 2)
     assert a.parameters() != b.parameters()
     assert draw(sc, 0, 1).parameters() == a.parameters()
+
+
+def _arrays(trial) -> dict:
+    out = {f"obs.{k}": v for k, v in vars(trial.observations).items()}
+    out.update({f"truth.{k}": v for k, v in vars(trial.truth).items()})
+    out["fault_time"], out["parameters"] = trial.fault_time, trial.parameters
+    return out
+
+
+@pytest.mark.parametrize(
+    "scenario",
+    ["addsafe-disconnection", "addsafe-nominal", "addsafe-jamming", "addsafe-runaway", "addsafe-sensor-stuck",
+     "addsafe-pressure-loss", "addsafe-leakage", "addsafe-envelope"],
+)  # fmt: skip
+def test_a_pair_of_runs_simulated_together_are_the_runs_alone(scenario: str) -> None:
+    # Campaigns integrate two runs' plants side by side; each must be its own run bit for bit.
+    sc = load_scenario(scenario)
+    for runs in ((0, 1), (6, 3)):
+        for trial, run in zip(simulate_pair(sc, runs, seed=11), runs, strict=True):
+            alone = _arrays(simulate(sc, run=run, seed=11))
+            for key, value in _arrays(trial).items():
+                if isinstance(value, np.ndarray):
+                    assert np.array_equal(value, alone[key], equal_nan=True), (scenario, run, key)
+                else:
+                    assert value == alone[key], (scenario, run, key)
