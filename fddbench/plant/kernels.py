@@ -176,26 +176,9 @@ def rk4_steps_pair(a, b, n, h):
 
 @njit(cache=True)
 def simulate_closed_loop(
-    x0,
-    n_sub,
-    h,
-    x_cmd,
-    noise,
-    quant_step,
-    K,
-    connection,
-    mass,
-    u_offset,
-    u_override,
-    y_bias,
-    jammed,
-    gain,
-    ch_const,
-    p,
-    leak_factor,
-    supply,
-    y_hold,
-):
+    x0, n_sub, h, x_cmd, noise, quant_step, K, connection, mass, u_offset, u_override, y_bias, jammed, gain,
+    ch_const, p, leak_factor, supply, y_hold,
+):  # fmt: skip
     """Truth simulation with the FCC position loop closed on the measured position.
 
     See :func:`fddbench.plant.actuator.simulate_reference` for the definition; this is the same
@@ -266,26 +249,9 @@ def _sample(
 
 @njit(cache=True)
 def simulate_closed_loop_pair(
-    x0,
-    n_sub,
-    h,
-    x_cmd,
-    noise,
-    quant_step,
-    K,
-    connection,
-    mass,
-    u_offset,
-    u_override,
-    y_bias,
-    jammed,
-    gain,
-    ch_const,
-    p,
-    leak_factor,
-    supply,
-    y_hold,
-):
+    x0, n_sub, h, x_cmd, noise, quant_step, K, connection, mass, u_offset, u_override, y_bias, jammed, gain,
+    ch_const, p, leak_factor, supply, y_hold,
+):  # fmt: skip
     """:func:`simulate_closed_loop` of two trials at once, the same numbers bit for bit.
 
     Every per-trial argument gains a leading axis of 2 (``x0`` (2, 3), ``K`` (2,), ``p``
