@@ -70,12 +70,18 @@ def work_cpu_per_run(n: int = 20) -> float:
 
 def busy_core_seconds() -> float:
     """CPU time the whole machine has spent busy since boot [core-s] (Linux; 0 elsewhere)."""
+    return _cpu_times()[0]
+
+
+def _cpu_times() -> tuple[float, float]:
+    """(busy, stolen) core-seconds since boot: stolen is time the hypervisor gave to others."""
     try:
         fields = Path("/proc/stat").read_text().split("\n", 1)[0].split()[1:]
     except OSError:
-        return 0.0
-    user, nice, system, _idle, _iowait, irq, softirq = (int(f) for f in fields[:7])
-    return (user + nice + system + irq + softirq) / os.sysconf("SC_CLK_TCK")
+        return 0.0, 0.0
+    user, nice, system, _idle, _iowait, irq, softirq, steal = (int(f) for f in fields[:8])
+    tick = os.sysconf("SC_CLK_TCK")
+    return (user + nice + system + irq + softirq) / tick, steal / tick
 
 
 ANCHOR = Path(__file__).resolve().parents[2] / "shared" / "perf-anchor" / "ekf.c"
@@ -99,15 +105,15 @@ def anchor_runs_per_s(exe: Path, cores: int) -> float:
     return cores / (200_000 / (10 * P) + 2 * 20_000 / E)
 
 
-def campaign(runs: int, jobs: int) -> tuple[float, float]:
-    """(runs/s, busy core-seconds per run) of one campaign written to a temporary folder."""
+def campaign(runs: int, jobs: int) -> tuple[float, float, float]:
+    """(runs/s, busy core-seconds per run, stolen share of the cores) of one campaign."""
     with tempfile.TemporaryDirectory() as d:
-        busy0 = busy_core_seconds()
+        busy0, steal0 = _cpu_times()
         t0 = time.perf_counter()
         run_campaign(DETECTORS, scenarios=[SCENARIO], runs=runs, jobs=jobs, out=d)
         dt = time.perf_counter() - t0
-        busy = busy_core_seconds() - busy0
-    return runs / dt, busy / runs
+        busy, steal = (b - a for a, b in zip((busy0, steal0), _cpu_times(), strict=True))
+    return runs / dt, busy / runs, steal / (dt * (os.cpu_count() or 1))
 
 
 def main(runs: int = 200, rounds: int = 2) -> None:
@@ -120,13 +126,17 @@ def main(runs: int = 200, rounds: int = 2) -> None:
         exe = build_anchor(build)
         for i in range(rounds):
             fig["work"].append(work_cpu_per_run())
+            stolen = []
             for jobs in (1, 2):
-                rate, cpu = campaign(runs, jobs)
+                rate, cpu, steal = campaign(runs, jobs)
                 fig[f"r{jobs}"].append(rate)
                 fig[f"c{jobs}"].append(cpu)
+                stolen.append(steal)
             fig["work"].append(work_cpu_per_run())
             line = f"round {i + 1}: work {1e3 * fig['work'][-1]:.1f}-{1e3 * fig['work'][-2]:.1f} ms CPU/run; "
             line += f"jobs 1 {fig['r1'][-1]:.1f}, jobs 2 {fig['r2'][-1]:.1f} runs/s"
+            # Time the hypervisor gave to other guests: this VM's drift shows up here.
+            line += f" (stolen {stolen[0]:.0%} / {stolen[1]:.0%})"
             if exe is not None:
                 fig["anchor"].append(anchor_runs_per_s(exe, cores))
                 fig["ratio"].append(fig[f"r{cores}"][-1] / fig["anchor"][-1])
