@@ -26,6 +26,7 @@ from multiprocessing import get_context
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from .. import aot
 from ..defaults import DEFAULT_RUNS, DEFAULT_SCENARIOS, DEFAULT_SEED, DEFAULT_TIME_LIMIT_S
 from ..detect.sandbox import DetectorRef, describe, sandbox_for, trial_payload, watch_parent
 from ..detector import NominalModel
@@ -382,6 +383,9 @@ def run_campaign(
         "command_line": command_line or " ".join(sys.argv),
         "git_commit": _git_commit(),
         "versions": _versions(),
+        # Which kernels this process runs (compiled at install or numba's JIT): the same numbers
+        # either way, but not the same start-up time.
+        "kernels": aot.status(),
         "seed": seed,
         "runs": runs,
         "first_run": first_run,

@@ -41,6 +41,7 @@ def test_rows_do_not_depend_on_jobs_and_match_the_files(tmp_path: Path) -> None:
         and manifest["fddbench_schema_version"] == SCHEMA_VERSION == 3
     )
     assert {c["label"] for c in manifest["contenders"]} == {"ekf", "aekf"}
+    assert set(manifest["kernels"]) == {"_aot_filters", "_aot_plant"}
     assert manifest["scenarios"][0]["text"].startswith('id = "addsafe-disconnection"')
     summary = pd.read_csv(tmp_path / "p" / "summary.csv")
     assert len(summary) == 4 and {"detection_rate_lo", "false_alarm_rate_hi", "delay_median_s"} <= set(
