@@ -86,6 +86,20 @@ def simulate_pair(scenario: Scenario | str, runs: tuple[int, int], seed: int = 0
     (:func:`fddbench.plant.kernels.simulate_closed_loop_pair`), which takes ~35 % less time than
     two: the truth plant's step is bound by the latency of its asin, square roots and
     divisions, and the two trials' chains overlap. Campaigns simulate their runs in pairs.
+
+    Parameters
+    ----------
+    scenario : Scenario or str
+        A loaded scenario, a built-in id or a TOML path.
+    runs : tuple of int
+        The two run indices (any two, equal ones included).
+    seed : int
+        Master seed.
+
+    Returns
+    -------
+    tuple of Trial
+        The trials of ``runs[0]`` and ``runs[1]``.
     """
     if not isinstance(scenario, Scenario):
         scenario = load_scenario(scenario)

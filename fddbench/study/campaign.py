@@ -152,6 +152,16 @@ def execute_tasks(tasks: Sequence[Task]) -> list[list[dict[str, Any]]]:
     The pair's trials are the ones each run alone gives, bit for bit
     (:func:`fddbench.sim.simulate.simulate_pair`); if the pair fails, each run is simulated
     alone, so that a failing run's error is its own rows only.
+
+    Parameters
+    ----------
+    tasks : sequence of Task
+        One task, or two (paired when they share scenario and seed).
+
+    Returns
+    -------
+    list of list of dict
+        The rows of each task, in the order of ``tasks``.
     """
     trials: list[Any] = []
     if len(tasks) == 2 and _pairable(tasks[0], tasks[1]):
