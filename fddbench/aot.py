@@ -187,7 +187,7 @@ def _extension(ext: str) -> Any:
     try:
         module = importlib.import_module(f"fddbench.{ext}")
         built = int(module.fingerprint())
-    except (ImportError, AttributeError, OSError):
+    except Exception:  # absent, or unloadable here (another numpy ABI, ...): the JIT runs instead
         return None
     return module if built == source_fingerprint() else None
 
@@ -228,7 +228,7 @@ def status() -> dict[str, str]:
             continue
         try:
             importlib.import_module(f"fddbench.{ext}")
-        except ImportError:
+        except Exception:  # not built, or not loadable by this interpreter and numpy
             out[ext] = "absent"
             continue
         out[ext] = "compiled" if _extension(ext) is not None else "stale"

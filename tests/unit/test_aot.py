@@ -227,3 +227,23 @@ def test_the_filter_uses_the_kernel_lookup(monkeypatch) -> None:
     obs, model = trial.observations.head(40), NominalModel.from_scenario(sc, trial.observations).head(40)
     make_detector("ekf").run(obs, model)
     assert names == ["run_filter"]
+
+
+def test_an_extension_that_fails_to_load_gives_the_jit(monkeypatch) -> None:
+    # E.g. built against another numpy: whatever its import raises, the JIT runs instead.
+    real = aot.importlib.import_module
+
+    def import_module(name, *args):
+        if name.startswith("fddbench._aot_"):
+            raise RuntimeError("module compiled against another ABI")
+        return real(name, *args)
+
+    monkeypatch.setattr(aot.importlib, "import_module", import_module)
+    aot._extension.cache_clear()
+    aot._kernel.cache_clear()
+    try:
+        assert aot.kernel("run_filter") is aot._jit(aot._find("run_filter")[1])
+        assert set(aot.status().values()) == {"absent"}
+    finally:
+        aot._extension.cache_clear()
+        aot._kernel.cache_clear()
