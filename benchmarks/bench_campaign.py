@@ -8,9 +8,9 @@ the work per run (below), the campaign at ``--jobs 1`` and ``--jobs 2``, and the
 ratio to the anchor is taken within a round, then the median over rounds is printed.
 
 Harness share: the machine's busy CPU time during a campaign that is not *work*. Work is what
-a run needs even without fddbench around it: the compiled plant (``simulate_closed_loop_pair``, as
-campaigns integrate their runs two at a time) and
-each detector's ``run`` (its own code, in its sandbox process). Everything else is harness: the
+a run needs even without fddbench around it: the compiled plant (``simulate_closed_loop_pair``,
+as campaigns integrate their runs two at a time) and each detector's ``run`` (its own code, in
+its sandbox process). Everything else is harness: the
 simulation's Python set-up, the sandbox messages, checks of the outputs, scoring, the CSV, the
 pool. The anchor's formula (its README): seconds per run = 200 000 / (10 P) + 2 x 20 000 / E,
 with P the C plant's samples/s (10 RK4 steps each) and E its EKF steps/s; runs/s on c cores =

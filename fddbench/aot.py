@@ -206,7 +206,12 @@ def kernel(name: str) -> Callable[..., Any]:
     callable
         Same arguments and results as the JIT dispatcher.
     """
-    return _kernel(name, os.environ.get(ENV_SWITCH, "1") != "0")
+    return _kernel(name, _enabled())
+
+
+def _enabled() -> bool:
+    """False when ``FDDBENCH_AOT=0`` asks for the JIT only."""
+    return os.environ.get(ENV_SWITCH, "1") != "0"
 
 
 @cache
@@ -221,11 +226,10 @@ def _kernel(name: str, enabled: bool) -> Callable[..., Any]:
 def status() -> dict[str, str]:
     """For each extension: ``"compiled"``, ``"stale"`` (built from other sources), ``"absent"``
     or ``"disabled"`` (``FDDBENCH_AOT=0``)."""
+    if not _enabled():
+        return dict.fromkeys(EXTENSIONS, "disabled")
     out = {}
     for ext in EXTENSIONS:
-        if os.environ.get(ENV_SWITCH, "1") == "0":
-            out[ext] = "disabled"
-            continue
         try:
             importlib.import_module(f"fddbench.{ext}")
         except Exception:  # not built, or not loadable by this interpreter and numpy
