@@ -19,6 +19,7 @@ that run's ``error`` row. Children exit when their supervisor dies.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import inspect
 import json
@@ -118,16 +119,34 @@ def _code_identity(obj: Any) -> dict[str, str]:
                 out["sha256"] = hashlib.sha256(fh.read()).hexdigest()
     except (OSError, TypeError):
         out["sha256"] = "unknown"
-    top = cls.__module__.split(".")[0]
     try:
-        from importlib.metadata import packages_distributions, version
-
-        dists = packages_distributions().get(top, [])
-        if dists:
-            out["distribution"] = f"{dists[0]} {version(dists[0])}"
+        found = _distribution_of(cls.__module__.split(".")[0])
+        if found:
+            out["distribution"] = found
     except Exception:  # metadata is informative only
         pass
     return out
+
+
+@functools.lru_cache(maxsize=64)
+def _distribution_of(top: str) -> str | None:
+    """``"name version"`` of the installed distribution that provides top-level module ``top``.
+
+    First the distribution named like the module, when its ``top_level.txt`` lists it (~2 ms);
+    otherwise ``packages_distributions()``, which reads every installed distribution's metadata
+    (~150 ms, and it ran in every sandbox child's start: four per campaign at ``--jobs 2``).
+    Cached, and warmed in the zygote for the built-ins, so that children inherit the answer.
+    """
+    from importlib.metadata import PackageNotFoundError, distribution, packages_distributions, version
+
+    try:
+        dist = distribution(top)
+        if top in (dist.read_text("top_level.txt") or "").split():
+            return f"{dist.metadata['Name']} {dist.version}"
+    except PackageNotFoundError:
+        pass
+    dists = packages_distributions().get(top, [])
+    return f"{dists[0]} {version(dists[0])}" if dists else None
 
 
 _DTYPES = {"bool": np.bool_, "float64": np.float64}
@@ -295,7 +314,9 @@ def _warm_builtin_kernels() -> None:
         )
         model = NominalModel.from_scenario(sc, obs)
         for ref in ("ekf", "aekf"):
-            make_detector(ref).run(obs, model)
+            det = make_detector(ref)
+            det.run(obs, model)
+        _code_identity(det)  # its distribution lookup, cached: the children inherit it
         del obs, model, sc
     except Exception:  # warming is an optimisation; a child loads what it needs anyway
         pass
