@@ -270,12 +270,11 @@ def persistent(condition: np.ndarray, samples: int) -> np.ndarray:
     cond = np.asarray(condition, dtype=bool)
     if samples <= 1:
         return cond.copy()
-    run = np.zeros(len(cond), dtype=np.int64)
-    count = 0
-    for k, c in enumerate(cond):
-        count = count + 1 if c else 0
-        run[k] = count
-    return run >= samples
+    # The length of the run of True ending at k is k minus the index of the last False at or
+    # before k (-1 if none): one pass of numpy instead of a Python loop over the samples.
+    k = np.arange(cond.size)
+    last_false = np.maximum.accumulate(np.where(cond, -1, k)) if cond.size else k
+    return k - last_false >= samples
 
 
 # --------------------------------------------------------------------------------------------

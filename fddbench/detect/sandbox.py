@@ -23,6 +23,7 @@ import functools
 import hashlib
 import inspect
 import json
+import math
 import os
 import pickle
 import signal
@@ -172,8 +173,9 @@ def _unpack(data: bytes) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
     pos, arrays = 4 + n, {}
     for name, dtype, shape in header.pop("_arrays", []):
         dt = np.dtype(_DTYPES[dtype])
-        count = int(np.prod(shape)) if shape else 1
-        arrays[str(name)] = np.frombuffer(data, dtype=dt, count=count, offset=pos).reshape(shape)
+        count = math.prod(shape)  # 1 for a scalar's shape []; np.prod costs ~10 us a call
+        flat = np.frombuffer(data, dtype=dt, count=count, offset=pos)
+        arrays[str(name)] = flat if len(shape) == 1 else flat.reshape(shape)
         pos += count * dt.itemsize
     if pos != len(data):
         raise ValueError("reply length does not match its header")

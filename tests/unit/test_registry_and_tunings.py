@@ -158,6 +158,24 @@ def test_persistent_needs_consecutive_samples() -> None:
     assert persistent(cond, 3).tolist() == [False, False, False, False, False, True, False]
 
 
+def _persistent_loop(cond: np.ndarray, samples: int) -> list[bool]:
+    """The definition, sample by sample: alarm once the condition has held ``samples`` times."""
+    out, count = [], 0
+    for c in cond:
+        count = count + 1 if c else 0
+        out.append(count >= max(samples, 1) if samples > 1 else bool(c))
+    return out
+
+
+@pytest.mark.parametrize("samples", [0, 1, 2, 3, 11, 50])
+def test_persistent_equals_the_sample_by_sample_definition(samples: int) -> None:
+    rng = np.random.default_rng(samples)
+    cases = [np.zeros(0, bool), np.ones(30, bool), np.zeros(30, bool)]
+    cases += [rng.random(n) < p for n in (1, 7, 400) for p in (0.3, 0.8, 0.97)]
+    for cond in cases:
+        assert persistent(cond, samples).tolist() == _persistent_loop(cond, samples)
+
+
 def test_tunings_beside_a_file_plugin_are_found_by_name(tmp_path: Path) -> None:
     plugin = tmp_path / "mydet.py"
     plugin.write_text(
