@@ -33,13 +33,13 @@ import threading
 import time
 import typing
 from dataclasses import dataclass
-from multiprocessing.connection import Connection
 from typing import Any
 
 import numpy as np
 
 from ..detector import DetectorOutput, NominalModel, Observations, output_problem
 from ..errors import InputError
+from .channel import Channel
 
 #: How often a child checks that its supervisor is alive [s].
 WATCHDOG_PERIOD_S = 0.5
@@ -167,7 +167,7 @@ def _pack(header: dict[str, Any], arrays: dict[str, np.ndarray] | None = None) -
     )
 
 
-def _unpack(data: bytes) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+def _unpack(data: bytes | bytearray) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
     (n,) = struct.unpack_from("<I", data, 0)
     header = json.loads(data[4 : 4 + n].decode())
     pos, arrays = 4 + n, {}
@@ -175,6 +175,7 @@ def _unpack(data: bytes) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
         dt = np.dtype(_DTYPES[dtype])
         count = math.prod(shape)  # 1 for a scalar's shape []; np.prod costs ~10 us a call
         flat = np.frombuffer(data, dtype=dt, count=count, offset=pos)
+        flat.flags.writeable = False  # views of the received buffer, as of bytes before
         arrays[str(name)] = flat if len(shape) == 1 else flat.reshape(shape)
         pos += count * dt.itemsize
     if pos != len(data):
@@ -250,15 +251,15 @@ def _serve(conn: Any, ref: DetectorRef) -> None:
             "ok": False,
             "error": [ref.detector, "", f"cannot build the detector: {_one_line(exc)}", None],
         }
-    conn.send_bytes(_pack(info))
+    conn.send(_pack(info))
     if not info["ok"]:
         return
     while True:
         try:
-            request = conn.recv_bytes()
+            request = memoryview(conn.recv(MAX_MESSAGE_BYTES))
         except (EOFError, OSError):
             return
-        kind, payload = request[:1], request[1:]
+        kind, payload = bytes(request[:1]), request[1:]  # a view: no copy of the trial
         try:
             if kind in (b"r", b"s"):
                 obs, model = pickle.loads(payload)  # this child's own copy
@@ -281,7 +282,7 @@ def _serve(conn: Any, ref: DetectorRef) -> None:
                 return
         except BaseException as exc:  # SystemExit and KeyboardInterrupt included: the run's error
             reply = _pack({"status": "error", "message": _one_line(exc)})
-        conn.send_bytes(reply)
+        conn.send(reply)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -397,7 +398,7 @@ def zygote_main(path: str, parent: int | None = None) -> None:
                     typing.cast(socket.socket, k.fileobj).close()
                 code = 0
                 try:
-                    _serve(Connection(fds[0]), ref)
+                    _serve(Channel(fds[0]), ref)
                 except BaseException:
                     code = 1
                 os._exit(code)
@@ -564,7 +565,7 @@ class Sandbox:
             self._zygote = _zygote()
             self._pid = self._zygote.fork(self.ref, theirs.fileno())
         theirs.close()
-        self._conn = Connection(mine.detach())
+        self._conn = Channel(mine)
         got = self._receive(None)
         if got is None:
             code = self._stop()
@@ -618,7 +619,7 @@ class Sandbox:
             wait = 0.5 if deadline is None else max(0.0, min(0.5, deadline - time.monotonic()))
             try:
                 if conn.poll(wait):
-                    return _unpack(conn.recv_bytes(MAX_MESSAGE_BYTES))
+                    return _unpack(conn.recv(MAX_MESSAGE_BYTES))
             except (EOFError, OSError):
                 return None
             except Exception:  # a malformed message: the child is broken
@@ -642,7 +643,7 @@ class Sandbox:
         # construction, its code identity) is not its run, and took over 1 s on a loaded machine.
         self._sent = time.perf_counter()
         try:
-            self._conn.send_bytes((b"s" if scoring_only else b"r") + payload)
+            self._conn.send(b"s" if scoring_only else b"r", payload)
         except (OSError, ValueError):
             code = self._stop()
             return Outcome("crashed", None, f"detector process {_describe_exit(code)}", 0.0)
@@ -683,7 +684,7 @@ class Sandbox:
     def request(self, kind: bytes) -> None:
         """``b"f"``: build a fresh instance in the child; ``b"p"``: replace it by its pickled copy."""
         self.start()
-        self._conn.send_bytes(kind)
+        self._conn.send(kind)
         got = self._receive(None)
         if got is None:
             code = self._stop()
