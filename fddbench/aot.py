@@ -42,6 +42,8 @@ SOURCES = (
     "sim/kernels.py",
     "estimation/kernels.py",
     "estimation/bounds.py",
+    "score/kernels.py",
+    "score/layout.py",
 )
 
 # Argument kinds: numba type of the compiled copy, and the check of a Python value against it.
@@ -110,6 +112,12 @@ EXTENSIONS: dict[str, tuple[str, tuple[Export, ...]]] = {
                 "first_order_recursion",
                 "fddbench.sim.kernels:first_order_recursion",
                 ("f", "f", "a1", "f", "i"),
+                "f8[::1]",
+            ),
+            Export(
+                "score_counts",
+                "fddbench.score.kernels:score_counts",
+                ("a1", "m1", "a1", "a1", "a1", "f", "f", "f", "f", "f"),
                 "f8[::1]",
             ),
         ),
@@ -198,8 +206,8 @@ def kernel(name: str) -> Callable[..., Any]:
     Parameters
     ----------
     name : str
-        ``run_filter``, ``simulate_closed_loop``, ``simulate_closed_loop_pair`` or
-        ``first_order_recursion``.
+        ``run_filter``, ``simulate_closed_loop``, ``simulate_closed_loop_pair``,
+        ``first_order_recursion`` or ``score_counts``.
 
     Returns
     -------

@@ -159,9 +159,12 @@ def _pack(header: dict[str, Any], arrays: dict[str, np.ndarray] | None = None) -
     Only ``bool`` and ``float64`` arrays travel, so the supervisor parses a reply with
     ``json`` and ``numpy.frombuffer``: no pickle, nothing a plugin could make it execute.
     """
-    arrays = arrays or {}
+    # float64 arrays first and the header padded to 8 bytes: in the receiver's buffer the float
+    # arrays are aligned, as the compiled scorer takes them (else it would copy them).
+    arrays = dict(sorted((arrays or {}).items(), key=lambda kv: kv[1].dtype != np.float64))
     layout = [[k, str(v.dtype), list(v.shape)] for k, v in arrays.items()]
     head = json.dumps({**header, "_arrays": layout}, default=str).encode()
+    head += b" " * (-(4 + len(head)) % 8)
     return b"".join(
         [struct.pack("<I", len(head)), head, *(np.ascontiguousarray(v).data for v in arrays.values())]
     )
@@ -175,7 +178,6 @@ def _unpack(data: bytes | bytearray) -> tuple[dict[str, Any], dict[str, np.ndarr
         dt = np.dtype(_DTYPES[dtype])
         count = math.prod(shape)  # 1 for a scalar's shape []; np.prod costs ~10 us a call
         flat = np.frombuffer(data, dtype=dt, count=count, offset=pos)
-        flat.flags.writeable = False  # views of the received buffer, as of bytes before
         arrays[str(name)] = flat if len(shape) == 1 else flat.reshape(shape)
         pos += count * dt.itemsize
     if pos != len(data):

@@ -88,6 +88,22 @@ def test_compiled_filter_divides_by_zero_as_the_jit() -> None:
 
 
 @needs_build
+def test_compiled_scorer_is_the_jit_bit_for_bit() -> None:
+    compiled, jit = _pair("score_counts")
+    rng = np.random.default_rng(4)
+    t = np.arange(500) * 0.01
+    empty = np.zeros(0)
+    for t_f in (np.nan, 0.0, 1.234, 2.5, 9.0):
+        est = rng.normal(0.0, 0.05, t.size)
+        var, truth = np.abs(rng.normal(0, 1e-3, t.size)), np.where(t >= t_f, 0.0, 1.0)
+        alarm = rng.random(t.size) < 0.2
+        for arrays in ((est, var, truth), (est, empty, truth), (empty, empty, empty)):
+            args = (t, alarm, *arrays, t_f, 0.05, 1e-9, 0.5, 0.02)
+            got, ref = compiled(*args), jit(*args)
+            assert np.array_equal(got, ref, equal_nan=True)
+
+
+@needs_build
 @pytest.mark.parametrize(
     "scenario", ["addsafe-disconnection", "addsafe-jamming", "addsafe-pressure-loss", "addsafe-runaway"]
 )
