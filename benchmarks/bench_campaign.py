@@ -155,7 +155,13 @@ def main(runs: int = 200, rounds: int = 2) -> None:
             line += f"; {1e3 * cpu:.1f} ms CPU/run ({busy_cores:.2f} cores busy),"
             line += f" harness share {max(0.0, 1 - med['work'] / cpu):.0%}"
         print(line)
-    print(f"scaling jobs 2 / jobs 1: {med['r2'] / med['r1']:.2f}x")
+    line = f"scaling jobs 2 / jobs 1: {med['r2'] / med['r1']:.2f}x"
+    if med["c1"] > 0 and med["c2"] > 0:
+        # runs/s = busy cores / CPU per run: the scaling is the product of the two ratios. At
+        # --jobs 1 a run's detectors already run side by side, in their own processes.
+        busy = (med["c2"] * med["r2"]) / (med["c1"] * med["r1"])
+        line += f" = busy cores x{busy:.2f} * CPU per run x{med['c1'] / med['c2']:.2f}"
+    print(line)
     if "ratio" in med:
         print(f"C anchor: {med['anchor']:.1f} runs/s on {cores} cores")
         print(f"ratio campaign (--jobs {cores}) / C anchor: {med['ratio']:.2f} "

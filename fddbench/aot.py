@@ -217,6 +217,15 @@ def kernel(name: str) -> Callable[..., Any]:
     return _kernel(name, _enabled())
 
 
+def compiled(name: str) -> Callable[..., Any] | None:
+    """The compiled copy of kernel ``name`` if usable here (as :func:`kernel` decides), else None.
+
+    For callers that have a numpy path cheaper than a JIT compilation (~1-2 s): the scorer.
+    """
+    k = kernel(name)
+    return k if isinstance(k, _Kernel) else None
+
+
 def _enabled() -> bool:
     """False when ``FDDBENCH_AOT=0`` asks for the JIT only."""
     return os.environ.get(ENV_SWITCH, "1") != "0"

@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from ..aot import kernel
+from ..aot import compiled
 from ..detector import DetectorOutput
 from ..sim.trial import Trial
 from . import metrics as m
@@ -26,8 +26,8 @@ def score_run(
 
     The values are those of :func:`score_run_reference`, which composes the definitions of
     :mod:`fddbench.score.metrics`, bit for bit (tests hold them equal on constructed data); the
-    counts and times come from one compiled pass (:mod:`fddbench.score.kernels`): campaigns
-    score every row.
+    counts and times come from one compiled pass (:mod:`fddbench.score.kernels`), when it was
+    compiled at install (else the reference scores the row): campaigns score every row.
 
     Parameters
     ----------
@@ -44,6 +44,9 @@ def score_run(
     post_window_s : float
         Length [s] of the post-fault window of the consistency metrics.
     """
+    counts = compiled("score_counts")
+    if counts is None:  # not compiled at install: numba's JIT would cost more than it saves
+        return score_run_reference(trial, out, seconds, epsilon, merge_gap_s, post_window_s)
     t = _kernel_array(trial.observations.t, np.float64)
     t_f = trial.fault_time
     n = len(t)
@@ -52,7 +55,7 @@ def score_run(
     est = _kernel_array(out.estimate, np.float64) if has_est else _EMPTY
     truth = _kernel_array(trial.truth.x[:, 3], np.float64) if has_est else _EMPTY
     var = _kernel_array(out.variance, np.float64) if has_var else _EMPTY
-    c = kernel("score_counts")(
+    c = counts(
         t,
         _kernel_array(out.alarm, np.bool_),
         est,

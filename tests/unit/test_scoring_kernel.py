@@ -100,3 +100,16 @@ def test_campaign_trials_score_alike(base) -> None:
         for det in ("ekf", "aekf", "linear-residual"):
             out = make_detector(det).run(trial.observations, model)
             _same(score_run(trial, out, 0.01), score_run_reference(trial, out, 0.01))
+
+
+def test_without_the_compiled_copy_the_definitions_score(base, monkeypatch) -> None:
+    import fddbench.score.scoring as scoring
+
+    calls = []
+    reference = scoring.score_run_reference
+    monkeypatch.setattr(scoring, "score_run_reference", lambda *a: calls.append(a) or reference(*a))
+    n = base.observations.n_samples
+    out = DetectorOutput(alarm=np.zeros(n, bool), indicator=np.zeros(n))
+    monkeypatch.setenv("FDDBENCH_AOT", "0")  # no JIT compilation of the scorer either
+    row = score_run(base, out, 0.0)
+    assert len(calls) == 1 and row == reference(base, out, 0.0)
