@@ -222,8 +222,10 @@ def compiled(name: str) -> Callable[..., Any] | None:
 
     For callers that have a numpy path cheaper than a JIT compilation (~1-2 s): the scorer.
     """
-    k = kernel(name)
-    return k if isinstance(k, _Kernel) else None
+    ext, _ = _find(name)
+    if not _enabled() or _extension(ext) is None:
+        return None  # without importing the JIT's module (numba)
+    return _kernel(name, True)
 
 
 def _enabled() -> bool:

@@ -263,3 +263,14 @@ def test_an_extension_that_fails_to_load_gives_the_jit(monkeypatch) -> None:
     finally:
         aot._extension.cache_clear()
         aot._kernel.cache_clear()
+
+
+def test_compiled_is_none_without_an_extension_and_imports_no_numba() -> None:
+    code = (
+        "import sys; from fddbench import aot; "
+        "assert aot.compiled('score_counts') is None; assert 'numba' not in sys.modules"
+    )
+    env = {**os.environ, "FDDBENCH_AOT": "0"}
+    subprocess.run([sys.executable, "-c", code], check=True, env=env)
+    if BUILT:
+        assert isinstance(aot.compiled("score_counts"), aot._Kernel)
