@@ -12,13 +12,19 @@ a run needs even without fddbench around it: the compiled plant (``simulate_clos
 as campaigns integrate their runs two at a time) and each detector's ``run`` (its own code, in
 its sandbox process). Everything else is harness: the
 simulation's Python set-up, the sandbox messages, checks of the outputs, scoring, the CSV, the
-pool. The anchor's formula (its README): seconds per run = 200 000 / (10 P) + 2 x 20 000 / E,
+pool. The work is counted inside each campaign (the plant kernels' CPU time in the workers, the
+CPU time of each ``run`` as its sandbox reports it), so that the share does not move with the
+VM's drift; the work of the same runs measured alone, in one process, is printed beside it.
+
+The anchor's formula (its README): seconds per run = 200 000 / (10 P) + 2 x 20 000 / E,
 with P the C plant's samples/s (10 RK4 steps each) and E its EKF steps/s; runs/s on c cores =
 c / that.
 """
 
 from __future__ import annotations
 
+import math
+import multiprocessing
 import os
 import re
 import statistics
@@ -30,6 +36,7 @@ from pathlib import Path
 
 import fddbench.sim.simulate as simulate_module
 from fddbench import load_scenario
+from fddbench.detect import sandbox as sandbox_module
 from fddbench.detect.registry import make_detector
 from fddbench.detector import NominalModel
 from fddbench.sim.simulate import simulate_pair
@@ -66,6 +73,40 @@ def work_cpu_per_run(n: int = 20) -> float:
         for d in dets:
             d.run(trial.observations, model)
     return (plant[0] + time.process_time() - t0) / n
+
+
+#: CPU seconds of work done by a campaign's processes (shared memory: forked workers add to it).
+_WORK = multiprocessing.Value("d", 0.0)
+
+
+def _count_work(seconds: float) -> None:
+    with _WORK.get_lock():
+        _WORK.value += seconds
+
+
+def count_work_in_campaigns() -> None:
+    """Make every campaign process add its work to ``_WORK``: the plant kernels' CPU time (the
+    workers are forked from this process and inherit the wrappers) and each detector's ``run``
+    CPU time, which its sandbox child measures and reports with the run's outcome."""
+    for name in ("simulate_closed_loop", "simulate_closed_loop_pair"):
+        inner = getattr(simulate_module, name)
+
+        def timed(*args, _inner=inner):
+            t0 = time.thread_time()
+            out = _inner(*args)
+            _count_work(time.thread_time() - t0)
+            return out
+
+        setattr(simulate_module, name, timed)
+    collect = sandbox_module.Sandbox.collect
+
+    def counted(self, *args, **kwargs):
+        outcome = collect(self, *args, **kwargs)
+        if outcome.status == "ok" and math.isfinite(outcome.cpu_seconds):
+            _count_work(outcome.cpu_seconds)
+        return outcome
+
+    sandbox_module.Sandbox.collect = counted
 
 
 def busy_core_seconds() -> float:
@@ -105,36 +146,45 @@ def anchor_runs_per_s(exe: Path, cores: int) -> float:
     return cores / (200_000 / (10 * P) + 2 * 20_000 / E)
 
 
-def campaign(runs: int, jobs: int) -> tuple[float, float, float]:
-    """(runs/s, busy core-seconds per run, stolen share of the cores) of one campaign."""
+def campaign(runs: int, jobs: int) -> tuple[float, float, float, float]:
+    """(runs/s, busy core-seconds per run, work CPU seconds per run counted in the campaign,
+    stolen share of the cores) of one campaign."""
     with tempfile.TemporaryDirectory() as d:
+        _WORK.value = 0.0
         busy0, steal0 = _cpu_times()
         t0 = time.perf_counter()
         run_campaign(DETECTORS, scenarios=[SCENARIO], runs=runs, jobs=jobs, out=d)
         dt = time.perf_counter() - t0
         busy, steal = (b - a for a, b in zip((busy0, steal0), _cpu_times(), strict=True))
-    return runs / dt, busy / runs, steal / (dt * (os.cpu_count() or 1))
+    return runs / dt, busy / runs, _WORK.value / runs, steal / (dt * (os.cpu_count() or 1))
 
 
 def main(runs: int = 200, rounds: int = 2) -> None:
     """Print runs/s at 1 and 2 jobs, the harness share, and the ratio to the C anchor."""
     cores = min(2, os.cpu_count() or 1)
+    count_work_in_campaigns()
     run_campaign(DETECTORS, scenarios=[SCENARIO], runs=2, jobs=1)  # compile caches, start the sandbox
     work_cpu_per_run(4)
-    fig: dict[str, list[float]] = {k: [] for k in ("work", "r1", "r2", "c1", "c2", "anchor", "ratio")}
+    keys = ("work", "r1", "r2", "c1", "c2", "w1", "w2", "h1", "h2", "anchor", "ratio")
+    fig: dict[str, list[float]] = {k: [] for k in keys}
     with tempfile.TemporaryDirectory() as build:
         exe = build_anchor(build)
         for i in range(rounds):
             fig["work"].append(work_cpu_per_run())
             stolen = []
             for jobs in (1, 2):
-                rate, cpu, steal = campaign(runs, jobs)
+                rate, cpu, work, steal = campaign(runs, jobs)
                 fig[f"r{jobs}"].append(rate)
                 fig[f"c{jobs}"].append(cpu)
+                fig[f"w{jobs}"].append(work)
+                if cpu > 0:
+                    fig[f"h{jobs}"].append(max(0.0, 1 - work / cpu))
                 stolen.append(steal)
             fig["work"].append(work_cpu_per_run())
             line = f"round {i + 1}: work {1e3 * fig['work'][-1]:.1f}-{1e3 * fig['work'][-2]:.1f} ms CPU/run; "
             line += f"jobs 1 {fig['r1'][-1]:.1f}, jobs 2 {fig['r2'][-1]:.1f} runs/s"
+            if fig["h2"]:
+                line += f", harness {fig['h1'][-1]:.0%} / {fig['h2'][-1]:.0%}"
             # Time the hypervisor gave to other guests: this VM's drift shows up here.
             line += f" (stolen {stolen[0]:.0%} / {stolen[1]:.0%})"
             if exe is not None:
@@ -153,7 +203,10 @@ def main(runs: int = 200, rounds: int = 2) -> None:
             # so the harness is measured in CPU time of the whole machine, not in wall time.
             busy_cores = cpu * med[f"r{jobs}"]
             line += f"; {1e3 * cpu:.1f} ms CPU/run ({busy_cores:.2f} cores busy),"
-            line += f" harness share {max(0.0, 1 - med['work'] / cpu):.0%}"
+            line += f" harness share {med[f'h{jobs}']:.0%} (rounds "
+            line += ", ".join(f"{h:.0%}" for h in fig[f"h{jobs}"])
+            line += f"; work {1e3 * med[f'w{jobs}']:.1f} ms counted in the campaign;"
+            line += f" {max(0.0, 1 - med['work'] / cpu):.0%} with the work measured alone)"
         print(line)
     line = f"scaling jobs 2 / jobs 1: {med['r2'] / med['r1']:.2f}x"
     if med["c1"] > 0 and med["c2"] > 0:

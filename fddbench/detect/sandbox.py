@@ -66,6 +66,8 @@ class Outcome:
     output: DetectorOutput | None
     message: str
     seconds: float
+    #: CPU time of the child process during ``run`` [s] (NaN when the child did not report it).
+    cpu_seconds: float = float("nan")
 
 
 class SandboxError(InputError):
@@ -266,13 +268,13 @@ def _serve(conn: Any, ref: DetectorRef) -> None:
             if kind in (b"r", b"s"):
                 obs, model = pickle.loads(payload)  # this child's own copy
                 before = _digest(obs, model)
-                t0 = time.perf_counter()
+                c0, t0 = time.process_time(), time.perf_counter()
                 out = det.run(obs, model)
-                seconds = time.perf_counter() - t0
+                seconds, cpu = time.perf_counter() - t0, time.process_time() - c0
                 if _digest(obs, model) != before:
                     raise RuntimeError("the detector modified its observations or model in place")
                 fault_class = getattr(out, "fault_class", None)
-                head = {"status": "ok", "seconds": seconds, "fault_class": fault_class}
+                head = {"status": "ok", "seconds": seconds, "cpu_seconds": cpu, "fault_class": fault_class}
                 reply = _pack(head, _output_arrays(out, kind == b"s"))
             elif kind == b"f":  # a fresh instance
                 det = build()
@@ -675,9 +677,10 @@ class Sandbox:
         try:
             out = _output_from_arrays(arrays, n_samples, header.get("fault_class"))
             seconds = float(header.get("seconds", elapsed))
+            cpu = float(header.get("cpu_seconds", math.nan))
         except (ValueError, TypeError) as exc:
             return Outcome("error", None, str(exc), elapsed)
-        return Outcome("ok", out, "", seconds)
+        return Outcome("ok", out, "", seconds, cpu)
 
     def run(self, payload: bytes, n_samples: int, time_limit_s: float = 0.0) -> Outcome:
         """Send one trial and wait for its outcome; the plugin's faults are outcomes, not exceptions."""

@@ -203,3 +203,19 @@ def test_bad_input_after_the_sandbox_prestart_leaves_no_process_behind(args: tup
     while time.time() < deadline and _marked(mark):
         time.sleep(0.2)
     assert not _marked(mark)
+
+
+def test_a_run_outcome_reports_its_wall_and_cpu_time() -> None:
+    from fddbench.detect.sandbox import sandbox_for, trial_payload
+    from fddbench.detector import NominalModel
+    from fddbench.sim.scenario import load_scenario
+    from fddbench.sim.simulate import simulate
+
+    sc = load_scenario(SCEN[0])
+    trial = simulate(sc, run=0, seed=0)
+    payload = trial_payload(trial.observations, NominalModel.from_scenario(sc, trial.observations))
+    outcome = sandbox_for(DetectorRef("aekf")).run(payload, trial.observations.n_samples, 30.0)
+    assert outcome.status == "ok"
+    # The child's CPU time of run() (what benchmarks count as the detector's work): positive,
+    # and no more than its wall time, but for a clock tick.
+    assert 0.0 < outcome.cpu_seconds <= outcome.seconds + 0.02
