@@ -32,6 +32,7 @@ import sys
 import threading
 import time
 import typing
+from collections import deque
 from dataclasses import dataclass
 from typing import Any
 
@@ -45,6 +46,8 @@ from .channel import Channel
 WATCHDOG_PERIOD_S = 0.5
 #: Largest message a child may send (a 20 s run at 100 Hz is ~1 MB of outputs).
 MAX_MESSAGE_BYTES = 1 << 30
+#: Send buffer asked for a sandbox's socket [bytes] (the system caps it: ``net.core.wmem_max``).
+QUEUE_BUFFER_BYTES = 4 << 20
 _PRELOAD = ["numpy", "fddbench.detector", "fddbench.detect.registry"]
 
 
@@ -543,7 +546,25 @@ class Sandbox:
         self._zygote: _Zygote | None = None
         self._conn: Any = None
         self._source: str | None = None
-        self._sent = 0.0
+        # Send times of the trials the child has not answered yet (oldest first): several may be
+        # queued, so that it goes from one to the next without waiting for its supervisor.
+        self._pending: deque[float] = deque()
+        self._last_reply = 0.0
+        self._sndbuf = 0
+
+    def can_queue(self, nbytes: int) -> bool:
+        """Whether a trial payload of ``nbytes`` can be sent now without the send ever waiting
+        on the child's current run: the child reads a trial only after answering the one
+        before, so a queued trial must fit whole in the socket's buffer (the kernel takes a
+        message of up to half of ``SO_SNDBUF`` at once). A child with nothing pending reads at
+        once: anything goes."""
+        return not self._pending or nbytes + 4096 <= self._sndbuf // 2
+
+    @property
+    def pending(self) -> int:
+        """Trials sent to the running child and not collected yet (0 once it was stopped: a
+        trial sent to a child that died or was killed has to be sent again)."""
+        return len(self._pending)
 
     def start(self) -> dict[str, Any]:
         """Start the child (unless it runs) and return what it reported about the detector.
@@ -554,13 +575,19 @@ class Sandbox:
             When the detector cannot be built; the message names the plugin.
         """
         source = _plugin_file_hash(self.ref.detector)
-        if self._pid is not None and self.info is not None and source == self._source:
-            return self.info
+        if self._pid is not None and self.info is not None and (source == self._source or self._pending):
+            return self.info  # an edited plugin file gets a new child, once this one's queue is empty
         self._stop()
         self._source = source
         import socket
 
         mine, theirs = socket.socketpair()
+        # Room for a queued trial (see can_queue): as much as the system allows, up to 4 MB.
+        try:
+            mine.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, QUEUE_BUFFER_BYTES)
+        except OSError:
+            pass
+        self._sndbuf = mine.getsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF)
         try:
             self._zygote = _zygote()
             self._pid = self._zygote.fork(self.ref, theirs.fileno())
@@ -596,6 +623,7 @@ class Sandbox:
     def _stop(self) -> int | None:
         """Kill the child if it still runs; return its exit code (negative: the signal)."""
         pid, self._pid, self.info = self._pid, None, None
+        self._pending.clear()
         if self._conn is not None:
             self._conn.close()
             self._conn = None
@@ -643,31 +671,38 @@ class Sandbox:
             self.start()
         except SandboxError as exc:
             return Outcome("error", None, str(exc), 0.0)
-        # The time limit counts from here, the send: a child's start-up (fork, the detector's
-        # construction, its code identity) is not its run, and took over 1 s on a loaded machine.
-        self._sent = time.perf_counter()
+        # The time limit counts from the send at the earliest: a child's start-up (fork, the
+        # detector's construction, its code identity) is not its run, and took over 1 s on a
+        # loaded machine.
+        sent = time.perf_counter()
         try:
             self._conn.send(b"s" if scoring_only else b"r", payload)
         except (OSError, ValueError):
             code = self._stop()
             return Outcome("crashed", None, f"detector process {_describe_exit(code)}", 0.0)
+        self._pending.append(sent)
         return None
 
     def collect(self, n_samples: int, time_limit_s: float = 0.0) -> Outcome:
-        """The outcome of the trial sent by :meth:`submit`; the time limit counts from the send.
+        """The outcome of the oldest trial sent by :meth:`submit` and not collected yet.
 
-        ``Outcome.seconds`` is the time the child spent in the detector's ``run``.
+        The time limit counts from the moment the child could start the trial: its send, or,
+        when it was queued behind another, the reply to that one. ``Outcome.seconds`` is the
+        time the child spent in the detector's ``run``.
         """
+        if not self._pending:  # the caller's mistake, or a child stopped since: never a hang
+            return Outcome("crashed", None, "no trial is waiting for this detector's process", 0.0)
+        begin = max(self._pending.popleft(), self._last_reply)
         remaining = None
         if time_limit_s > 0:
-            remaining = max(0.0, time_limit_s - (time.perf_counter() - self._sent))
+            remaining = max(0.0, time_limit_s - (time.perf_counter() - begin))
         try:
             got = self._receive(remaining)
         except TimeoutError:
             self._stop()
-            msg = f"detector ran past the {time_limit_s:g} s time limit"
-            return Outcome("timeout", None, msg, time.perf_counter() - self._sent)
-        elapsed = time.perf_counter() - self._sent
+            return Outcome("timeout", None, _past_limit(time_limit_s), time.perf_counter() - begin)
+        self._last_reply = time.perf_counter()
+        elapsed = self._last_reply - begin
         if got is None:
             code = self._stop()
             return Outcome("crashed", None, f"detector process {_describe_exit(code)}", elapsed)
@@ -680,6 +715,10 @@ class Sandbox:
             cpu = float(header.get("cpu_seconds", math.nan))
         except (ValueError, TypeError) as exc:
             return Outcome("error", None, str(exc), elapsed)
+        if 0 < time_limit_s < seconds:
+            # A reply that was already waiting when this process looked, late (a loaded machine
+            # or a queued trial): the run itself took too long, whenever its reply was read.
+            return Outcome("timeout", None, _past_limit(time_limit_s), seconds)
         return Outcome("ok", out, "", seconds, cpu)
 
     def run(self, payload: bytes, n_samples: int, time_limit_s: float = 0.0) -> Outcome:
@@ -688,6 +727,8 @@ class Sandbox:
 
     def request(self, kind: bytes) -> None:
         """``b"f"``: build a fresh instance in the child; ``b"p"``: replace it by its pickled copy."""
+        if self._pending:
+            raise RuntimeError("trials sent to this detector are still waiting to be collected")
         self.start()
         self._conn.send(kind)
         got = self._receive(None)
@@ -696,6 +737,10 @@ class Sandbox:
             raise RuntimeError(f"detector process {_describe_exit(code)}")
         if got[0].get("status") != "ok":
             raise RuntimeError(got[0].get("message", "unknown error"))
+
+
+def _past_limit(time_limit_s: float) -> str:
+    return f"detector ran past the {time_limit_s:g} s time limit"
 
 
 def _output_from_arrays(arrays: dict[str, np.ndarray], n: int, fault_class: Any = None) -> DetectorOutput:

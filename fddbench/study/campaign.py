@@ -28,7 +28,7 @@ from typing import TYPE_CHECKING, Any
 
 from .. import aot
 from ..defaults import DEFAULT_RUNS, DEFAULT_SCENARIOS, DEFAULT_SEED, DEFAULT_TIME_LIMIT_S
-from ..detect.sandbox import DetectorRef, describe, sandbox_for, trial_payload, watch_parent
+from ..detect.sandbox import DetectorRef, Outcome, describe, sandbox_for, trial_payload, watch_parent
 from ..detector import NominalModel
 from ..errors import InputError
 from ..score.results import (
@@ -172,7 +172,7 @@ def execute_tasks(tasks: Sequence[Task]) -> list[list[dict[str, Any]]]:
             trials = []
     if not trials:
         trials = [_simulate_task(t) for t in tasks]
-    return [_score_task(t, trial) for t, trial in zip(tasks, trials, strict=True)]
+    return _score_tasks(tasks, trials)
 
 
 def _pairable(a: Task, b: Task) -> bool:
@@ -187,46 +187,90 @@ def _simulate_task(task: Task) -> Any:
         return exc
 
 
-def _score_task(task: Task, trial: Any) -> list[dict[str, Any]]:
-    """Score every contender of ``task`` on its simulated ``trial`` (or its simulation error)."""
+@dataclass
+class _Scoring:
+    """One task's trial on its way through the sandboxes: what its rows need."""
+
+    task: Task
+    trial: Any
+    base: dict[str, Any]
+    merge_gap: float
+    window: float
+    payload: bytes = b""
+    rows: list[dict[str, Any]] = field(default_factory=list)
+
+
+def _score_tasks(tasks: Sequence[Task], trials: Sequence[Any]) -> list[list[dict[str, Any]]]:
+    """Score every contender of each task on its simulated trial (or its simulation error).
+
+    Every trial goes to every sandbox before any is waited for: a run's contenders work side
+    by side, and each child has the unit's next trial queued when it answers one (no round trip
+    to this process in between). The outcomes are then collected in the order sent. A trial
+    queued in a child that died or was killed on the one before is sent again, to a new child.
+    """
+    jobs: list[tuple[_Scoring, Contender, Any, Any]] = []
+    done: list[_Scoring] = []
+    failed: set[int] = set()  # sandboxes that hold no queued trial of this unit's any more
+    for task, trial in zip(tasks, trials, strict=True):
+        s = _start_scoring(task, trial)
+        done.append(s)
+        if s.rows:  # the simulation failed: one error row per contender
+            continue
+        for c in task.contenders:
+            box = sandbox_for(c.ref)
+            queue = id(box) not in failed and box.can_queue(len(s.payload))
+            early = box.submit(s.payload, scoring_only=True) if queue else _DEFERRED
+            if early is not None:  # deferred, or its send failed: nothing more goes there now
+                failed.add(id(box))
+            jobs.append((s, c, box, early))
+    for s, c, box, early in jobs:
+        # Deferred, not delivered (its send failed: "crashed"), or queued in a child that died
+        # or was killed since: this trial never ran, so it is sent now, to a new child. The
+        # box then holds no other trial of this unit, so the replies stay in order.
+        retry = early is _DEFERRED or (early is not None and early.status == "crashed")
+        if retry or (early is None and not box.pending):
+            early = box.submit(s.payload, scoring_only=True)
+        outcome = early or box.collect(s.trial.observations.n_samples, s.task.time_limit_s)
+        s.rows.append(_row(s, c, box, outcome))
+    return [s.rows for s in done]
+
+
+#: A job not sent yet: it could not be queued in its sandbox (see Sandbox.can_queue), or an
+#: earlier send there failed.
+_DEFERRED = Outcome("crashed", None, "not sent yet", 0.0)
+
+
+def _start_scoring(task: Task, trial: Any) -> _Scoring:
+    """The task's scoring context with its trial's payload, or with its error rows."""
     scenario = task.scenario.load()
     base = {"scenario": scenario.id, "run": task.run, "seed": task.seed, "fault_kind": scenario.fault.kind}
     merge_gap = scenario.scoring.merge_gap_s if task.merge_gap_s is None else task.merge_gap_s
     window = scenario.scoring.post_window_s if task.post_window_s is None else task.post_window_s
-    rows = []
+    s = _Scoring(task, trial, base, merge_gap, window)
     try:
         if isinstance(trial, Exception):
             raise trial
-        params = trial.parameters
         model = NominalModel.from_scenario(scenario, trial.observations)
-        payload = trial_payload(trial.observations, model)
+        s.payload = trial_payload(trial.observations, model)
     except Exception as exc:  # a broken scenario or plant must not stop the campaign
-        return [
-            {
-                **base,
-                **_ids(c),
-                "status": "error",
-                "message": f"simulation failed: {type(exc).__name__}: {exc}",
-            }
-            for c in task.contenders
-        ]
-    n = trial.observations.n_samples
-    # Every contender gets the trial before any is waited for: their children run side by side.
-    boxes = [sandbox_for(c.ref) for c in task.contenders]
-    failed = [box.submit(payload, scoring_only=True) for box in boxes]
-    for c, box, early in zip(task.contenders, boxes, failed, strict=True):
-        row = {**base, **params, **_ids(c)}
-        outcome = early or box.collect(n, task.time_limit_s)
-        row["status"], row["message"] = outcome.status, outcome.message
-        if outcome.status == "ok" and outcome.output is not None:
-            epsilon = float((box.info or {}).get("params", {}).get("epsilon", 0.02))
-            row.update(score_run(trial, outcome.output, outcome.seconds, epsilon, merge_gap, window))
-            if task.keep_indicator:
-                # Not a CSV column: threshold calibration re-scores runs from the raw indicator.
-                row["_indicator"] = outcome.output.indicator.astype(float)
-                row["_sample_period_s"] = trial.observations.sample_period
-        rows.append(row)
-    return rows
+        message = f"simulation failed: {type(exc).__name__}: {exc}"
+        s.rows = [{**base, **_ids(c), "status": "error", "message": message} for c in task.contenders]
+    return s
+
+
+def _row(s: _Scoring, c: Contender, box: Any, outcome: Any) -> dict[str, Any]:
+    """The result row of contender ``c`` on the trial of ``s``."""
+    trial = s.trial
+    row = {**s.base, **trial.parameters, **_ids(c)}
+    row["status"], row["message"] = outcome.status, outcome.message
+    if outcome.status == "ok" and outcome.output is not None:
+        epsilon = float((box.info or {}).get("params", {}).get("epsilon", 0.02))
+        row.update(score_run(trial, outcome.output, outcome.seconds, epsilon, s.merge_gap, s.window))
+        if s.task.keep_indicator:
+            # Not a CSV column: threshold calibration re-scores runs from the raw indicator.
+            row["_indicator"] = outcome.output.indicator.astype(float)
+            row["_sample_period_s"] = trial.observations.sample_period
+    return row
 
 
 def _ids(c: Contender) -> dict[str, Any]:

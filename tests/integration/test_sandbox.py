@@ -219,3 +219,55 @@ def test_a_run_outcome_reports_its_wall_and_cpu_time() -> None:
     # The child's CPU time of run() (what benchmarks count as the detector's work): positive,
     # and no more than its wall time, but for a clock tick.
     assert 0.0 < outcome.cpu_seconds <= outcome.seconds + 0.02
+
+
+@pytest.mark.parametrize("queue", [True, False], ids=["queued", "one-at-a-time"])
+@pytest.mark.parametrize("name, status", [("ExitsProcess", "crashed"), ("Hangs", "timeout")])
+def test_a_trial_queued_behind_a_crash_or_a_hang_is_run_on_a_new_child(
+    name: str, status: str, queue: bool, monkeypatch
+) -> None:
+    """Campaigns simulate runs in pairs and queue both trials in each sandbox child: when the
+    child dies on, or is killed for, the first, the second is sent again to a new child; a hang
+    on the second is a timeout counted from the first one's reply. Where the socket buffer is
+    too small to queue a trial (Sandbox.can_queue), the trials go one at a time, same rows."""
+    from fddbench.detect.sandbox import Sandbox
+    from fddbench.sim.scenario import load_scenario
+    from fddbench.sim.simulate import simulate
+
+    if not queue:
+        monkeypatch.setattr(Sandbox, "can_queue", lambda self, nbytes: not self.pending)
+
+    sc = load_scenario(SCEN[0])
+    for seed in range(100):  # a threshold with one victim per pair: runs 0 and 3
+        y0 = [float(simulate(sc, run=r, seed=seed).observations.y[0]) for r in range(4)]
+        low, high = max(y0[1], y0[2]), min(y0[0], y0[3])
+        if low < high:
+            break
+    else:  # pragma: no cover - the draws make this practically impossible
+        pytest.fail("no seed with one victim per pair")
+    victim = _hostile(name, "victim", y0_above=repr((low + high) / 2))
+    res = run_campaign([victim, Contender("ekf")], SCEN, runs=4, seed=seed, jobs=1, time_limit_s=1.0)
+    rows = res.runs[res.runs["contender"] == "victim"].set_index("run")["status"].to_dict()
+    assert rows == {0: status, 1: "ok", 2: "ok", 3: status}
+    alone = run_campaign(["ekf"], SCEN, runs=4, seed=seed, jobs=1).runs
+    cols = ["run", "status", "detected", "false_alarm_episodes", "rmse_post_fault"]
+    honest = res.runs[res.runs["contender"] == "ekf"][cols].reset_index(drop=True)
+    pd.testing.assert_frame_equal(honest, alone[cols].reset_index(drop=True), check_dtype=False)
+
+
+def test_a_trial_that_does_not_fit_the_socket_buffer_is_not_queued() -> None:
+    from fddbench.detect.sandbox import Sandbox, sandbox_for, trial_payload
+    from fddbench.detector import NominalModel
+    from fddbench.sim.scenario import load_scenario
+    from fddbench.sim.simulate import simulate
+
+    sc = load_scenario(SCEN[0])
+    trial = simulate(sc, run=0, seed=0)
+    payload = trial_payload(trial.observations, NominalModel.from_scenario(sc, trial.observations))
+    box: Sandbox = sandbox_for(DetectorRef("ekf"))
+    box.start()
+    assert box.can_queue(1 << 30)  # nothing pending: the child reads it at once
+    assert box.submit(payload, scoring_only=True) is None and box.pending == 1
+    assert box.can_queue(len(payload)) == (len(payload) + 4096 <= box._sndbuf // 2)
+    assert not box.can_queue(box._sndbuf)
+    assert box.collect(trial.observations.n_samples, 30.0).status == "ok" and box.pending == 0
