@@ -2,7 +2,7 @@
 
 The framing is ``multiprocessing.connection.Connection``'s (a 4-byte big-endian length, then
 the bytes), without its copies: a message is received straight into one buffer, and sent from
-several (the request kind and a trial's payload of ~130 kB are not joined first). Waiting uses
+several (the request kind and a trial's payload of ~160 kB are not joined first). Waiting uses
 one ``poll`` object per channel instead of a new selector per call.
 """
 
