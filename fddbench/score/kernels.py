@@ -53,35 +53,34 @@ def score_counts(t, alarm, estimate, variance, truth, t_f, merge_gap, tol, post_
             if before:
                 onsets_pre += 1
             if last_end < 0 or t[k] - t[last_end] >= gap:
-                if (not faulty) or t[k] < edge:
+                if before:
                     episodes_pre += 1
-                elif np.isnan(detection) and t[k] >= edge:
+                elif np.isnan(detection):
                     detection = t[k]
         if prev and not a:
             last_end = k - 1
         prev = a
     out[0] = n_pre
-    out[1] = 0.0 if not faulty else n - n_pre
-    out[2] = detection
-    out[3] = episodes_pre
-    out[4] = onsets_pre
-    out[5] = alarm_pre
-    out[6] = alarm_post
-    out[12] = increasing
+    out[1] = detection
+    out[2] = episodes_pre
+    out[3] = onsets_pre
+    out[4] = alarm_pre
+    out[5] = alarm_post
+    out[11] = increasing
     if estimate.shape[0] == 0:
         return out
-    if faulty and n > 0 and abs(estimate[n - 1] - 0.0) <= epsilon and n - n_pre > 0:
+    if faulty and n > 0 and abs(estimate[n - 1]) <= epsilon and n - n_pre > 0:
         first = -1
         last_outside = -1
         for k in range(n):
             if t[k] >= edge:
                 if first < 0:
                     first = k
-                if not abs(estimate[k] - 0.0) <= epsilon:
+                if not abs(estimate[k]) <= epsilon:
                     last_outside = k
         if last_outside >= 0:
             first = last_outside + 1
-        out[7] = t[first] - t_f  # the caller takes max(0, .), as the definition does
+        out[6] = t[first] - t_f  # the caller takes max(0, .), as the definition does
     if variance.shape[0] == 0:
         return out
     within_pre = 0
@@ -95,15 +94,15 @@ def score_counts(t, alarm, estimate, variance, truth, t_f, merge_gap, tol, post_
         if (not faulty) or t[k] < edge:
             if inside:
                 within_pre += 1
-        elif faulty and t[k] <= top:
+        elif t[k] <= top:
             if start < 0:
                 start = k
             stop = k + 1
             if inside:
                 within_window += 1
-    out[8] = within_pre
+    out[7] = within_pre
     if start >= 0:  # else the window has no sample: NaN
-        out[9] = start
-        out[10] = stop
-    out[11] = within_window
+        out[8] = start
+        out[9] = stop
+    out[10] = within_window
     return out

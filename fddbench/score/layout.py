@@ -8,12 +8,11 @@ from __future__ import annotations
 #: Layout of the vector returned by :func:`score_counts` (NaN where a value does not exist).
 FIELDS = (
     "n_pre",  # samples with t < t_f - tol (all of a fault-free run)
-    "n_post",  # samples with t >= t_f - tol (none of a fault-free run)
     "detection_time",  # start of the first alarm episode at or after t_f - tol
     "episodes_pre",  # alarm episodes starting before t_f - tol (every one of a fault-free run)
     "onsets_pre",  # raw alarm onsets before t_f - tol (every one of a fault-free run)
     "alarm_pre",  # alarm samples among the n_pre
-    "alarm_post",  # alarm samples among the n_post
+    "alarm_post",  # alarm samples from t_f - tol on (the n - n_pre others)
     "convergence",  # t_c - t_f of the convergence time (before max(0, .)) [s]
     "within_pre",  # pre-fault samples with |x4_hat - x4| <= 3 sqrt(max(P44, 0))
     "window_start",  # first index of the post-fault consistency window

@@ -70,7 +70,8 @@ def score_run(
     if n and c[_F["increasing"]] != 1.0:  # windows that are not index ranges: the definitions
         return score_run_reference(trial, out, seconds, epsilon, merge_gap_s, post_window_s)
     Ts = trial.observations.sample_period
-    n_pre, n_post = int(c[_F["n_pre"]]), int(c[_F["n_post"]])
+    n_pre = int(c[_F["n_pre"]])
+    n_post = n - n_pre  # the samples at or after the fault (of a faulty run)
     td = None if math.isnan(c[_F["detection_time"]]) else float(c[_F["detection_time"]])
     delay = None if td is None or t_f is None else max(0.0, td - t_f)
     row: dict[str, Any] = {
@@ -90,7 +91,7 @@ def score_run(
         err = est - truth
         # For increasing t the pre-fault samples are the first n_pre, the post-fault the rest.
         row["rmse_pre_fault"] = math.sqrt(_mean(err[:n_pre] ** 2)) if n_pre else None
-        row["rmse_post_fault"] = math.sqrt(_mean(err[n_pre:] ** 2)) if n - n_pre else None
+        row["rmse_post_fault"] = math.sqrt(_mean(err[n_pre:] ** 2)) if n_post else None
         conv = c[_F["convergence"]]
         row["convergence_time_s"] = None if math.isnan(conv) else max(0.0, float(conv))
         if has_var:

@@ -227,8 +227,8 @@ def _score_tasks(tasks: Sequence[Task], trials: Sequence[Any]) -> list[list[dict
         # Deferred, not delivered (its send failed: "crashed"), or queued in a child that died
         # or was killed since: this trial never ran, so it is sent now, to a new child. The
         # box then holds no other trial of this unit, so the replies stay in order.
-        retry = early is _DEFERRED or (early is not None and early.status == "crashed")
-        if retry or (early is None and not box.pending):
+        unsent = early is not None and early.status == "crashed"  # _DEFERRED included
+        if unsent or (early is None and not box.pending):
             early = box.submit(s.payload, scoring_only=True)
         outcome = early or box.collect(s.trial.observations.n_samples, s.task.time_limit_s)
         s.rows.append(_row(s, c, box, outcome))
