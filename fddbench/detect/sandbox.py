@@ -155,32 +155,34 @@ def _distribution_of(top: str) -> str | None:
     return f"{dists[0]} {version(dists[0])}" if dists else None
 
 
-_DTYPES = {"bool": np.bool_, "float64": np.float64}
+_DTYPES = {"bool": np.dtype(np.bool_), "float64": np.dtype(np.float64)}
+_DTYPE_NAMES = {dt: name for name, dt in _DTYPES.items()}
+_LENGTH = struct.Struct("<I")
 
 
-def _pack(header: dict[str, Any], arrays: dict[str, np.ndarray] | None = None) -> bytes:
-    """A JSON header (array names, dtypes, shapes) and the raw array bytes, length-prefixed.
+def _pack(header: dict[str, Any], arrays: dict[str, np.ndarray] | None = None) -> list[Any]:
+    """A JSON header (array names, dtypes, shapes) and the raw array bytes, length-prefixed:
+    the message's parts, sent as one (:meth:`Channel.send` gathers them, no join).
 
     Only ``bool`` and ``float64`` arrays travel, so the supervisor parses a reply with
     ``json`` and ``numpy.frombuffer``: no pickle, nothing a plugin could make it execute.
     """
     # float64 arrays first and the header padded to 8 bytes: in the receiver's buffer the float
     # arrays are aligned, as the compiled scorer takes them (else it would copy them).
-    arrays = dict(sorted((arrays or {}).items(), key=lambda kv: kv[1].dtype != np.float64))
-    layout = [[k, str(v.dtype), list(v.shape)] for k, v in arrays.items()]
+    items = sorted((arrays or {}).items(), key=lambda kv: kv[1].dtype.kind != "f")
+    data = [np.ascontiguousarray(v) for _, v in items]
+    layout = [[k, _DTYPE_NAMES[d.dtype], list(v.shape)] for (k, v), d in zip(items, data, strict=True)]
     head = json.dumps({**header, "_arrays": layout}, default=str).encode()
     head += b" " * (-(4 + len(head)) % 8)
-    return b"".join(
-        [struct.pack("<I", len(head)), head, *(np.ascontiguousarray(v).data for v in arrays.values())]
-    )
+    return [_LENGTH.pack(len(head)), head, *data]
 
 
 def _unpack(data: bytes | bytearray) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
-    (n,) = struct.unpack_from("<I", data, 0)
-    header = json.loads(data[4 : 4 + n].decode())
+    (n,) = _LENGTH.unpack_from(data, 0)
+    header = json.loads(data[4 : 4 + n])
     pos, arrays = 4 + n, {}
     for name, dtype, shape in header.pop("_arrays", []):
-        dt = np.dtype(_DTYPES[dtype])
+        dt = _DTYPES[dtype]
         count = math.prod(shape)  # 1 for a scalar's shape []; np.prod costs ~10 us a call
         flat = np.frombuffer(data, dtype=dt, count=count, offset=pos)
         arrays[str(name)] = flat if len(shape) == 1 else flat.reshape(shape)
@@ -258,7 +260,7 @@ def _serve(conn: Any, ref: DetectorRef) -> None:
             "ok": False,
             "error": [ref.detector, "", f"cannot build the detector: {_one_line(exc)}", None],
         }
-    conn.send(_pack(info))
+    conn.send(*_pack(info))
     if not info["ok"]:
         return
     while True:
@@ -289,7 +291,7 @@ def _serve(conn: Any, ref: DetectorRef) -> None:
                 return
         except BaseException as exc:  # SystemExit and KeyboardInterrupt included: the run's error
             reply = _pack({"status": "error", "message": _one_line(exc)})
-        conn.send(reply)
+        conn.send(*reply)
 
 
 # ---------------------------------------------------------------------------------------------

@@ -196,7 +196,7 @@ class RunSpec:
 
     def rng(self, name: str) -> np.random.Generator:
         """Independent generator for one part of the run (``command``, ``sensor``, ...)."""
-        return np.random.default_rng(self.streams[_STREAMS.index(name)])
+        return _generator(self.streams[_STREAMS.index(name)])
 
     def parameters(self) -> dict[str, float | None]:
         """Flat record of the sampled values, for CSV rows and trace JSON files."""
@@ -468,6 +468,12 @@ def _fastest_mode(plant: PlantParams) -> float:
     return worst
 
 
+def _generator(stream: np.random.SeedSequence) -> np.random.Generator:
+    # What default_rng(stream) builds (PCG64 seeded by the stream), without its argument
+    # checks: a run makes six or seven of these.
+    return np.random.Generator(np.random.PCG64(stream))
+
+
 def run_seed_sequence(master_seed: int, run: int) -> np.random.SeedSequence:
     """Seed of run ``run``: child ``run`` of ``SeedSequence(master_seed).spawn``.
 
@@ -495,7 +501,7 @@ def draw(scenario: Scenario, run: int, seed: int) -> RunSpec:
     if run < 0:
         raise ValueError("run index must be >= 0")
     streams = tuple(run_seed_sequence(seed, run).spawn(len(_STREAMS)))
-    rng = np.random.default_rng(streams[_STREAMS.index("parameters")])
+    rng = _generator(streams[_STREAMS.index("parameters")])
     # Draw every listed factor in a fixed order so adding a key changes only its own value.
     factors = {
         name: scenario.uncertainty[name].sample(rng) if name in scenario.uncertainty else 1.0
@@ -520,11 +526,11 @@ def draw(scenario: Scenario, run: int, seed: int) -> RunSpec:
     )
     f = scenario.flight
     if scenario.envelope is not None:
-        f = scenario.envelope.point(f, run, np.random.default_rng(streams[_STREAMS.index("envelope")]))
+        f = scenario.envelope.point(f, run, _generator(streams[_STREAMS.index("envelope")]))
     flight = FlightPoint(
         rho=f.rho * factors["rho"], V=f.V * factors["V"], alpha=f.alpha * factors["alpha"], p=f.p
     )
-    fault_rng = np.random.default_rng(streams[_STREAMS.index("fault")])
+    fault_rng = _generator(streams[_STREAMS.index("fault")])
     # Faults act from the first sample at or after the drawn time (zero-order hold grid).
     fault = scenario.fault.draw(fault_rng, scenario.sample_rate_hz, scenario.n_samples)
     return RunSpec(

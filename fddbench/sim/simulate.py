@@ -222,17 +222,18 @@ def _finish(setup: _Setup, out: tuple[np.ndarray, ...]) -> Trial:
     alpha_aircraft, alpha_true, qbar_true = setup.alpha_aircraft, setup.alpha_true, setup.qbar_true
     p_true, v_true, gain, ch_const = setup.p_true, setup.v_true, setup.gain, setup.ch_const
     s = scenario.sensor
-    frng = spec.rng("flight")
+    # One draw for the four air-data noises: the same numbers as four draws of n in turn.
+    z_qbar, z_alpha, z_p, z_v = spec.rng("flight").standard_normal((4, n))
     obs = Observations(
         t=t,
         x_cmd=x_cmd,
         u=u,
         y=y,
-        qbar=qbar_true + s.qbar_noise_pa * frng.standard_normal(n),
+        qbar=qbar_true + s.qbar_noise_pa * z_qbar,
         alpha=first_order_lag(alpha_aircraft, Ts, scenario.air_data.alpha_lag_s)
-        + s.alpha_noise_rad * frng.standard_normal(n),
-        p=p_true + s.p_noise_rad_s * frng.standard_normal(n),
-        V=v_true + s.v_noise_mps * frng.standard_normal(n),
+        + s.alpha_noise_rad * z_alpha,
+        p=p_true + s.p_noise_rad_s * z_p,
+        V=v_true + s.v_noise_mps * z_v,
     )
     force = X[:, 3] * rod_force(X[:, 0], gain, ch_const, aero.C_Hdelta, act.r)
     truth = Truth(
