@@ -687,6 +687,9 @@ MAX_POOL_RESTARTS = 3
 #: Tasks queued per worker: enough that no worker waits for the parent, few enough that the
 #: parent holds a handful of results at a time.
 IN_FLIGHT_PER_WORKER = 4
+#: Work units a pool worker receives in one message: each message to a worker and back costs
+#: the parent ~0.3 ms of CPU (the pool's threads, pipes and wake-ups), as much as a few rows.
+UNITS_PER_BATCH = 4
 #: Seconds to reach a Dask scheduler before giving up with one line.
 SCHEDULER_TIMEOUT_S = 10
 
@@ -728,21 +731,22 @@ def _execute(tasks: list[Task], jobs: int | None, scheduler: str | None) -> Iter
         with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=watch_parent) as pool:
             # A bounded number in flight: 100 000 runs do not become 100 000 futures holding
             # their rows (memory flat in the number of runs).
-            queue = iter(list(pending))
-            futures: dict[Any, int] = {}
             limit = IN_FLIGHT_PER_WORKER * jobs
+            queue = _batches(list(pending), limit)
+            futures: dict[Any, list[int]] = {}
             _top_up(pool, futures, queue, pending, limit)
             while futures:
                 done, _ = wait(futures, return_when=FIRST_COMPLETED)
                 for fut in done:
-                    i = futures.pop(fut)
+                    batch = futures.pop(fut)
                     try:
-                        rows = fut.result()
+                        results = fut.result()
                     except BrokenProcessPool:
                         broken = True
                         continue
-                    del pending[i]
-                    yield from rows
+                    for i, rows in zip(batch, results, strict=True):
+                        del pending[i]
+                        yield from rows
                 if broken:
                     break
                 _top_up(pool, futures, queue, pending, limit)
@@ -758,19 +762,32 @@ def _execute(tasks: list[Task], jobs: int | None, scheduler: str | None) -> Iter
             pending = dict(enumerate(singles))
 
 
+def _batches(indices: list[int], in_flight: int) -> Iterator[list[int]]:
+    """The work units' indices in consecutive batches of up to :data:`UNITS_PER_BATCH`, fewer
+    when the campaign is too small to keep ``in_flight`` batches of that size going."""
+    size = max(1, min(UNITS_PER_BATCH, len(indices) // max(1, 2 * in_flight)))
+    for k in range(0, len(indices), size):
+        yield indices[k : k + size]
+
+
+def execute_units(units: Sequence[Sequence[Task]]) -> list[list[list[dict[str, Any]]]]:
+    """:func:`execute_tasks` of each work unit, in one call (one message to and from a worker)."""
+    return [execute_tasks(unit) for unit in units]
+
+
 def _top_up(
     pool: Any,
-    futures: dict[Any, int],
-    queue: Iterator[int],
+    futures: dict[Any, list[int]],
+    queue: Iterator[list[int]],
     pending: dict[int, tuple[Task, ...]],
     limit: int,
 ) -> None:
-    """Submit queued work units until ``limit`` are in flight."""
+    """Submit queued batches of work units until ``limit`` are in flight."""
     while len(futures) < limit:
-        i = next(queue, None)
-        if i is None:
+        batch = next(queue, None)
+        if batch is None:
             return
-        futures[pool.submit(execute_tasks, pending[i])] = i
+        futures[pool.submit(execute_units, [pending[i] for i in batch])] = batch
 
 
 def _execute_dask(tasks: list[Task], scheduler: str) -> Iterable[list[dict[str, Any]]]:

@@ -65,20 +65,31 @@ class _Pool:
     """Records submissions; futures complete only when the test says so."""
 
     def __init__(self) -> None:
-        self.submitted: list[int] = []
+        self.submitted: list[list[int]] = []
 
-    def submit(self, fn, task) -> Future:
-        self.submitted.append(task)
+    def submit(self, fn, units) -> Future:
+        self.submitted.append(units)
         return Future()
 
 
 def test_top_up_keeps_a_bounded_number_in_flight() -> None:
     pool, futures = _Pool(), {}
     pending = {i: i * 10 for i in range(1000)}
-    queue = iter(list(pending))
+    queue = campaign._batches(list(pending), 8)
     campaign._top_up(pool, futures, queue, pending, limit=8)
-    assert len(futures) == 8 and pool.submitted == [i * 10 for i in range(8)]
+    size = campaign.UNITS_PER_BATCH
+    assert len(futures) == 8 and pool.submitted[0] == [i * 10 for i in range(size)]
+    assert [u for batch in pool.submitted for u in batch] == [i * 10 for i in range(8 * size)]
     for fut in list(futures)[:3]:
         del futures[fut]
     campaign._top_up(pool, futures, queue, pending, limit=8)
     assert len(futures) == 8 and len(pool.submitted) == 11
+
+
+def test_batches_cover_every_unit_once_in_order() -> None:
+    """Full batches when there are enough units to keep twice the in-flight batches going,
+    smaller ones (down to single units) for small campaigns."""
+    for n, in_flight, size in [(1000, 8, campaign.UNITS_PER_BATCH), (40, 8, 2), (10, 8, 1), (0, 8, 1)]:
+        batches = list(campaign._batches(list(range(n)), in_flight))
+        assert [i for b in batches for i in b] == list(range(n))
+        assert all(len(b) == size for b in batches[:-1]) and all(0 < len(b) <= size for b in batches)
