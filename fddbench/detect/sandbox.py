@@ -19,6 +19,7 @@ that run's ``error`` row. Children exit when their supervisor dies.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import hashlib
 import inspect
@@ -239,8 +240,6 @@ def _serve(conn: Any, ref: DetectorRef) -> None:
         params = det.params()
         if not isinstance(params, dict):
             raise TypeError(f"params() returned {type(params).__name__}, expected dict")
-        import dataclasses
-
         tuning = getattr(det, "tuning", None)
         is_instance = dataclasses.is_dataclass(tuning) and not isinstance(tuning, type)
         matches = not is_instance or params == dataclasses.asdict(tuning)  # type: ignore[arg-type]
@@ -268,10 +267,10 @@ def _serve(conn: Any, ref: DetectorRef) -> None:
             request = memoryview(conn.recv(MAX_MESSAGE_BYTES))
         except (EOFError, OSError):
             return
-        kind, payload = bytes(request[:1]), request[1:]  # a view: no copy of the trial
+        kind = bytes(request[:1])
         try:
             if kind in (b"r", b"s"):
-                obs, model = pickle.loads(payload)  # this child's own copy
+                obs, model = _read_trial(request)  # views of this child's own buffer
                 before = _digest(obs, model)
                 c0, t0 = time.process_time(), time.perf_counter()
                 out = det.run(obs, model)
@@ -663,7 +662,7 @@ class Sandbox:
             if not self._alive():
                 return None
 
-    def submit(self, payload: bytes, scoring_only: bool = False) -> Outcome | None:
+    def submit(self, payload: TrialPayload, scoring_only: bool = False) -> Outcome | None:
         """Send one trial (see :func:`trial_payload`) without waiting; an Outcome if that failed.
 
         ``scoring_only`` asks for what scoring needs (alarm, indicator, estimate, variance),
@@ -678,7 +677,7 @@ class Sandbox:
         # loaded machine.
         sent = time.perf_counter()
         try:
-            self._conn.send(b"s" if scoring_only else b"r", payload)
+            self._conn.send(b"s" if scoring_only else b"r", *payload.parts)
         except (OSError, ValueError):
             code = self._stop()
             return Outcome("crashed", None, f"detector process {_describe_exit(code)}", 0.0)
@@ -723,7 +722,7 @@ class Sandbox:
             return Outcome("timeout", None, _past_limit(time_limit_s), seconds)
         return Outcome("ok", out, "", seconds, cpu)
 
-    def run(self, payload: bytes, n_samples: int, time_limit_s: float = 0.0) -> Outcome:
+    def run(self, payload: TrialPayload, n_samples: int, time_limit_s: float = 0.0) -> Outcome:
         """Send one trial and wait for its outcome; the plugin's faults are outcomes, not exceptions."""
         return self.submit(payload) or self.collect(n_samples, time_limit_s)
 
@@ -765,9 +764,71 @@ def _output_from_arrays(arrays: dict[str, np.ndarray], n: int, fault_class: Any 
     return out
 
 
-def trial_payload(observations: Observations, model: NominalModel) -> bytes:
-    """What a detector receives, serialised once per trial; each child unpickles its own copy."""
-    return pickle.dumps((observations, model), protocol=pickle.HIGHEST_PROTOCOL)
+@dataclass(frozen=True)
+class TrialPayload:
+    """A trial as its sandboxes receive it (:func:`trial_payload`): the message's parts, sent in
+    one gathered write, and its size."""
+
+    parts: tuple[Any, ...]
+    nbytes: int
+
+
+_TRIAL_HEAD = struct.Struct("<III")
+
+
+def _split(obj: Any, n: int) -> tuple[dict[str, Any], list[str], list[np.ndarray]]:
+    """A dataclass's fields: the rest, and the names and values of its float64 arrays of ``n``."""
+    rest, names, arrays = {}, [], []
+    for f in dataclasses.fields(obj):
+        v = getattr(obj, f.name)
+        if isinstance(v, np.ndarray) and v.dtype == np.float64 and v.shape == (n,):
+            names.append(f.name)
+            arrays.append(v)
+        else:
+            rest[f.name] = v
+    return rest, names, arrays
+
+
+def trial_payload(observations: Observations, model: NominalModel) -> TrialPayload:
+    """What a detector receives, serialised once per trial for every sandbox that runs it.
+
+    The per-sample float64 arrays of both (the signals, the load terms) travel as the rows of
+    one raw ``(k, n)`` block and everything else as a small pickle: a child rebuilds them with
+    one ``frombuffer`` into its own receive buffer, instead of unpickling ten arrays (that took
+    ~0.2 ms a trial in a child whose caches its detector's run had just evicted).
+    """
+    n = observations.n_samples
+    obs_rest, obs_names, obs_arrays = _split(observations, n)
+    model_rest, model_names, model_arrays = _split(model, n)
+    skeleton = pickle.dumps(
+        (type(observations), obs_rest, obs_names, type(model), model_rest, model_names),
+        protocol=pickle.HIGHEST_PROTOCOL,
+    )
+    arrays = obs_arrays + model_arrays
+    block = np.stack(arrays) if arrays else np.zeros((0, n))
+    # The block starts 8-byte aligned in the child's buffer, which also holds the request's
+    # kind byte in front: the arrays it makes are aligned, as the compiled kernels take them.
+    pad = b"\0" * (-(1 + _TRIAL_HEAD.size + len(skeleton)) % 8)
+    head = _TRIAL_HEAD.pack(len(skeleton) + len(pad), block.shape[0], n)
+    parts = (head, skeleton, pad, block)
+    return TrialPayload(parts, _TRIAL_HEAD.size + len(skeleton) + len(pad) + block.nbytes)
+
+
+def _read_trial(request: memoryview) -> tuple[Observations, NominalModel]:
+    """The child's side of :func:`trial_payload`: ``request`` is the whole message (its kind byte
+    first); the arrays are rows of one block in this child's own buffer."""
+    skeleton_bytes, rows, n = _TRIAL_HEAD.unpack_from(request, 1)
+    at = 1 + _TRIAL_HEAD.size
+    obs_cls, obs_rest, obs_names, model_cls, model_rest, model_names = pickle.loads(
+        request[at : at + skeleton_bytes]
+    )
+    if at + skeleton_bytes + 8 * rows * n != len(request):
+        raise ValueError("trial message length does not match its header")
+    block = np.frombuffer(request, np.float64, rows * n, at + skeleton_bytes).reshape(rows, n)
+    k = len(obs_names)
+    obs = obs_cls(**obs_rest, **dict(zip(obs_names, block[:k], strict=True)))
+    model = model_cls(**model_rest, **dict(zip(model_names, block[k:], strict=True)))
+    return obs, model
 
 
 # One sandbox per detector reference and thread, kept while used: children start once per

@@ -28,7 +28,15 @@ from typing import TYPE_CHECKING, Any
 
 from .. import aot
 from ..defaults import DEFAULT_RUNS, DEFAULT_SCENARIOS, DEFAULT_SEED, DEFAULT_TIME_LIMIT_S
-from ..detect.sandbox import DetectorRef, Outcome, describe, sandbox_for, trial_payload, watch_parent
+from ..detect.sandbox import (
+    DetectorRef,
+    Outcome,
+    TrialPayload,
+    describe,
+    sandbox_for,
+    trial_payload,
+    watch_parent,
+)
 from ..detector import NominalModel
 from ..errors import InputError
 from ..score.results import (
@@ -196,7 +204,7 @@ class _Scoring:
     base: dict[str, Any]
     merge_gap: float
     window: float
-    payload: bytes = b""
+    payload: TrialPayload = TrialPayload((), 0)
     rows: list[dict[str, Any]] = field(default_factory=list)
 
 
@@ -218,7 +226,7 @@ def _score_tasks(tasks: Sequence[Task], trials: Sequence[Any]) -> list[list[dict
             continue
         for c in task.contenders:
             box = sandbox_for(c.ref)
-            queue = id(box) not in failed and box.can_queue(len(s.payload))
+            queue = id(box) not in failed and box.can_queue(s.payload.nbytes)
             early = box.submit(s.payload, scoring_only=True) if queue else _DEFERRED
             if early is not None:  # deferred, or its send failed: nothing more goes there now
                 failed.add(id(box))

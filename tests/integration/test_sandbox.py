@@ -268,6 +268,6 @@ def test_a_trial_that_does_not_fit_the_socket_buffer_is_not_queued() -> None:
     box.start()
     assert box.can_queue(1 << 30)  # nothing pending: the child reads it at once
     assert box.submit(payload, scoring_only=True) is None and box.pending == 1
-    assert box.can_queue(len(payload)) == (len(payload) + 4096 <= box._sndbuf // 2)
+    assert box.can_queue(payload.nbytes) == (payload.nbytes + 4096 <= box._sndbuf // 2)
     assert not box.can_queue(box._sndbuf)
     assert box.collect(trial.observations.n_samples, 30.0).status == "ok" and box.pending == 0

@@ -1,0 +1,93 @@
+"""A trial's message to its sandboxes: what a child rebuilds is what the supervisor sent."""
+
+from __future__ import annotations
+
+import dataclasses
+import socket
+
+import numpy as np
+import pytest
+
+from fddbench import load_scenario
+from fddbench.detect.channel import Channel
+from fddbench.detect.sandbox import _pack, _read_trial, _unpack, trial_payload
+from fddbench.detector import NominalModel, Observations
+from fddbench.sim.simulate import simulate
+
+
+@pytest.fixture(scope="module")
+def sent() -> tuple[Observations, NominalModel]:
+    sc = load_scenario("addsafe-disconnection")
+    trial = simulate(sc, run=3, seed=5)
+    return trial.observations, NominalModel.from_scenario(sc, trial.observations)
+
+
+def _through_channel(kind: bytes, parts: tuple) -> bytearray:
+    """The message as a child receives it: its kind byte first, in a buffer of its own."""
+    a, b = socket.socketpair()
+    tx, rx = Channel(a), Channel(b)
+    try:
+        tx.send(kind, *parts)
+        return rx.recv(1 << 30)
+    finally:
+        tx.close()
+        rx.close()
+
+
+def test_a_child_rebuilds_the_same_observations_and_model(sent) -> None:
+    obs, model = sent
+    payload = trial_payload(obs, model)
+    request = _through_channel(b"s", payload.parts)
+    assert len(request) == 1 + payload.nbytes
+    got_obs, got_model = _read_trial(memoryview(request))
+    assert type(got_obs) is Observations and type(got_model) is NominalModel
+    for f in dataclasses.fields(obs):
+        a, b = getattr(obs, f.name), getattr(got_obs, f.name)
+        assert a.tobytes() == b.tobytes() and a.dtype == b.dtype and a.shape == b.shape
+    for f in dataclasses.fields(model):
+        a, b = getattr(model, f.name), getattr(got_model, f.name)
+        if isinstance(a, np.ndarray):
+            assert a.tobytes() == b.tobytes()
+        else:
+            assert a == b
+    assert got_model.vector.tobytes() == model.vector.tobytes()
+
+
+def test_the_arrays_are_aligned_writeable_and_the_childs_own(sent) -> None:
+    """Aligned and writeable: the compiled kernels take them as they are (no JIT fallback, no
+    copy). The child's own: nothing it does reaches the sender's arrays."""
+    obs, model = sent
+    request = _through_channel(b"r", trial_payload(obs, model).parts)
+    got_obs, got_model = _read_trial(memoryview(request))
+    for a in [*vars(got_obs).values(), got_model.gain, got_model.ch_const]:
+        assert a.flags.aligned and a.flags.writeable and a.flags.c_contiguous
+        assert not any(np.shares_memory(a, b) for b in vars(obs).values())
+    before = obs.y.copy()
+    got_obs.y[:] = 0.0
+    assert np.array_equal(obs.y, before)
+
+
+def test_other_fields_travel_in_the_pickle(sent) -> None:
+    """An array that is not float64 of the trial's length is not a block row, yet arrives."""
+    obs, model = sent
+    odd = dataclasses.replace(model, gain=model.gain[:-1].copy())
+    _, got_model = _read_trial(memoryview(_through_channel(b"s", trial_payload(obs, odd).parts)))
+    assert got_model.gain.tobytes() == odd.gain.tobytes()
+    assert got_model.ch_const.tobytes() == model.ch_const.tobytes()
+
+
+def test_a_cut_message_is_refused(sent) -> None:
+    obs, model = sent
+    request = _through_channel(b"s", trial_payload(obs, model).parts)
+    with pytest.raises(ValueError, match="length"):
+        _read_trial(memoryview(request)[:-8])
+
+
+def test_replies_round_trip_aligned() -> None:
+    arrays = {"alarm": np.arange(7) % 2 == 0, "indicator": np.linspace(0, 1, 7), "scalar": np.array(2.5)}
+    header, got = _unpack(_through_channel(b"", tuple(_pack({"status": "ok", "x": 1}, arrays))))
+    assert header == {"status": "ok", "x": 1}
+    assert set(got) == set(arrays)
+    for k, v in arrays.items():
+        assert got[k].dtype == v.dtype and got[k].shape == v.shape and np.array_equal(got[k], v)
+    assert got["indicator"].flags.aligned
