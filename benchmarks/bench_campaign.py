@@ -7,6 +7,11 @@ median over ROUNDS rounds, and each round measures its own references next to it
 the work per run (below), the campaign at ``--jobs 1`` and ``--jobs 2``, and the anchor. The
 ratio to the anchor is taken within a round, then the median over rounds is printed.
 
+Scaling is printed twice: ``--jobs 2`` over ``--jobs 1`` as they run (a ``--jobs 1`` campaign
+keeps ~1.2 cores busy, its two detectors running side by side in their sandboxes), and over a
+``--jobs 1`` campaign whose processes are all pinned to one core (``pinned_campaign``, in a
+subprocess): N jobs on N cores.
+
 Harness share: the machine's busy CPU time during a campaign that is not *work*. Work is what
 a run needs even without fddbench around it: the compiled plant (``simulate_closed_loop_pair``,
 as campaigns integrate their runs two at a time) and each detector's ``run`` (its own code, in
@@ -159,13 +164,38 @@ def campaign(runs: int, jobs: int) -> tuple[float, float, float, float]:
     return runs / dt, busy / runs, _WORK.value / runs, steal / (dt * (os.cpu_count() or 1))
 
 
+_PINNED = """
+import os, sys, tempfile, time
+os.sched_setaffinity(0, {cores})  # before any process starts: the workers, the sandbox's children
+from fddbench.study.campaign import run_campaign
+sys.path.insert(0, {here!r})
+from bench_campaign import DETECTORS, SCENARIO, busy_core_seconds
+run_campaign(DETECTORS, scenarios=[SCENARIO], runs=2, jobs={jobs})  # compile caches, start the sandbox
+with tempfile.TemporaryDirectory() as d:
+    b0, t0 = busy_core_seconds(), time.perf_counter()
+    run_campaign(DETECTORS, scenarios=[SCENARIO], runs={runs}, jobs={jobs}, out=d)
+    print({runs} / (time.perf_counter() - t0), (busy_core_seconds() - b0) / {runs})
+"""
+
+
+def pinned_campaign(runs: int, jobs: int) -> tuple[float, float] | None:
+    """(runs/s, busy core-seconds per run) of a campaign whose every process is pinned to the
+    first ``jobs`` cores (Linux; None elsewhere or with fewer cores): ``--jobs N`` on N cores."""
+    if not hasattr(os, "sched_setaffinity") or (os.cpu_count() or 1) < jobs:
+        return None
+    code = _PINNED.format(cores=set(range(jobs)), jobs=jobs, runs=runs, here=str(Path(__file__).parent))
+    out = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True).stdout
+    rate, cpu = (float(x) for x in out.split()[-2:])
+    return rate, cpu
+
+
 def main(runs: int = 200, rounds: int = 2) -> None:
     """Print runs/s at 1 and 2 jobs, the harness share, and the ratio to the C anchor."""
     cores = min(2, os.cpu_count() or 1)
     count_work_in_campaigns()
     run_campaign(DETECTORS, scenarios=[SCENARIO], runs=2, jobs=1)  # compile caches, start the sandbox
     work_cpu_per_run(4)
-    keys = ("work", "r1", "r2", "c1", "c2", "w1", "w2", "h1", "h2", "anchor", "ratio")
+    keys = ("work", "r1", "r2", "c1", "c2", "w1", "w2", "h1", "h2", "p1", "pc1", "anchor", "ratio")
     fig: dict[str, list[float]] = {k: [] for k in keys}
     with tempfile.TemporaryDirectory() as build:
         exe = build_anchor(build)
@@ -180,9 +210,15 @@ def main(runs: int = 200, rounds: int = 2) -> None:
                 if cpu > 0:
                     fig[f"h{jobs}"].append(max(0.0, 1 - work / cpu))
                 stolen.append(steal)
+            pinned = pinned_campaign(runs, 1) if cores >= 2 else None
+            if pinned is not None:
+                fig["p1"].append(pinned[0])
+                fig["pc1"].append(pinned[1])
             fig["work"].append(work_cpu_per_run())
             line = f"round {i + 1}: work {1e3 * fig['work'][-1]:.1f}-{1e3 * fig['work'][-2]:.1f} ms CPU/run; "
             line += f"jobs 1 {fig['r1'][-1]:.1f}, jobs 2 {fig['r2'][-1]:.1f} runs/s"
+            if pinned is not None:
+                line += f" (jobs 1 on one core {pinned[0]:.1f})"
             if fig["h2"]:
                 line += f", harness {fig['h1'][-1]:.0%} / {fig['h2'][-1]:.0%}"
             # Time the hypervisor gave to other guests: this VM's drift shows up here.
@@ -215,6 +251,11 @@ def main(runs: int = 200, rounds: int = 2) -> None:
         busy = (med["c2"] * med["r2"]) / (med["c1"] * med["r1"])
         line += f" = busy cores x{busy:.2f} * CPU per run x{med['c1'] / med['c2']:.2f}"
     print(line)
+    if "p1" in med:
+        # --jobs N on N cores: every process of the --jobs 1 campaign pinned to one core, so
+        # that its detectors no longer borrow the second core.
+        print(f"--jobs 1 pinned to one core: {med['p1']:.1f} runs/s, {1e3 * med['pc1']:.1f} ms CPU/run; "
+              f"scaling jobs 2 (two cores) / jobs 1 (one core): {med['r2'] / med['p1']:.2f}x")  # fmt: skip
     if "ratio" in med:
         print(f"C anchor: {med['anchor']:.1f} runs/s on {cores} cores")
         print(f"ratio campaign (--jobs {cores}) / C anchor: {med['ratio']:.2f} "
