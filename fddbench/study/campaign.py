@@ -742,7 +742,7 @@ def _execute(tasks: list[Task], jobs: int | None, scheduler: str | None) -> Iter
             limit = IN_FLIGHT_PER_WORKER * jobs
             queue = _batches(list(pending), limit)
             futures: dict[Any, list[int]] = {}
-            _top_up(pool, futures, queue, pending, limit)
+            submitted_all = _top_up(pool, futures, queue, pending, limit)
             while futures:
                 done, _ = wait(futures, return_when=FIRST_COMPLETED)
                 for fut in done:
@@ -757,7 +757,11 @@ def _execute(tasks: list[Task], jobs: int | None, scheduler: str | None) -> Iter
                         yield from rows
                 if broken:
                     break
-                _top_up(pool, futures, queue, pending, limit)
+                if submitted_all:
+                    # Rows have been written; the workers have the last batches: this process
+                    # would only wait, so it imports what the summary needs now.
+                    _import_summary_modules()
+                submitted_all = _top_up(pool, futures, queue, pending, limit)
         if broken:
             restarts += 1
             if restarts > MAX_POOL_RESTARTS:
@@ -789,13 +793,24 @@ def _top_up(
     queue: Iterator[list[int]],
     pending: dict[int, tuple[Task, ...]],
     limit: int,
-) -> None:
-    """Submit queued batches of work units until ``limit`` are in flight."""
+) -> bool:
+    """Submit queued batches of work units until ``limit`` are in flight; True once the queue
+    is empty."""
     while len(futures) < limit:
         batch = next(queue, None)
         if batch is None:
-            return
+            return True
         futures[pool.submit(execute_units, [pending[i] for i in batch])] = batch
+    return False
+
+
+def _import_summary_modules() -> None:
+    """Import pandas and scipy.stats (~1.1 s together), which the summary needs once the runs
+    are done, while the pool workers run the last of them (once per process: later calls find
+    them imported)."""
+    from ..score import stats, summary  # noqa: F401  (summary imports pandas)
+
+    stats._scipy_stats()
 
 
 def _execute_dask(tasks: list[Task], scheduler: str) -> Iterable[list[dict[str, Any]]]:

@@ -76,7 +76,7 @@ def test_top_up_keeps_a_bounded_number_in_flight() -> None:
     pool, futures = _Pool(), {}
     pending = {i: i * 10 for i in range(1000)}
     queue = campaign._batches(list(pending), 8)
-    campaign._top_up(pool, futures, queue, pending, limit=8)
+    assert campaign._top_up(pool, futures, queue, pending, limit=8) is False  # more to come
     size = campaign.UNITS_PER_BATCH
     assert len(futures) == 8 and pool.submitted[0] == [i * 10 for i in range(size)]
     assert [u for batch in pool.submitted for u in batch] == [i * 10 for i in range(8 * size)]
@@ -84,6 +84,9 @@ def test_top_up_keeps_a_bounded_number_in_flight() -> None:
         del futures[fut]
     campaign._top_up(pool, futures, queue, pending, limit=8)
     assert len(futures) == 8 and len(pool.submitted) == 11
+    futures.clear()
+    assert campaign._top_up(pool, futures, queue, pending, limit=1000) is True  # all submitted
+    assert [u for batch in pool.submitted for u in batch] == [i * 10 for i in range(1000)]
 
 
 def test_batches_cover_every_unit_once_in_order() -> None:
