@@ -740,7 +740,8 @@ def _execute(tasks: list[Task], jobs: int | None, scheduler: str | None) -> Iter
             # A bounded number in flight: 100 000 runs do not become 100 000 futures holding
             # their rows (memory flat in the number of runs).
             limit = IN_FLIGHT_PER_WORKER * jobs
-            queue = _batches(list(pending), limit)
+            # After a worker died, one unit per message too: its batch-mates are not lost with it.
+            queue = _batches(list(pending), limit, UNITS_PER_BATCH if not restarts else 1)
             futures: dict[Any, list[int]] = {}
             submitted_all = _top_up(pool, futures, queue, pending, limit)
             while futures:
@@ -774,10 +775,10 @@ def _execute(tasks: list[Task], jobs: int | None, scheduler: str | None) -> Iter
             pending = dict(enumerate(singles))
 
 
-def _batches(indices: list[int], in_flight: int) -> Iterator[list[int]]:
-    """The work units' indices in consecutive batches of up to :data:`UNITS_PER_BATCH`, fewer
-    when the campaign is too small to keep ``in_flight`` batches of that size going."""
-    size = max(1, min(UNITS_PER_BATCH, len(indices) // max(1, 2 * in_flight)))
+def _batches(indices: list[int], in_flight: int, most: int = UNITS_PER_BATCH) -> Iterator[list[int]]:
+    """The work units' indices in consecutive batches of up to ``most``, fewer when the
+    campaign is too small to keep ``in_flight`` batches of that size going."""
+    size = max(1, min(most, len(indices) // max(1, 2 * in_flight)))
     for k in range(0, len(indices), size):
         yield indices[k : k + size]
 

@@ -78,6 +78,36 @@ def test_a_run_that_fails_to_simulate_does_not_fail_its_partner(monkeypatch) -> 
     assert [r["status"] for r in second] == ["error"] and "made up" in second[0]["message"]
 
 
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="workers inherit the patch by fork")
+def test_a_worker_that_dies_loses_no_run(tmp_path: Path, monkeypatch) -> None:
+    """A pool worker killed once (here on run 17, in a batch of several units) takes its batch
+    and the others in flight with it; they are run again, one unit per message, and every run
+    ends with the rows of an undisturbed campaign."""
+    marker = tmp_path / "died"
+    real = campaign.execute_tasks
+
+    def dies_once(tasks):
+        if any(t.run == 17 for t in tasks) and not marker.exists():
+            marker.touch()
+            os._exit(9)
+        return real(tasks)
+
+    clean = run_campaign(["ekf"], scenarios=["addsafe-nominal"], runs=80, seed=2, jobs=2)
+    batches: list[list[list[int]]] = []
+    real_batches = campaign._batches
+
+    def recorded(*args):
+        batches.append(list(real_batches(*args)))
+        return iter(batches[-1])
+
+    monkeypatch.setattr(campaign, "_batches", recorded)
+    monkeypatch.setattr(campaign, "execute_tasks", dies_once)
+    hit = run_campaign(["ekf"], scenarios=["addsafe-nominal"], runs=80, seed=2, jobs=2)
+    assert marker.exists() and set(hit.runs["status"]) == {"ok"}
+    _same_rows(clean.runs, hit.runs)
+    assert max(len(b) for b in batches[0]) > 1 and all(len(b) == 1 for b in batches[1])
+
+
 def test_work_units_pair_consecutive_runs_of_one_scenario_and_seed() -> None:
     a, b = (campaign.ScenarioRef.of(load_scenario(s)) for s in ("addsafe-nominal", "addsafe-disconnection"))
     tasks = [campaign.Task(ref, run, seed, ()) for ref, run, seed in

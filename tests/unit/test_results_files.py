@@ -96,3 +96,4 @@ def test_batches_cover_every_unit_once_in_order() -> None:
         batches = list(campaign._batches(list(range(n)), in_flight))
         assert [i for b in batches for i in b] == list(range(n))
         assert all(len(b) == size for b in batches[:-1]) and all(0 < len(b) <= size for b in batches)
+    assert all(len(b) == 1 for b in campaign._batches(list(range(100)), 8, most=1))  # after a restart
