@@ -1,10 +1,7 @@
-"""The installed distribution's version, without importing the rest of the package."""
+"""The package's version: the one source of it (``pyproject.toml`` reads it at build time).
 
-from __future__ import annotations
+A constant rather than ``importlib.metadata.version("fddbench")``, which scanned the installed
+distributions at every import of the package (~30 ms of each CLI call and process start).
+"""
 
-from importlib.metadata import PackageNotFoundError, version
-
-try:
-    __version__ = version("fddbench")
-except PackageNotFoundError:  # running from a source tree that was never installed
-    __version__ = "0.0.0"
+__version__ = "0.1.0"

@@ -21,6 +21,11 @@ def test_version() -> None:
 
     res = fddbench("--version")
     assert res.returncode == 0 and res.stdout.strip() == f"fddbench {__version__}"
+    # The module's constant is what the build wrote into the installed metadata (pyproject
+    # reads it): one version, wherever it is asked for.
+    from importlib.metadata import version
+
+    assert version("fddbench") == __version__
 
 
 def test_help_keeps_units_and_shows_flags_as_flags() -> None:
