@@ -165,21 +165,17 @@ def campaign(runs: int, jobs: int) -> tuple[float, float, float, float]:
 
 
 _PINNED = """
-import os, sys, tempfile, time
+import os, sys
 os.sched_setaffinity(0, {cores})  # before any process starts: the workers, the sandbox's children
-from fddbench.study.campaign import run_campaign
 sys.path.insert(0, {here!r})
-from bench_campaign import DETECTORS, SCENARIO, busy_core_seconds
+from bench_campaign import DETECTORS, SCENARIO, campaign, run_campaign
 run_campaign(DETECTORS, scenarios=[SCENARIO], runs=2, jobs={jobs})  # compile caches, start the sandbox
-with tempfile.TemporaryDirectory() as d:
-    b0, t0 = busy_core_seconds(), time.perf_counter()
-    run_campaign(DETECTORS, scenarios=[SCENARIO], runs={runs}, jobs={jobs}, out=d)
-    print({runs} / (time.perf_counter() - t0), (busy_core_seconds() - b0) / {runs})
+print(*campaign({runs}, {jobs})[:2])
 """
 
 
 def pinned_campaign(runs: int, jobs: int) -> tuple[float, float] | None:
-    """(runs/s, busy core-seconds per run) of a campaign whose every process is pinned to the
+    """(runs/s, busy core-seconds per run) of :func:`campaign` with every process pinned to the
     first ``jobs`` cores (Linux; None elsewhere or with fewer cores): ``--jobs N`` on N cores."""
     if not hasattr(os, "sched_setaffinity") or (os.cpu_count() or 1) < jobs:
         return None
