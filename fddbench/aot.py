@@ -52,11 +52,20 @@ _KINDS: dict[str, str] = {
     "a2": "f8[:,::1]",
     "m1": "b1[::1]",
     "m2": "b1[:,::1]",
+    "l1": "i8[::1]",
+    "l2": "i8[:,::1]",
     "f": "f8",
     "i": "i8",
     "b": "b1",
 }
-_ARRAY_KINDS = {"a1": (np.float64, 1), "a2": (np.float64, 2), "m1": (np.bool_, 1), "m2": (np.bool_, 2)}
+_ARRAY_KINDS = {
+    "a1": (np.float64, 1),
+    "a2": (np.float64, 2),
+    "m1": (np.bool_, 1),
+    "m2": (np.bool_, 2),
+    "l1": (np.int64, 1),
+    "l2": (np.int64, 2),
+}
 
 
 @dataclass(frozen=True)
@@ -113,6 +122,12 @@ EXTENSIONS: dict[str, tuple[str, tuple[Export, ...]]] = {
                 "fddbench.sim.kernels:first_order_recursion",
                 ("f", "f", "a1", "f", "i"),
                 "f8[::1]",
+            ),
+            Export(
+                "spawned_seed_words",
+                "fddbench.sim.kernels:spawned_seed_words",
+                ("l1", "l2"),
+                "i8",
             ),
             Export(
                 "score_counts",
@@ -207,7 +222,7 @@ def kernel(name: str) -> Callable[..., Any]:
     ----------
     name : str
         ``run_filter``, ``simulate_closed_loop``, ``simulate_closed_loop_pair``,
-        ``first_order_recursion`` or ``score_counts``.
+        ``first_order_recursion``, ``spawned_seed_words`` or ``score_counts``.
 
     Returns
     -------

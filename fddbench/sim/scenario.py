@@ -26,6 +26,7 @@ from .distributions import Distribution, parse_distribution
 from .envelope import FlightEnvelope, parse_flight
 from .faults import Fault, FaultDraw, parse_fault
 from .profiles import CommandProfile, parse_profile
+from .streams import run_streams
 from .tables import Table, read_toml_file
 
 #: Parameters a scenario may make uncertain; each draw is a multiplicative factor on the nominal.
@@ -187,7 +188,8 @@ class RunSpec:
     turbulence_sigma_rad: float
     fault: FaultDraw
     factors: dict[str, float]
-    streams: tuple[np.random.SeedSequence, ...]
+    #: Seed sequences of the run's generators (:func:`fddbench.sim.streams.run_streams`).
+    streams: tuple[np.random.bit_generator.ISeedSequence, ...]
 
     @property
     def fault_time_s(self) -> float | None:
@@ -468,10 +470,11 @@ def _fastest_mode(plant: PlantParams) -> float:
     return worst
 
 
-def _generator(stream: np.random.SeedSequence) -> np.random.Generator:
+def _generator(stream: np.random.bit_generator.ISeedSequence) -> np.random.Generator:
     # What default_rng(stream) builds (PCG64 seeded by the stream), without its argument
     # checks: a run makes six or seven of these.
-    return np.random.Generator(np.random.PCG64(stream))
+    # numpy takes any ISeedSequence (its stubs say SeedSequence only).
+    return np.random.Generator(np.random.PCG64(stream))  # type: ignore[arg-type]
 
 
 def run_seed_sequence(master_seed: int, run: int) -> np.random.SeedSequence:
@@ -500,7 +503,7 @@ def draw(scenario: Scenario, run: int, seed: int) -> RunSpec:
     """
     if run < 0:
         raise ValueError("run index must be >= 0")
-    streams = tuple(run_seed_sequence(seed, run).spawn(len(_STREAMS)))
+    streams = run_streams(seed, run, len(_STREAMS))
     rng = _generator(streams[_STREAMS.index("parameters")])
     # Draw every listed factor in a fixed order so adding a key changes only its own value.
     factors = {

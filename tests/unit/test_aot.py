@@ -104,6 +104,15 @@ def test_compiled_scorer_is_the_jit_bit_for_bit() -> None:
 
 
 @needs_build
+def test_compiled_seed_words_are_the_jit_bit_for_bit() -> None:
+    compiled, jit = _pair("spawned_seed_words")
+    for entropy in ([42, 0, 0, 0, 7], [2**32 - 1, 5, 0, 0, 3, 1], [1, 2, 3, 4, 5, 6, 9]):
+        got, ref = np.zeros((7, 4), np.int64), np.ones((7, 4), np.int64)
+        assert compiled(np.array(entropy, np.int64), got) == jit(np.array(entropy, np.int64), ref) == 7
+        assert np.array_equal(got, ref)
+
+
+@needs_build
 @pytest.mark.parametrize(
     "scenario", ["addsafe-disconnection", "addsafe-jamming", "addsafe-pressure-loss", "addsafe-runaway"]
 )
@@ -176,6 +185,9 @@ def test_arguments_it_was_not_compiled_for_go_to_the_jit(monkeypatch) -> None:
         (np.zeros((3, 4), order="F"), "a2", False),
         (np.zeros(3, dtype=bool), "m1", True),
         (np.zeros(3), "m1", False),
+        (np.zeros((3, 4), np.int64), "l2", True),
+        (np.zeros(3, np.int64), "l1", True),
+        (np.zeros(3, np.int32), "l1", False),
         (1.5, "f", True),
         (np.float64(1.5), "f", True),
         (2, "f", True),
