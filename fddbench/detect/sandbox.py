@@ -789,6 +789,24 @@ def _split(obj: Any, n: int) -> tuple[dict[str, Any], list[str], list[np.ndarray
     return rest, names, arrays
 
 
+#: The last trial skeleton pickled here: its key, its parts (kept alive, so that the ids in
+#: the key are not reused) and its bytes.
+_LAST_PICKLED: list[Any] = [None, None, b""]
+_PLAIN = (float, int, bool, str, type(None))
+
+
+def _skeleton_key(parts: tuple[Any, ...]) -> tuple[Any, ...]:
+    """What a skeleton's pickle depends on: the classes and field names, each plain value by
+    type and value, any other value (the frozen nominal parameters) by identity."""
+    obs_cls, obs_rest, obs_names, model_cls, model_rest, model_names = parts
+    values = tuple(
+        (k, type(v), v) if type(v) in _PLAIN else (k, id(v))
+        for rest in (obs_rest, model_rest)
+        for k, v in rest.items()
+    )
+    return (obs_cls, tuple(obs_names), model_cls, tuple(model_names), values)
+
+
 def trial_payload(observations: Observations, model: NominalModel) -> TrialPayload:
     """What a detector receives, serialised once per trial for every sandbox that runs it.
 
@@ -800,12 +818,13 @@ def trial_payload(observations: Observations, model: NominalModel) -> TrialPaylo
     n = observations.n_samples
     obs_rest, obs_names, obs_arrays = _split(observations, n)
     model_rest, model_names, model_arrays = _split(model, n)
-    skeleton = pickle.dumps(
-        (type(observations), obs_rest, obs_names, type(model), model_rest, model_names),
-        protocol=pickle.HIGHEST_PROTOCOL,
-    )
+    fields = (type(observations), obs_rest, obs_names, type(model), model_rest, model_names)
+    key = _skeleton_key(fields)
+    if key != _LAST_PICKLED[0]:  # the trials of one scenario share it: pickled once
+        _LAST_PICKLED[:] = [key, fields, pickle.dumps(fields, protocol=pickle.HIGHEST_PROTOCOL)]
+    skeleton = _LAST_PICKLED[2]
     arrays = obs_arrays + model_arrays
-    block = np.stack(arrays) if arrays else np.zeros((0, n))
+    block = np.array(arrays) if arrays else np.zeros((0, n))  # np.stack, without its checks
     # The block starts 8-byte aligned in the child's buffer, which also holds the request's
     # kind byte in front: the arrays it makes are aligned, as the compiled kernels take them.
     pad = b"\0" * (-(1 + _TRIAL_HEAD.size + len(skeleton)) % 8)
@@ -814,14 +833,21 @@ def trial_payload(observations: Observations, model: NominalModel) -> TrialPaylo
     return TrialPayload(parts, _TRIAL_HEAD.size + len(skeleton) + len(pad) + block.nbytes)
 
 
+#: The last trial skeleton a child unpickled: its bytes and its objects.
+_LAST_SKELETON: list[Any] = [b"", None]
+
+
 def _read_trial(request: memoryview) -> tuple[Observations, NominalModel]:
     """The child's side of :func:`trial_payload`: ``request`` is the whole message (its kind byte
     first); the arrays are rows of one block in this child's own buffer."""
     skeleton_bytes, rows, n = _TRIAL_HEAD.unpack_from(request, 1)
     at = 1 + _TRIAL_HEAD.size
-    obs_cls, obs_rest, obs_names, model_cls, model_rest, model_names = pickle.loads(
-        request[at : at + skeleton_bytes]
-    )
+    skeleton = bytes(request[at : at + skeleton_bytes])  # bytes compare with memcmp
+    if skeleton != _LAST_SKELETON[0]:
+        # The trials of one scenario share their skeleton (the classes, the nominal parameters,
+        # frozen dataclasses and floats): it is unpickled once, not once a trial.
+        _LAST_SKELETON[:] = [skeleton, pickle.loads(skeleton)]
+    obs_cls, obs_rest, obs_names, model_cls, model_rest, model_names = _LAST_SKELETON[1]
     if at + skeleton_bytes + 8 * rows * n != len(request):
         raise ValueError("trial message length does not match its header")
     block = np.frombuffer(request, np.float64, rows * n, at + skeleton_bytes).reshape(rows, n)

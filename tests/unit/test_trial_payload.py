@@ -91,3 +91,36 @@ def test_replies_round_trip_aligned() -> None:
     for k, v in arrays.items():
         assert got[k].dtype == v.dtype and got[k].shape == v.shape and np.array_equal(got[k], v)
     assert got["indicator"].flags.aligned
+
+
+def test_a_new_skeleton_is_read_anew(sent) -> None:
+    """A child keeps the last skeleton it unpickled: the next trial of the same scenario
+    reuses it, and any trial whose skeleton differs gets its own."""
+    obs, model = sent
+    other = dataclasses.replace(model, position_noise_m=model.position_noise_m * 2)
+    got = []
+    for m in (model, model, other, model):
+        got.append(_read_trial(memoryview(_through_channel(b"s", trial_payload(obs, m).parts)))[1])
+    assert [g.position_noise_m for g in got] == [model.position_noise_m] * 2 + [
+        other.position_noise_m,
+        model.position_noise_m,
+    ]
+    assert got[0].plant is got[1].plant and got[0] is not got[1]
+    assert got[1].plant == got[2].plant == model.plant
+
+
+def test_a_skeleton_is_pickled_again_when_anything_in_it_changes(sent) -> None:
+    obs, model = sent
+    variants = [
+        model,
+        dataclasses.replace(model, position_noise_m=model.position_noise_m * 2),
+        dataclasses.replace(model, quantisation_step_m=0.0),
+        dataclasses.replace(model, quantisation_step_m=0),  # equal, of another type
+        dataclasses.replace(model, plant=dataclasses.replace(model.plant)),  # an equal copy
+        dataclasses.replace(model, sample_period=0.02),
+        model,
+    ]
+    for m in variants:
+        got = _read_trial(memoryview(_through_channel(b"s", trial_payload(obs, m).parts)))[1]
+        for f in ("position_noise_m", "quantisation_step_m", "sample_period", "plant", "flight"):
+            assert getattr(got, f) == getattr(m, f) and type(getattr(got, f)) is type(getattr(m, f))
