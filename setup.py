@@ -23,10 +23,15 @@ def aot_extensions() -> list:
     try:
         from fddbench.aot import extensions
 
-        return extensions()
+        exts = extensions()
     except Exception as exc:  # the JIT is the fallback: never fail the install for this
         print(f"fddbench: ahead-of-time kernels skipped ({type(exc).__name__}: {exc})", file=sys.stderr)
         return []
+    for ext in exts:
+        # Optional: an extension that failed to build is not copied into an editable install
+        # (setuptools copies every non-optional one, and fails on the missing file).
+        ext.optional = True
+    return exts
 
 
 class OptionalBuildExt(build_ext):

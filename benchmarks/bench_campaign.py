@@ -80,35 +80,59 @@ def work_cpu_per_run(n: int = 20) -> float:
     return (plant[0] + time.process_time() - t0) / n
 
 
-#: CPU seconds of work done by a campaign's processes (shared memory: forked workers add to it).
-_WORK = multiprocessing.Value("d", 0.0)
+#: CPU seconds counted in a campaign's processes, by part (shared memory: forked workers add to
+#: it): the work (plant kernels, detectors' run) and the harness parts that can be timed where
+#: they run. The rest of the machine's busy time is the sandbox messages (both sides), the CSV,
+#: the pool and the OS.
+PARTS = ("plant", "detectors", "simulation", "scoring", "summary")
+_COUNTS = multiprocessing.Array("d", len(PARTS))
 
 
-def _count_work(seconds: float) -> None:
-    with _WORK.get_lock():
-        _WORK.value += seconds
+def _count(part: str, seconds: float) -> None:
+    with _COUNTS.get_lock():
+        _COUNTS[PARTS.index(part)] += seconds
+
+
+def _timed(inner, part: str):
+    def timed(*args, **kwargs):
+        t0 = time.thread_time()
+        try:
+            return inner(*args, **kwargs)
+        finally:
+            _count(part, time.thread_time() - t0)
+
+    return timed
 
 
 def count_work_in_campaigns() -> None:
-    """Make every campaign process add its work to ``_WORK``: the plant kernels' CPU time (the
-    workers are forked from this process and inherit the wrappers) and each detector's ``run``
-    CPU time, which its sandbox child measures and reports with the run's outcome."""
+    """Make every campaign process count its CPU time by part into ``_COUNTS``. The workers are
+    forked from this process and inherit the wrappers; each sandbox child measures its
+    detector's ``run`` and reports it with the run's outcome.
+
+    - plant: the compiled plant kernels;
+    - detectors: each detector's ``run``;
+    - simulation: the simulation around the plant kernels (draws, command, noise, records);
+    - scoring: the rows (metrics, the output checks);
+    - summary: reading the CSV back and the summary's intervals.
+    """
+    import fddbench.score.summary as summary_module
+    import fddbench.study.campaign as campaign_module
+
     for name in ("simulate_closed_loop", "simulate_closed_loop_pair"):
-        inner = getattr(simulate_module, name)
-
-        def timed(*args, _inner=inner):
-            t0 = time.thread_time()
-            out = _inner(*args)
-            _count_work(time.thread_time() - t0)
-            return out
-
-        setattr(simulate_module, name, timed)
+        setattr(simulate_module, name, _timed(getattr(simulate_module, name), "plant"))
+    # The simulation's time includes its plant kernel's: subtracted in campaign().
+    for name in ("simulate_pair", "simulate"):
+        setattr(campaign_module, name, _timed(getattr(campaign_module, name), "simulation"))
+    campaign_module._row = _timed(campaign_module._row, "scoring")
+    sandbox_module._output_from_arrays = _timed(sandbox_module._output_from_arrays, "scoring")
+    campaign_module.read_runs_frame = _timed(campaign_module.read_runs_frame, "summary")
+    summary_module.summarise = _timed(summary_module.summarise, "summary")
     collect = sandbox_module.Sandbox.collect
 
     def counted(self, *args, **kwargs):
         outcome = collect(self, *args, **kwargs)
         if outcome.status == "ok" and math.isfinite(outcome.cpu_seconds):
-            _count_work(outcome.cpu_seconds)
+            _count("detectors", outcome.cpu_seconds)
         return outcome
 
     sandbox_module.Sandbox.collect = counted
@@ -151,17 +175,21 @@ def anchor_runs_per_s(exe: Path, cores: int) -> float:
     return cores / (200_000 / (10 * P) + 2 * 20_000 / E)
 
 
-def campaign(runs: int, jobs: int) -> tuple[float, float, float, float]:
+def campaign(runs: int, jobs: int) -> tuple[float, float, float, float, dict[str, float]]:
     """(runs/s, busy core-seconds per run, work CPU seconds per run counted in the campaign,
-    stolen share of the cores) of one campaign."""
+    stolen share of the cores, CPU seconds per run of each part of :data:`PARTS`) of one
+    campaign; the simulation's part excludes its plant kernels."""
     with tempfile.TemporaryDirectory() as d:
-        _WORK.value = 0.0
+        _COUNTS[:] = [0.0] * len(PARTS)
         busy0, steal0 = _cpu_times()
         t0 = time.perf_counter()
         run_campaign(DETECTORS, scenarios=[SCENARIO], runs=runs, jobs=jobs, out=d)
         dt = time.perf_counter() - t0
         busy, steal = (b - a for a, b in zip((busy0, steal0), _cpu_times(), strict=True))
-    return runs / dt, busy / runs, _WORK.value / runs, steal / (dt * (os.cpu_count() or 1))
+    parts = {k: v / runs for k, v in zip(PARTS, _COUNTS[:], strict=True)}
+    parts["simulation"] -= parts["plant"]
+    work = parts["plant"] + parts["detectors"]
+    return runs / dt, busy / runs, work, steal / (dt * (os.cpu_count() or 1)), parts
 
 
 _PINNED = """
@@ -199,7 +227,10 @@ def main(runs: int = 200, rounds: int = 2) -> None:
             fig["work"].append(work_cpu_per_run())
             stolen = []
             for jobs in (1, 2):
-                rate, cpu, work, steal = campaign(runs, jobs)
+                rate, cpu, work, steal, parts = campaign(runs, jobs)
+                for k in ("simulation", "scoring", "summary"):
+                    if cpu > 0:
+                        fig.setdefault(f"{k}{jobs}", []).append(parts[k] / cpu)
                 fig[f"r{jobs}"].append(rate)
                 fig[f"c{jobs}"].append(cpu)
                 fig[f"w{jobs}"].append(work)
@@ -239,6 +270,13 @@ def main(runs: int = 200, rounds: int = 2) -> None:
             line += ", ".join(f"{h:.0%}" for h in fig[f"h{jobs}"])
             line += f"; work {1e3 * med[f'w{jobs}']:.1f} ms counted in the campaign;"
             line += f" {max(0.0, 1 - med['work'] / cpu):.0%} with the work measured alone)"
+            # The parts timed where they run; the rest is the sandbox messages on both sides
+            # (payloads, sends, receives, the children's loop), the CSV, the pool and the OS.
+            shares = {k: med[f"{k}{jobs}"] for k in ("simulation", "scoring", "summary")}
+            rest = med[f"h{jobs}"] - sum(shares.values())
+            line += "\n           harness by part (share of the busy CPU): "
+            line += ", ".join(f"{k} {v:.1%}" for k, v in shares.items())
+            line += f", the rest (sandbox messages, CSV, pool, OS) {rest:.1%}"
         print(line)
     line = f"scaling jobs 2 / jobs 1: {med['r2'] / med['r1']:.2f}x"
     if med["c1"] > 0 and med["c2"] > 0:
