@@ -243,14 +243,24 @@ def output_problem(out: object, n: int) -> str | None:
         isinstance(out.fault_class, str) and 0 < len(out.fault_class) <= 64
     ):
         return f"fault_class must be a short string naming a fault kind, got {out.fault_class!r}"
-    for name, arr in out.arrays().items():
-        a = np.asarray(arr)
-        if a.ndim == 0 or a.shape[0] != n:
-            return f"{name} has shape {a.shape}, expected ({n}, ...)"
-        if a.dtype != bool and not np.all(np.isfinite(a)):
-            first = int(np.argmax(~np.isfinite(a).reshape(n, -1).all(axis=1)))
-            return f"{name} contains NaN or inf (first at sample {first})"
+    with np.errstate(over="ignore"):  # a sum of finite values may overflow (_all_finite)
+        for name, arr in out.arrays().items():
+            a = np.asarray(arr)
+            if a.ndim == 0 or a.shape[0] != n:
+                return f"{name} has shape {a.shape}, expected ({n}, ...)"
+            if a.dtype != bool and not _all_finite(a):
+                first = int(np.argmax(~np.isfinite(a).reshape(n, -1).all(axis=1)))
+                return f"{name} contains NaN or inf (first at sample {first})"
     return None
+
+
+def _all_finite(a: np.ndarray) -> bool:
+    """``np.all(np.isfinite(a))``; for floats, first from their sum (nan and inf propagate into
+    it, so a finite sum means finite values), which allocates nothing: only a sum that is not
+    finite (a bad value, or an overflow) needs the element-wise check."""
+    if a.dtype.kind == "f" and math.isfinite(np.add.reduce(a, axis=None)):
+        return True
+    return bool(np.isfinite(a).all())
 
 
 def persistence_samples(persistence_s: float, sample_period: float) -> int:

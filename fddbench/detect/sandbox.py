@@ -173,7 +173,11 @@ def _pack(header: dict[str, Any], arrays: dict[str, np.ndarray] | None = None) -
     items = sorted((arrays or {}).items(), key=lambda kv: kv[1].dtype.kind != "f")
     data = [np.ascontiguousarray(v) for _, v in items]
     layout = [[k, _DTYPE_NAMES[d.dtype], list(v.shape)] for (k, v), d in zip(items, data, strict=True)]
-    head = json.dumps({**header, "_arrays": layout}, default=str).encode()
+    body = {**header, "_arrays": layout}
+    try:  # json's shared encoder: without arguments, json.dumps builds no encoder per call
+        head = json.dumps(body).encode()
+    except TypeError:  # a value JSON has no type for (a plugin's fault_class, ...): as text
+        head = json.dumps(body, default=str).encode()
     head += b" " * (-(4 + len(head)) % 8)
     return [_LENGTH.pack(len(head)), head, *data]
 

@@ -62,3 +62,28 @@ def test_summary_isolation_rate_with_interval_and_confusion_counts() -> None:
     ]
     assert confusion_matrix(_rows([None, None])).empty
     assert "isolation_rate" not in summarise_group(_rows([None]))
+
+
+@pytest.mark.parametrize(
+    ("bad", "message"),
+    [
+        (None, None),
+        (np.nan, "contains NaN or inf (first at sample 2)"),
+        (np.inf, "contains NaN or inf (first at sample 2)"),
+        (-np.inf, "contains NaN or inf (first at sample 2)"),
+    ],
+)
+def test_non_finite_values_are_found_wherever_they_are(bad, message) -> None:
+    est = np.array([1.0, 2.0, 3.0, 4.0])
+    states = np.ones((4, 3))
+    if bad is not None:
+        states[2, 1] = bad
+    out = DetectorOutput(alarm=np.zeros(4, bool), indicator=np.zeros(4), estimate=est, states=states)
+    got = output_problem(out, 4)
+    assert got == (None if message is None else f"states {message}")
+
+
+def test_finite_values_whose_sum_overflows_are_accepted() -> None:
+    big = np.full(4, 1e308)  # the sum is inf; every value is finite
+    out = DetectorOutput(alarm=np.zeros(4, bool), indicator=big, estimate=np.float32([3e38] * 4))
+    assert output_problem(out, 4) is None
