@@ -20,6 +20,9 @@ simulation's Python set-up, the sandbox messages, checks of the outputs, scoring
 pool. The work is counted inside each campaign (the plant kernels' CPU time in the workers, the
 CPU time of each ``run`` as its sandbox reports it), so that the share does not move with the
 VM's drift; the work of the same runs measured alone, in one process, is printed beside it.
+The harness is then split into the parts timed where they run (``PARTS``: the simulation
+around the plant kernels, the scoring rows with the output checks, the summary) and the rest
+(the sandbox messages on both sides, the CSV, the pool, the OS).
 
 The anchor's formula (its README): seconds per run = 200 000 / (10 P) + 2 x 20 000 / E,
 with P the C plant's samples/s (10 RK4 steps each) and E its EKF steps/s; runs/s on c cores =
