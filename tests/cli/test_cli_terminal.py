@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import io
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -26,6 +28,21 @@ def test_version() -> None:
     from importlib.metadata import version
 
     assert version("fddbench") == __version__
+
+
+def test_listing_imports_no_heavy_module() -> None:
+    """Start-up: ``list`` needs neither the summary's modules nor pydantic (typer 0.29 imports
+    it for every parameter's coercion, ~0.2 s a call: pyproject keeps typer below 0.29)."""
+    code = (
+        "import sys\n"
+        "from fddbench.cli.app import main\n"
+        "sys.argv = ['fddbench', 'list', 'detectors']\n"
+        "try:\n    main()\nexcept SystemExit:\n    pass\n"
+        "heavy = ('pydantic', 'pandas', 'scipy.stats', 'matplotlib', 'numba', 'distributed')\n"
+        "print('heavy:', sorted(m for m in heavy if m in sys.modules))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip().splitlines()[-1] == "heavy: []"
 
 
 def test_help_keeps_units_and_shows_flags_as_flags() -> None:
