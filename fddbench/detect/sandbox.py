@@ -793,9 +793,9 @@ def _split(obj: Any, n: int) -> tuple[dict[str, Any], list[str], list[np.ndarray
     return rest, names, arrays
 
 
-#: The last trial skeleton pickled here: its key, its parts (kept alive, so that the ids in
-#: the key are not reused) and its bytes.
-_LAST_PICKLED: list[Any] = [None, None, b""]
+#: The last trial skeleton pickled here: (its key, its parts, kept alive so that the ids in
+#: the key are not reused, its bytes), replaced whole.
+_LAST_PICKLED: list[Any] = [None]
 _PLAIN = (float, int, bool, str, type(None))
 
 
@@ -824,9 +824,11 @@ def trial_payload(observations: Observations, model: NominalModel) -> TrialPaylo
     model_rest, model_names, model_arrays = _split(model, n)
     fields = (type(observations), obs_rest, obs_names, type(model), model_rest, model_names)
     key = _skeleton_key(fields)
-    if key != _LAST_PICKLED[0]:  # the trials of one scenario share it: pickled once
-        _LAST_PICKLED[:] = [key, fields, pickle.dumps(fields, protocol=pickle.HIGHEST_PROTOCOL)]
-    skeleton = _LAST_PICKLED[2]
+    last = _LAST_PICKLED[0]  # one read: another thread (a Dask worker's) may replace it
+    if last is None or last[0] != key:  # the trials of one scenario share it: pickled once
+        last = (key, fields, pickle.dumps(fields, protocol=pickle.HIGHEST_PROTOCOL))
+        _LAST_PICKLED[0] = last
+    skeleton = last[2]
     arrays = obs_arrays + model_arrays
     block = np.array(arrays) if arrays else np.zeros((0, n))  # np.stack, without its checks
     # The block starts 8-byte aligned in the child's buffer, which also holds the request's
@@ -837,8 +839,8 @@ def trial_payload(observations: Observations, model: NominalModel) -> TrialPaylo
     return TrialPayload(parts, _TRIAL_HEAD.size + len(skeleton) + len(pad) + block.nbytes)
 
 
-#: The last trial skeleton a child unpickled: its bytes and its objects.
-_LAST_SKELETON: list[Any] = [b"", None]
+#: The last trial skeleton a child unpickled: (its bytes, its objects), replaced whole.
+_LAST_SKELETON: list[Any] = [None]
 
 
 def _read_trial(request: memoryview) -> tuple[Observations, NominalModel]:
@@ -847,11 +849,13 @@ def _read_trial(request: memoryview) -> tuple[Observations, NominalModel]:
     skeleton_bytes, rows, n = _TRIAL_HEAD.unpack_from(request, 1)
     at = 1 + _TRIAL_HEAD.size
     skeleton = bytes(request[at : at + skeleton_bytes])  # bytes compare with memcmp
-    if skeleton != _LAST_SKELETON[0]:
+    last = _LAST_SKELETON[0]
+    if last is None or last[0] != skeleton:
         # The trials of one scenario share their skeleton (the classes, the nominal parameters,
         # frozen dataclasses and floats): it is unpickled once, not once a trial.
-        _LAST_SKELETON[:] = [skeleton, pickle.loads(skeleton)]
-    obs_cls, obs_rest, obs_names, model_cls, model_rest, model_names = _LAST_SKELETON[1]
+        last = (skeleton, pickle.loads(skeleton))
+        _LAST_SKELETON[0] = last
+    obs_cls, obs_rest, obs_names, model_cls, model_rest, model_names = last[1]
     if at + skeleton_bytes + 8 * rows * n != len(request):
         raise ValueError("trial message length does not match its header")
     block = np.frombuffer(request, np.float64, rows * n, at + skeleton_bytes).reshape(rows, n)

@@ -124,3 +124,34 @@ def test_a_skeleton_is_pickled_again_when_anything_in_it_changes(sent) -> None:
         got = _read_trial(memoryview(_through_channel(b"s", trial_payload(obs, m).parts)))[1]
         for f in ("position_noise_m", "quantisation_step_m", "sample_period", "plant", "flight"):
             assert getattr(got, f) == getattr(m, f) and type(getattr(got, f)) is type(getattr(m, f))
+
+
+def test_threads_get_their_own_skeletons(sent) -> None:
+    """A Dask worker may run several tasks in threads: a payload never takes another thread's
+    skeleton, and a read never another message's. A stress test: the caches are replaced whole
+    and read once (race-free by construction), and threads switch here as often as they can."""
+    import sys
+    import threading
+
+    obs, model = sent
+    models = [dataclasses.replace(model, position_noise_m=model.position_noise_m * (k + 1)) for k in range(4)]
+    wrong: list[int] = []
+
+    def work(k: int) -> None:
+        for _ in range(200):
+            message = b"s" + b"".join(bytes(p) for p in trial_payload(obs, models[k]).parts)
+            got = _read_trial(memoryview(bytearray(message)))[1]
+            if got.position_noise_m != models[k].position_noise_m:
+                wrong.append(k)
+
+    interval = sys.getswitchinterval()
+    sys.setswitchinterval(1e-6)  # switch threads as often as possible
+    try:
+        threads = [threading.Thread(target=work, args=(k,)) for k in range(4)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+    finally:
+        sys.setswitchinterval(interval)
+    assert not wrong
