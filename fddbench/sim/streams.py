@@ -25,7 +25,8 @@ _WORD = 0xFFFFFFFF
 
 
 class SpawnedStream(ISeedSequence):
-    """Child ``index`` of ``SeedSequence(entropy, spawn_key=(run,))``, with its PCG64 seed known.
+    """``SeedSequence(entropy, spawn_key=spawn_key)``, a child of a run's seed sequence, with
+    its PCG64 seed known.
 
     ``generate_state(4, np.uint64)``, the request of PCG64, returns the seed computed by
     :func:`run_streams`; any other request is answered by numpy's own child.
@@ -62,6 +63,11 @@ def _words(value: int) -> list[int]:
             return out
 
 
+def _natural(value: Any) -> bool:
+    """A non-negative integer (Python's or numpy's; not a bool, not a float)."""
+    return isinstance(value, int | np.integer) and not isinstance(value, bool) and bool(value >= 0)
+
+
 def run_streams(master_seed: int, run: int, count: int) -> tuple[Any, ...]:
     """The first ``count`` children of ``SeedSequence(master_seed, spawn_key=(run,))``.
 
@@ -81,7 +87,7 @@ def run_streams(master_seed: int, run: int, count: int) -> tuple[Any, ...]:
         compiled, else numpy's ``SeedSequence`` children; they give the same generators.
     """
     fill = compiled("spawned_seed_words")
-    if fill is None or master_seed < 0 or run < 0:  # numpy's path, and its errors
+    if fill is None or not (_natural(master_seed) and _natural(run)):  # numpy's path and errors
         return tuple(np.random.SeedSequence(master_seed, spawn_key=(run,)).spawn(count))
     master_seed, run = int(master_seed), int(run)
     entropy = _words(master_seed)

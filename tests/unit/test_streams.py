@@ -83,6 +83,9 @@ def test_a_draw_is_the_same_with_numpys_streams(monkeypatch) -> None:
         np.testing.assert_array_equal(a.standard_normal(20), b.standard_normal(20))
 
 
-def test_negative_seeds_fail_as_numpy_fails() -> None:
+def test_seeds_numpy_refuses_fail_as_numpy_fails() -> None:
     with pytest.raises(ValueError):
         run_streams(-1, 0, 7)
+    with pytest.raises(TypeError):
+        run_streams(3.7, 0, 7)  # never rounded to another seed
+    assert [s.spawn_key for s in run_streams(np.int64(42), np.int32(3), 2)] == [(3, 0), (3, 1)]
