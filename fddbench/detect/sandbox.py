@@ -848,6 +848,8 @@ def _read_trial(request: memoryview) -> tuple[Observations, NominalModel]:
     first); the arrays are rows of one block in this child's own buffer."""
     skeleton_bytes, rows, n = _TRIAL_HEAD.unpack_from(request, 1)
     at = 1 + _TRIAL_HEAD.size
+    if at + skeleton_bytes + 8 * rows * n != len(request):
+        raise ValueError("trial message length does not match its header")
     skeleton = bytes(request[at : at + skeleton_bytes])  # bytes compare with memcmp
     last = _LAST_SKELETON[0]
     if last is None or last[0] != skeleton:
@@ -856,8 +858,6 @@ def _read_trial(request: memoryview) -> tuple[Observations, NominalModel]:
         last = (skeleton, pickle.loads(skeleton))
         _LAST_SKELETON[0] = last
     obs_cls, obs_rest, obs_names, model_cls, model_rest, model_names = last[1]
-    if at + skeleton_bytes + 8 * rows * n != len(request):
-        raise ValueError("trial message length does not match its header")
     block = np.frombuffer(request, np.float64, rows * n, at + skeleton_bytes).reshape(rows, n)
     k = len(obs_names)
     obs = obs_cls(**obs_rest, **dict(zip(obs_names, block[:k], strict=True)))

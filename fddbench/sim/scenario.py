@@ -477,15 +477,6 @@ def _generator(stream: np.random.bit_generator.ISeedSequence) -> np.random.Gener
     return np.random.Generator(np.random.PCG64(stream))  # type: ignore[arg-type]
 
 
-def run_seed_sequence(master_seed: int, run: int) -> np.random.SeedSequence:
-    """Seed of run ``run``: child ``run`` of ``SeedSequence(master_seed).spawn``.
-
-    Built directly from the spawn key, so run i is the same whichever runs are computed and in
-    whatever order or process.
-    """
-    return np.random.SeedSequence(master_seed, spawn_key=(run,))
-
-
 def draw(scenario: Scenario, run: int, seed: int) -> RunSpec:
     """Monte Carlo draw of run ``run`` for master seed ``seed``.
 

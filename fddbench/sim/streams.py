@@ -63,13 +63,22 @@ def _words(value: int) -> list[int]:
             return out
 
 
+def run_seed_sequence(master_seed: int, run: int) -> np.random.SeedSequence:
+    """Seed of run ``run``: child ``run`` of ``SeedSequence(master_seed).spawn``.
+
+    Built directly from the spawn key, so run i is the same whichever runs are computed and in
+    whatever order or process.
+    """
+    return np.random.SeedSequence(master_seed, spawn_key=(run,))
+
+
 def _natural(value: Any) -> bool:
     """A non-negative integer (Python's or numpy's; not a bool, not a float)."""
     return isinstance(value, int | np.integer) and not isinstance(value, bool) and bool(value >= 0)
 
 
 def run_streams(master_seed: int, run: int, count: int) -> tuple[Any, ...]:
-    """The first ``count`` children of ``SeedSequence(master_seed, spawn_key=(run,))``.
+    """The first ``count`` children of :func:`run_seed_sequence` ``(master_seed, run)``.
 
     Parameters
     ----------
@@ -88,7 +97,7 @@ def run_streams(master_seed: int, run: int, count: int) -> tuple[Any, ...]:
     """
     fill = compiled("spawned_seed_words")
     if fill is None or not (_natural(master_seed) and _natural(run)):  # numpy's path and errors
-        return tuple(np.random.SeedSequence(master_seed, spawn_key=(run,)).spawn(count))
+        return tuple(run_seed_sequence(master_seed, run).spawn(count))
     master_seed, run = int(master_seed), int(run)
     entropy = _words(master_seed)
     entropy += [0] * (_POOL_WORDS - len(entropy))  # a spawned sequence pads its entropy

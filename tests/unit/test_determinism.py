@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from fddbench import draw, load_scenario, simulate
-from fddbench.sim.scenario import run_seed_sequence
 from fddbench.sim.simulate import simulate_pair
+from fddbench.sim.streams import run_seed_sequence
 
 
 def _y(run: int) -> np.ndarray:
