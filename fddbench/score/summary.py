@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from .stats import bootstrap_interval, clustered_rate_interval, p95, wilson_interval
+from .stats import bootstrap_intervals, clustered_rate_interval, p95, wilson_interval
 
 SUMMARY_COLUMNS = (
     "scenario",
@@ -114,8 +114,9 @@ def summarise_group(g: pd.DataFrame) -> dict[str, Any]:
         row.update(isolated_runs=len(named), isolation_rate=right / len(named), isolation_rate_lo=lo,
                    isolation_rate_hi=hi)  # fmt: skip
     if delays.size:
-        for name, fn in (("median", np.median), ("mean", np.mean), ("p95", p95)):
-            lo, hi = bootstrap_interval(delays, fn)
+        stats = (("median", np.median), ("mean", np.mean), ("p95", p95))
+        intervals = bootstrap_intervals(delays, [fn for _, fn in stats])
+        for (name, fn), (lo, hi) in zip(stats, intervals, strict=True):
             row[f"delay_{name}_s"] = float(fn(delays))
             row[f"delay_{name}_lo_s"], row[f"delay_{name}_hi_s"] = lo, hi
     conv = pd.to_numeric(fault.get("convergence_time_s"), errors="coerce").dropna() if len(fault) else []

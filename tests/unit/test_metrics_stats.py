@@ -10,6 +10,7 @@ from hypothesis import strategies as st
 from fddbench.score import metrics as m
 from fddbench.score.stats import (
     bootstrap_interval,
+    bootstrap_intervals,
     clustered_rate_interval,
     poisson_rate_interval,
     wilson_interval,
@@ -198,3 +199,32 @@ def test_vectorised_bootstrap_equals_the_one_resample_at_a_time_path() -> None:
     for fn in (np.median, np.mean, p95):
         slow = bootstrap_interval(v, lambda x, fn=fn: float(fn(x)))  # not in the vectorised list
         assert bootstrap_interval(v, fn) == slow
+
+
+@pytest.mark.parametrize("n", [2, 3, 40, 401])
+def test_joint_bootstrap_gives_each_statistics_own_interval_bit_for_bit(n: int) -> None:
+    from scipy import stats
+
+    from fddbench.score.stats import _batch, p95
+
+    v = np.random.default_rng(n).gamma(2.0, 0.5, n)
+    fns = [np.median, np.mean, p95]
+    joint = bootstrap_intervals(v, fns)
+    for fn, got in zip(fns, joint, strict=True):
+        alone = stats.bootstrap(
+            (v,), fn, n_resamples=2000, method="percentile", vectorized=True, batch=_batch(n),
+            rng=np.random.default_rng(0),
+        ).confidence_interval  # fmt: skip
+        assert got == (float(alone.low), float(alone.high)) == bootstrap_interval(v, fn)
+    # A statistic without ``axis`` in the set: every one is then evaluated resample by resample.
+    mixed = bootstrap_intervals(v, [np.median, lambda x: float(np.max(x))])
+    assert mixed[0] == joint[0]
+    assert mixed[1] == bootstrap_interval(v, lambda x: float(np.max(x)))
+
+
+def test_joint_bootstrap_of_too_few_or_equal_values() -> None:
+    from fddbench.score.stats import p95
+
+    few = bootstrap_intervals(np.array([1.0, np.nan]), [np.median, np.mean])
+    assert len(few) == 2 and np.isnan(few).all()
+    assert bootstrap_intervals(np.full(5, 2.5), [np.median, p95]) == [(2.5, 2.5), (2.5, 2.5)]
