@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -114,7 +115,11 @@ def summarise_group(g: pd.DataFrame) -> dict[str, Any]:
         row.update(isolated_runs=len(named), isolation_rate=right / len(named), isolation_rate_lo=lo,
                    isolation_rate_hi=hi)  # fmt: skip
     if delays.size:
-        stats = (("median", np.median), ("mean", np.mean), ("p95", p95))
+        stats: tuple[tuple[str, Callable[..., Any]], ...] = (
+            ("median", np.median),
+            ("mean", np.mean),
+            ("p95", p95),
+        )
         intervals = bootstrap_intervals(delays, [fn for _, fn in stats])
         for (name, fn), (lo, hi) in zip(stats, intervals, strict=True):
             row[f"delay_{name}_s"] = float(fn(delays))
