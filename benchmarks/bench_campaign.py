@@ -21,8 +21,10 @@ pool. The work is counted inside each campaign (the plant kernels' CPU time in t
 CPU time of each ``run`` as its sandbox reports it), so that the share does not move with the
 VM's drift; the work of the same runs measured alone, in one process, is printed beside it.
 The harness is then split into the parts timed where they run (``PARTS``: the simulation
-around the plant kernels, the scoring rows with the output checks, the summary) and the rest
-(the sandbox messages on both sides, the CSV, the pool, the OS).
+around the plant kernels, the scoring rows with the output checks, the summary, the CSV, the
+sandbox children's work around ``run``) and the rest (the supervisors' side of the sandbox
+messages, the pool, the OS). The first four are the goal's list (simulation bookkeeping,
+scoring, CSV) and are printed as such; the children and the rest are the price of the sandbox.
 
 The anchor's formula (its README): seconds per run = 200 000 / (10 P) + 2 x 20 000 / E,
 with P the C plant's samples/s (10 RK4 steps each) and E its EKF steps/s; runs/s on c cores =
@@ -87,7 +89,10 @@ def work_cpu_per_run(n: int = 20) -> float:
 #: it): the work (plant kernels, detectors' run) and the harness parts that can be timed where
 #: they run. The rest of the machine's busy time is the sandbox messages (both sides), the CSV,
 #: the pool and the OS.
-PARTS = ("plant", "detectors", "simulation", "scoring", "summary")
+PARTS = ("plant", "detectors", "simulation", "scoring", "summary", "csv", "children")
+#: The harness parts printed, in order: the first four are the goal's list (simulation
+#: bookkeeping, scoring, CSV), ``children`` the sandbox children's own work around ``run``.
+HARNESS_PARTS = ("simulation", "scoring", "summary", "csv", "children")
 _COUNTS = multiprocessing.Array("d", len(PARTS))
 
 
@@ -116,7 +121,10 @@ def count_work_in_campaigns() -> None:
     - detectors: each detector's ``run``;
     - simulation: the simulation around the plant kernels (draws, command, noise, records);
     - scoring: the rows (metrics, the output checks);
-    - summary: reading the CSV back and the summary's intervals.
+    - summary: reading the CSV back and the summary's intervals;
+    - csv: writing the rows to ``runs.csv`` and sorting it;
+    - children: each sandbox child's CPU time around its detector's ``run`` (receiving and
+      reading the trial, checking the inputs, packing the output), as the child reports it.
     """
     import fddbench.score.summary as summary_module
     import fddbench.study.campaign as campaign_module
@@ -130,12 +138,16 @@ def count_work_in_campaigns() -> None:
     sandbox_module._output_from_arrays = _timed(sandbox_module._output_from_arrays, "scoring")
     campaign_module.read_runs_frame = _timed(campaign_module.read_runs_frame, "summary")
     summary_module.summarise = _timed(summary_module.summarise, "summary")
+    campaign_module.sort_rows_file = _timed(campaign_module.sort_rows_file, "csv")
+    campaign_module.RowWriter.write = _timed(campaign_module.RowWriter.write, "csv")
     collect = sandbox_module.Sandbox.collect
 
     def counted(self, *args, **kwargs):
         outcome = collect(self, *args, **kwargs)
         if outcome.status == "ok" and math.isfinite(outcome.cpu_seconds):
             _count("detectors", outcome.cpu_seconds)
+            if math.isfinite(outcome.child_cpu_seconds):
+                _count("children", max(0.0, outcome.child_cpu_seconds - outcome.cpu_seconds))
         return outcome
 
     sandbox_module.Sandbox.collect = counted
@@ -231,7 +243,7 @@ def main(runs: int = 200, rounds: int = 2) -> None:
             stolen = []
             for jobs in (1, 2):
                 rate, cpu, work, steal, parts = campaign(runs, jobs)
-                for k in ("simulation", "scoring", "summary"):
+                for k in HARNESS_PARTS:
                     if cpu > 0:
                         fig.setdefault(f"{k}{jobs}", []).append(parts[k] / cpu)
                 fig[f"r{jobs}"].append(rate)
@@ -273,13 +285,16 @@ def main(runs: int = 200, rounds: int = 2) -> None:
             line += ", ".join(f"{h:.0%}" for h in fig[f"h{jobs}"])
             line += f"; work {1e3 * med[f'w{jobs}']:.1f} ms counted in the campaign;"
             line += f" {max(0.0, 1 - med['work'] / cpu):.0%} with the work measured alone)"
-            # The parts timed where they run; the rest is the sandbox messages on both sides
-            # (payloads, sends, receives, the children's loop), the CSV, the pool and the OS.
-            shares = {k: med[f"{k}{jobs}"] for k in ("simulation", "scoring", "summary")}
+            # The parts timed where they run; the rest is the supervisors' side of the sandbox
+            # messages (payloads, sends, receives), the pool, the sandboxes' sends and the OS.
+            shares = {k: med[f"{k}{jobs}"] for k in HARNESS_PARTS}
             rest = med[f"h{jobs}"] - sum(shares.values())
+            listed = sum(shares[k] for k in HARNESS_PARTS[:4])
             line += "\n           harness by part (share of the busy CPU): "
             line += ", ".join(f"{k} {v:.1%}" for k, v in shares.items())
-            line += f", the rest (sandbox messages, CSV, pool, OS) {rest:.1%}"
+            line += f", the rest (supervisors' sandbox messages, pool, OS) {rest:.1%}"
+            line += f"\n           the goal's list (simulation bookkeeping, scoring, CSV): {listed:.1%}"
+            line += f"; the sandbox (children + the rest): {med[f'h{jobs}'] - listed:.1%}"
         print(line)
     line = f"scaling jobs 2 / jobs 1: {med['r2'] / med['r1']:.2f}x"
     if med["c1"] > 0 and med["c2"] > 0:

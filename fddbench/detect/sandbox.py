@@ -41,6 +41,7 @@ import numpy as np
 
 from ..detector import DetectorOutput, NominalModel, Observations, output_problem
 from ..errors import InputError
+from . import slots as shared_slots
 from .channel import Channel
 
 #: How often a child checks that its supervisor is alive [s].
@@ -50,6 +51,9 @@ MAX_MESSAGE_BYTES = 1 << 30
 #: Send buffer asked for a sandbox's socket [bytes] (the system caps it: ``net.core.wmem_max``).
 QUEUE_BUFFER_BYTES = 4 << 20
 _PRELOAD = ["numpy", "fddbench.detector", "fddbench.detect.registry"]
+#: Whether trials' arrays go to the children through shared memory when the system allows
+#: (:mod:`fddbench.detect.slots`); else through the socket, inline.
+SHARED_TRIALS = shared_slots.AVAILABLE
 
 
 @dataclass(frozen=True)
@@ -72,6 +76,9 @@ class Outcome:
     seconds: float
     #: CPU time of the child process during ``run`` [s] (NaN when the child did not report it).
     cpu_seconds: float = float("nan")
+    #: CPU time of the child process since its previous output [s]: ``run`` and the sandbox's
+    #: own work around it (receiving, reading, checking, packing), for the campaign benchmark.
+    child_cpu_seconds: float = float("nan")
 
 
 class SandboxError(InputError):
@@ -218,16 +225,26 @@ def _output_arrays(out: Any, scoring_only: bool) -> dict[str, np.ndarray]:
     return arrays
 
 
-def _digest(obs: Observations, model: NominalModel) -> list[bytes]:
+def _digest(obs: Observations, model: NominalModel, block: np.ndarray | None = None) -> list[bytes]:
     """The inputs' bytes, to tell a detector that changed them (a contract violation).
 
-    A copy compared byte for byte: exact, and ~10x cheaper than checksumming them twice.
+    A copy compared byte for byte: exact, and ~10x cheaper than checksumming them twice. The
+    rows of a trial slot's ``block`` are left out: the slot's reference mapping checks them
+    (:meth:`fddbench.detect.slots.SlotReader.changed`), without a copy.
     """
-    return [a.tobytes() for a in (*vars(obs).values(), model.gain, model.ch_const)]
+    arrays = (*vars(obs).values(), model.gain, model.ch_const)
+    if block is None:
+        return [a.tobytes() for a in arrays]
+    flat = block.base
+    return [a.tobytes() for a in arrays if not (isinstance(a, np.ndarray) and a.base is flat)]
 
 
-def _serve(conn: Any, ref: DetectorRef) -> None:
-    """Child main loop: build the detector, then answer requests until told to stop."""
+def _serve(conn: Any, ref: DetectorRef, slots_fd: int | None = None) -> None:
+    """Child main loop: build the detector, then answer requests until told to stop.
+
+    ``slots_fd``: a read-only descriptor of the supervisor's trial slots
+    (:mod:`fddbench.detect.slots`), for trials whose arrays come in a slot, not inline.
+    """
     watch_peer(conn.fileno())
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the supervisor's to handle
     from .registry import load_detector_class, make_detector, resolve_tuning
@@ -263,27 +280,48 @@ def _serve(conn: Any, ref: DetectorRef) -> None:
             "ok": False,
             "error": [ref.detector, "", f"cannot build the detector: {_one_line(exc)}", None],
         }
+    reader = None
+    if slots_fd is not None and info["ok"]:
+        try:
+            reader = shared_slots.SlotReader(slots_fd)
+        except (OSError, ValueError):  # cannot map it: the supervisor sends every trial inline
+            reader = None
+        info["slots"] = reader is not None
     conn.send(*_pack(info))
     if not info["ok"]:
         return
+    replied = time.process_time()
     while True:
         try:
             request = memoryview(conn.recv(MAX_MESSAGE_BYTES))
         except (EOFError, OSError):
             return
         kind = bytes(request[:1])
+        token, changed = None, False
         try:
-            if kind in (b"r", b"s"):
-                obs, model = _read_trial(request)  # views of this child's own buffer
-                before = _digest(obs, model)
+            if kind in (b"r", b"s", b"R", b"S"):
+                if kind in (b"R", b"S"):  # the arrays in a slot of the shared file
+                    if reader is None:
+                        raise RuntimeError("a trial in shared memory, but no shared file")
+                    obs, model, block, token = _read_slot_trial(request, reader)
+                else:  # inline: views of this child's own receive buffer
+                    obs, model = _read_trial(request)
+                    block = None
+                before = _digest(obs, model, block)
                 c0, t0 = time.process_time(), time.perf_counter()
                 out = det.run(obs, model)
                 seconds, cpu = time.perf_counter() - t0, time.process_time() - c0
-                if _digest(obs, model) != before:
+                changed = _digest(obs, model, block) != before
+                if token is not None and reader is not None and block is not None:
+                    changed = reader.changed(block, token) or changed
+                if changed:
                     raise RuntimeError("the detector modified its observations or model in place")
                 fault_class = getattr(out, "fault_class", None)
                 head = {"status": "ok", "seconds": seconds, "cpu_seconds": cpu, "fault_class": fault_class}
-                reply = _pack(head, _output_arrays(out, kind == b"s"))
+                arrays = _output_arrays(out, kind in (b"s", b"S"))
+                now = time.process_time()  # everything but the send: it is counted next time
+                head["child_cpu_seconds"], replied = now - replied, now
+                reply = _pack(head, arrays)
             elif kind == b"f":  # a fresh instance
                 det = build()
                 reply = _pack({"status": "ok"})
@@ -294,6 +332,10 @@ def _serve(conn: Any, ref: DetectorRef) -> None:
                 return
         except BaseException as exc:  # SystemExit and KeyboardInterrupt included: the run's error
             reply = _pack({"status": "error", "message": _one_line(exc)})
+        if token is not None and reader is not None:
+            # Before the reply: once it is read, the supervisor may write this slot again.
+            obs = model = block = out = arrays = None  # type: ignore[assignment]
+            reader.release(token, changed)
         conn.send(*reply)
 
 
@@ -387,7 +429,7 @@ def zygote_main(path: str, parent: int | None = None) -> None:
                 sel.register(client, selectors.EVENT_READ)
                 continue
             try:
-                msg, fds, _, _ = socket.recv_fds(sock, 1 << 16, 1)
+                msg, fds, _, _ = socket.recv_fds(sock, 1 << 16, 2)
             except OSError:
                 msg, fds = b"", []
             if not msg:
@@ -410,11 +452,12 @@ def zygote_main(path: str, parent: int | None = None) -> None:
                     typing.cast(socket.socket, k.fileobj).close()
                 code = 0
                 try:
-                    _serve(Channel(fds[0]), ref)
+                    _serve(Channel(fds[0]), ref, fds[1] if len(fds) > 1 else None)
                 except BaseException:
                     code = 1
                 os._exit(code)
-            os.close(fds[0])
+            for fd in fds:
+                os.close(fd)
             running.add(pid)
             sock.sendall(str(pid).encode())
 
@@ -463,11 +506,12 @@ class _Zygote:
             time.sleep(0.005)
         return path
 
-    def fork(self, ref: DetectorRef, child_fd: int) -> int:
+    def fork(self, ref: DetectorRef, fds: list[int]) -> int:
+        """Fork a child for ``ref``; ``fds``: its end of the socket, then its trial slots' file."""
         import socket
 
         with self.lock:
-            socket.send_fds(self.sock, [b"s" + pickle.dumps(ref)], [child_fd])
+            socket.send_fds(self.sock, [b"s" + pickle.dumps(ref)], fds)
             return int(self.sock.recv(64))
 
     def exit_code(self, pid: int, wait: bool = False) -> int | None:
@@ -556,14 +600,27 @@ class Sandbox:
         self._pending: deque[float] = deque()
         self._last_reply = 0.0
         self._sndbuf = 0
+        #: The shared file whose slots carry the trials' arrays (None: every trial inline), and
+        #: whether the running child maps it.
+        self._slots: shared_slots.TrialSlots | None = None
+        self._use_slots = False
 
-    def can_queue(self, nbytes: int) -> bool:
-        """Whether a trial payload of ``nbytes`` can be sent now without the send ever waiting
-        on the child's current run: the child reads a trial only after answering the one
-        before, so a queued trial must fit whole in the socket's buffer (the kernel takes a
-        message of up to half of ``SO_SNDBUF`` at once). A child with nothing pending reads at
-        once: anything goes."""
-        return not self._pending or nbytes + 4096 <= self._sndbuf // 2
+    def can_queue(self, payload: TrialPayload | int) -> bool:
+        """Whether a trial (its payload, or an inline payload of that many bytes) can be sent now
+        without the send ever waiting on the child's current run.
+
+        A child with nothing pending reads at once: anything goes. A trial in a slot needs a
+        free slot (fewer than :data:`~fddbench.detect.slots.SLOTS` pending). An inline trial
+        must fit whole in the socket's buffer, as the child reads a trial only after answering
+        the one before (the kernel takes a message of up to half of ``SO_SNDBUF`` at once).
+        """
+        if not self._pending:
+            return True
+        if isinstance(payload, TrialPayload):
+            if self._use_slots and shared_slots.TrialSlots.fits(payload.block):
+                return len(self._pending) < shared_slots.SLOTS
+            payload = payload.nbytes
+        return payload + 4096 <= self._sndbuf // 2
 
     @property
     def pending(self) -> int:
@@ -593,13 +650,19 @@ class Sandbox:
         except OSError:
             pass
         self._sndbuf = mine.getsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF)
+        if self._slots is None and SHARED_TRIALS:
+            try:  # kept for the sandbox's life: a restarted child maps the same file
+                self._slots = shared_slots.TrialSlots()
+            except OSError:  # no memory files here: every trial goes inline
+                self._slots = None
+        fds = [theirs.fileno()] + ([self._slots.child_fd] if self._slots is not None else [])
         try:
             self._zygote = _zygote()
-            self._pid = self._zygote.fork(self.ref, theirs.fileno())
+            self._pid = self._zygote.fork(self.ref, fds)
         except (OSError, ValueError):  # the zygote died: start a new one, once
             _forget_zygote()
             self._zygote = _zygote()
-            self._pid = self._zygote.fork(self.ref, theirs.fileno())
+            self._pid = self._zygote.fork(self.ref, fds)
         theirs.close()
         self._conn = Channel(mine)
         got = self._receive(None)
@@ -614,11 +677,15 @@ class Sandbox:
             source, key, problem, allowed = (None if v is None else str(v) for v in info["error"])
             raise SandboxError(source or self.ref.detector, key or "", problem or "error", allowed)
         self.info = info
+        self._use_slots = self._slots is not None and bool(info.get("slots"))
         return info
 
     def close(self) -> None:
-        """Stop the child."""
+        """Stop the child and free its trial slots."""
         self._stop()
+        if self._slots is not None:
+            self._slots.close()
+            self._slots = None
 
     def _alive(self) -> bool:
         return (
@@ -629,6 +696,7 @@ class Sandbox:
         """Kill the child if it still runs; return its exit code (negative: the signal)."""
         pid, self._pid, self.info = self._pid, None, None
         self._pending.clear()
+        self._use_slots = False
         if self._conn is not None:
             self._conn.close()
             self._conn = None
@@ -680,8 +748,16 @@ class Sandbox:
         # detector's construction, its code identity) is not its run, and took over 1 s on a
         # loaded machine.
         sent = time.perf_counter()
+        slots = self._slots if self._use_slots else None
         try:
-            self._conn.send(b"s" if scoring_only else b"r", *payload.parts)
+            if slots is not None and slots.fits(payload.block) and len(self._pending) < shared_slots.SLOTS:
+                # The arrays into the next slot, the rest (header, skeleton, slot) through the
+                # socket: the child maps the slot instead of receiving ~160 kB and copying it.
+                offset = slots.put(payload.block)  # type: ignore[arg-type]
+                head, skeleton, pad = payload.parts[:3]
+                self._conn.send(b"S" if scoring_only else b"R", head, skeleton, pad, _OFFSET.pack(offset))
+            else:
+                self._conn.send(b"s" if scoring_only else b"r", *payload.parts)
         except (OSError, ValueError):
             code = self._stop()
             return Outcome("crashed", None, f"detector process {_describe_exit(code)}", 0.0)
@@ -718,13 +794,14 @@ class Sandbox:
             out = _output_from_arrays(arrays, n_samples, header.get("fault_class"))
             seconds = float(header.get("seconds", elapsed))
             cpu = float(header.get("cpu_seconds", math.nan))
+            child_cpu = float(header.get("child_cpu_seconds", math.nan))
         except (ValueError, TypeError) as exc:
             return Outcome("error", None, str(exc), elapsed)
         if 0 < time_limit_s < seconds:
             # A reply that was already waiting when this process looked, late (a loaded machine
             # or a queued trial): the run itself took too long, whenever its reply was read.
             return Outcome("timeout", None, _past_limit(time_limit_s), seconds)
-        return Outcome("ok", out, "", seconds, cpu)
+        return Outcome("ok", out, "", seconds, cpu, child_cpu)
 
     def run(self, payload: TrialPayload, n_samples: int, time_limit_s: float = 0.0) -> Outcome:
         """Send one trial and wait for its outcome; the plugin's faults are outcomes, not exceptions."""
@@ -775,9 +852,13 @@ class TrialPayload:
 
     parts: tuple[Any, ...]
     nbytes: int
+    #: The ``(k, n)`` block of the per-sample arrays (the last part), for a trial slot.
+    block: np.ndarray | None = None
 
 
 _TRIAL_HEAD = struct.Struct("<III")
+#: A trial slot's offset in the shared file, after the skeleton of a ``R`` / ``S`` request.
+_OFFSET = struct.Struct("<Q")
 
 
 def _split(obj: Any, n: int) -> tuple[dict[str, Any], list[str], list[np.ndarray]]:
@@ -836,7 +917,7 @@ def trial_payload(observations: Observations, model: NominalModel) -> TrialPaylo
     pad = b"\0" * (-(1 + _TRIAL_HEAD.size + len(skeleton)) % 8)
     head = _TRIAL_HEAD.pack(len(skeleton) + len(pad), block.shape[0], n)
     parts = (head, skeleton, pad, block)
-    return TrialPayload(parts, _TRIAL_HEAD.size + len(skeleton) + len(pad) + block.nbytes)
+    return TrialPayload(parts, _TRIAL_HEAD.size + len(skeleton) + len(pad) + block.nbytes, block)
 
 
 #: The last trial skeleton a child unpickled: (its bytes, its objects), replaced whole.
@@ -850,15 +931,41 @@ def _read_trial(request: memoryview) -> tuple[Observations, NominalModel]:
     at = 1 + _TRIAL_HEAD.size
     if at + skeleton_bytes + 8 * rows * n != len(request):
         raise ValueError("trial message length does not match its header")
-    skeleton = bytes(request[at : at + skeleton_bytes])  # bytes compare with memcmp
+    block = np.frombuffer(request, np.float64, rows * n, at + skeleton_bytes).reshape(rows, n)
+    return _build_trial(_skeleton(request[at : at + skeleton_bytes]), block)
+
+
+def _read_slot_trial(
+    request: memoryview, reader: shared_slots.SlotReader
+) -> tuple[Observations, NominalModel, np.ndarray, Any]:
+    """The child's side of a trial whose arrays are in a slot (see :meth:`Sandbox.submit`): the
+    message holds the header, the skeleton and the slot's offset. Returns the trial, its block
+    (in the detector's private mapping) and the slot's token for ``reader``."""
+    skeleton_bytes, rows, n = _TRIAL_HEAD.unpack_from(request, 1)
+    at = 1 + _TRIAL_HEAD.size
+    if at + skeleton_bytes + _OFFSET.size != len(request):
+        raise ValueError("trial message length does not match its header")
+    (offset,) = _OFFSET.unpack_from(request, at + skeleton_bytes)
+    objects = _skeleton(request[at : at + skeleton_bytes])
+    block, token = reader.block(offset, rows, n)
+    obs, model = _build_trial(objects, block)
+    return obs, model, block, token
+
+
+def _skeleton(data: memoryview) -> tuple[Any, ...]:
+    """A trial's skeleton: unpickled once per scenario (its trials share it), then cached."""
+    skeleton = bytes(data)  # bytes compare with memcmp
     last = _LAST_SKELETON[0]
     if last is None or last[0] != skeleton:
         # The trials of one scenario share their skeleton (the classes, the nominal parameters,
         # frozen dataclasses and floats): it is unpickled once, not once a trial.
         last = (skeleton, pickle.loads(skeleton))
         _LAST_SKELETON[0] = last
-    obs_cls, obs_rest, obs_names, model_cls, model_rest, model_names = last[1]
-    block = np.frombuffer(request, np.float64, rows * n, at + skeleton_bytes).reshape(rows, n)
+    return last[1]
+
+
+def _build_trial(objects: tuple[Any, ...], block: np.ndarray) -> tuple[Observations, NominalModel]:
+    obs_cls, obs_rest, obs_names, model_cls, model_rest, model_names = objects
     k = len(obs_names)
     obs = obs_cls(**obs_rest, **dict(zip(obs_names, block[:k], strict=True)))
     model = model_cls(**model_rest, **dict(zip(model_names, block[k:], strict=True)))
@@ -906,6 +1013,8 @@ def _after_fork_in_child() -> None:
     for sb in _SANDBOXES.values():
         if sb._conn is not None:
             sb._conn.close()
+        if sb._slots is not None:
+            sb._slots.close()
     _SANDBOXES.clear()
     if _ZYGOTE is not None:
         _ZYGOTE.sock.close()

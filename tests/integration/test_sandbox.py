@@ -271,3 +271,78 @@ def test_a_trial_that_does_not_fit_the_socket_buffer_is_not_queued() -> None:
     assert box.can_queue(payload.nbytes) == (payload.nbytes + 4096 <= box._sndbuf // 2)
     assert not box.can_queue(box._sndbuf)
     assert box.collect(trial.observations.n_samples, 30.0).status == "ok" and box.pending == 0
+
+
+@pytest.fixture(params=["shared", "inline"])
+def transport(request, monkeypatch) -> str:
+    """Trials' arrays through the shared slots (where the system has them) or the socket."""
+    from fddbench.detect import slots
+
+    if request.param == "inline":
+        monkeypatch.setattr(slots.TrialSlots, "fits", staticmethod(lambda block: False))
+    elif not slots.AVAILABLE:  # pragma: no cover - Linux has memory files
+        pytest.skip("no memory files on this system")
+    return request.param
+
+
+def _trials(n: int, seed: int = 3) -> list:
+    from fddbench.detect.sandbox import trial_payload
+    from fddbench.detector import NominalModel
+    from fddbench.sim.scenario import load_scenario
+    from fddbench.sim.simulate import simulate
+
+    sc = load_scenario(SCEN[0])
+    out = []
+    for run in range(n):
+        trial = simulate(sc, run=run, seed=seed)
+        out.append(
+            (trial, trial_payload(trial.observations, NominalModel.from_scenario(sc, trial.observations)))
+        )
+    return out
+
+
+@pytest.mark.parametrize("queued", [1, 2])
+def test_plugins_that_keep_write_or_echo_their_inputs_get_each_trials_own_inputs(
+    transport: str, queued: int
+) -> None:
+    """More trials than slots, one or two queued at a time: a plugin that keeps views of past
+    inputs never sees them change; one that wrote into its inputs gets an error row, and true
+    inputs ever after (its own slot's next trial included); an output that views the input is
+    that input."""
+    from fddbench.detect import slots
+    from fddbench.detect.sandbox import Sandbox
+
+    trials = _trials(2 * slots.SLOTS + 1)
+    for name in ("KeepsItsInputs", "MutatesOnce", "EchoesItsInput"):
+        box = Sandbox(DetectorRef(f"{HOSTILE}:{name}"))
+        try:
+            box.start()
+            uses = box._use_slots and slots.TrialSlots.fits(trials[0][1].block)
+            assert uses == (transport == "shared")
+            outcomes = []
+            for i in range(0, len(trials), queued):
+                group = trials[i : i + queued]
+                for _, payload in group:
+                    assert box.can_queue(payload) and box.submit(payload, scoring_only=True) is None
+                outcomes += [box.collect(t.observations.n_samples, 30.0) for t, _ in group]
+        finally:
+            box.close()
+        for k, ((trial, _), got) in enumerate(zip(trials, outcomes, strict=True)):
+            if name == "MutatesOnce" and k == 0:
+                assert got.status == "error" and "modified its observations" in got.message
+                continue
+            assert got.status == "ok", (name, k, got.message)
+            if name != "KeepsItsInputs":
+                assert got.output.indicator.tobytes() == trial.observations.y.tobytes(), (name, k)
+
+
+def test_campaign_rows_are_the_same_through_shared_slots_or_the_socket(monkeypatch) -> None:
+    from fddbench.detect import slots
+
+    kw = {"runs": 5, "seed": 8}
+    cols = lambda f: f.drop(columns=["detector_s_per_sample"])  # noqa: E731 - wall-clock times
+    shared = [cols(run_campaign(["ekf", "aekf"], SCEN, jobs=j, **kw).runs) for j in (1, 2)]
+    monkeypatch.setattr(slots.TrialSlots, "fits", staticmethod(lambda block: False))
+    inline = cols(run_campaign(["ekf", "aekf"], SCEN, jobs=2, **kw).runs)
+    pd.testing.assert_frame_equal(shared[0], inline)
+    pd.testing.assert_frame_equal(shared[1], inline)
