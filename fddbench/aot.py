@@ -59,12 +59,12 @@ _KINDS: dict[str, str] = {
     "b": "b1",
 }
 _ARRAY_KINDS = {
-    "a1": (np.float64, 1),
-    "a2": (np.float64, 2),
-    "m1": (np.bool_, 1),
-    "m2": (np.bool_, 2),
-    "l1": (np.int64, 1),
-    "l2": (np.int64, 2),
+    "a1": (np.dtype(np.float64), 1),
+    "a2": (np.dtype(np.float64), 2),
+    "m1": (np.dtype(np.bool_), 1),
+    "m2": (np.dtype(np.bool_), 2),
+    "l1": (np.dtype(np.int64), 1),
+    "l2": (np.dtype(np.int64), 2),
 }
 
 
@@ -156,13 +156,12 @@ def _conforms(args: tuple[Any, ...], kinds: tuple[str, ...]) -> bool:
     for value, kind in zip(args, kinds, strict=True):
         spec = _ARRAY_KINDS.get(kind)
         if spec is not None:
+            # ``carray``: C-contiguous, aligned and writeable, in one look at the flags.
             if not (
                 isinstance(value, np.ndarray)
                 and value.dtype == spec[0]
                 and value.ndim == spec[1]
-                and value.flags.c_contiguous
-                and value.flags.writeable
-                and value.flags.aligned
+                and value.flags.carray
             ):
                 return False
         elif kind == "b":

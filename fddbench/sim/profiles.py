@@ -11,7 +11,7 @@ import csv
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -37,12 +37,26 @@ class CommandProfile(ABC):
         """An upper bound of ``|x_cmd|`` [m], used to check the stroke."""
 
 
+#: The last fade-in computed: (its key, the read-only fade), replaced whole. Every run of a
+#: scenario has the same sample times, and the fade took a third of a multisine's time.
+_LAST_FADE: list[Any] = [None]
+
+
 def _fade_in(t: np.ndarray, ramp_s: float) -> np.ndarray:
+    """The command's fade-in factor at times ``t`` (read-only; equal for equal times)."""
+    key = (ramp_s, t.dtype.str, t.shape, t.tobytes())
+    last = _LAST_FADE[0]
+    if last is not None and last[0] == key:
+        return last[1]
     # A raised-cosine fade-in avoids a valve-saturating step at t = 0.
     if ramp_s <= 0.0:
-        return np.ones_like(t)
-    s = np.clip(t / ramp_s, 0.0, 1.0)
-    return 0.5 - 0.5 * np.cos(np.pi * s)
+        fade = np.ones_like(t)
+    else:
+        s = np.clip(t / ramp_s, 0.0, 1.0)
+        fade = 0.5 - 0.5 * np.cos(np.pi * s)
+    fade.flags.writeable = False
+    _LAST_FADE[0] = (key, fade)
+    return fade
 
 
 @dataclass(frozen=True)

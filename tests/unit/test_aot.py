@@ -183,6 +183,7 @@ def test_arguments_it_was_not_compiled_for_go_to_the_jit(monkeypatch) -> None:
         (np.zeros(3), "a1", True),
         (np.zeros((3, 4)), "a2", True),
         (np.zeros((3, 4), order="F"), "a2", False),
+        (np.frombuffer(bytearray(33), np.float64, 4, 1), "a1", False),  # misaligned
         (np.zeros(3, dtype=bool), "m1", True),
         (np.zeros(3), "m1", False),
         (np.zeros((3, 4), np.int64), "l2", True),

@@ -46,3 +46,25 @@ def test_nominal_model_functions_match_the_references() -> None:
     assert model.h(x) == 0.01
     # The model sees the measured flight data, not the run's true parameters.
     assert not np.allclose(model.gain, model.gain[0])
+
+
+def test_multisine_fade_in_is_computed_once_per_sample_times_and_never_shared_writable() -> None:
+    from fddbench.sim import profiles
+    from fddbench.sim.profiles import Multisine
+
+    def reference(m: Multisine, t: np.ndarray, phases: np.ndarray) -> np.ndarray:
+        x = np.zeros_like(t)
+        for a, f, ph in zip(m.amplitudes_m, m.frequencies_hz, phases, strict=True):
+            x += a * np.sin(2 * np.pi * f * t + ph)
+        fade = 0.5 - 0.5 * np.cos(np.pi * np.clip(t / m.ramp_s, 0.0, 1.0)) if m.ramp_s > 0 else 1.0
+        return m.offset_m + fade * x
+
+    for m in (Multisine(), Multisine(ramp_s=2.0), Multisine(ramp_s=0.0)):
+        for t in (np.arange(2000) * 0.01, np.arange(500) * 0.02, np.arange(2000) * 0.01):
+            for seed in (1, 2):  # the second run of the same times reads the cached fade
+                phases = np.random.default_rng(seed).uniform(0.0, 2 * np.pi, 4)
+                got = m.generate(t, np.random.default_rng(seed))
+                assert got.tobytes() == reference(m, t, phases).tobytes()
+                assert got.flags.writeable
+    cached = profiles._LAST_FADE[0][1]
+    assert not cached.flags.writeable
