@@ -146,8 +146,9 @@ def count_work_in_campaigns() -> None:
         outcome = collect(self, *args, **kwargs)
         if outcome.status == "ok" and math.isfinite(outcome.cpu_seconds):
             _count("detectors", outcome.cpu_seconds)
-            if math.isfinite(outcome.child_cpu_seconds):
-                _count("children", max(0.0, outcome.child_cpu_seconds - outcome.cpu_seconds))
+            child = getattr(outcome, "child_cpu_seconds", math.nan)  # absent before 2026-12-17
+            if math.isfinite(child):
+                _count("children", max(0.0, child - outcome.cpu_seconds))
         return outcome
 
     sandbox_module.Sandbox.collect = counted
