@@ -22,8 +22,10 @@ CPU time of each ``run`` as its sandbox reports it), so that the share does not 
 VM's drift; the work of the same runs measured alone, in one process, is printed beside it.
 The harness is then split into the parts timed where they run (``PARTS``: the simulation
 around the plant kernels, the scoring rows with the output checks, the summary, the CSV, the
-sandbox children's work around ``run``) and the rest (the supervisors' side of the sandbox
-messages, the pool, the OS). The first four are the goal's list (simulation bookkeeping,
+sandbox children's work around ``run``) and the rest, split by where it runs: the supervisors
+(the main process and its pool workers, from their resource usage, beyond their timed parts:
+their side of the sandbox messages, the pool) and what no campaign process counts (the OS,
+the children's sends). The first four are the goal's list (simulation bookkeeping,
 scoring, CSV) and are printed as such; the children and the rest are the price of the sandbox.
 
 The anchor's formula (its README): seconds per run = 200 000 / (10 P) + 2 x 20 000 / E,
@@ -198,14 +200,32 @@ def campaign(runs: int, jobs: int) -> tuple[float, float, float, float, dict[str
     with tempfile.TemporaryDirectory() as d:
         _COUNTS[:] = [0.0] * len(PARTS)
         busy0, steal0 = _cpu_times()
+        own0 = _process_cpu()
         t0 = time.perf_counter()
         run_campaign(DETECTORS, scenarios=[SCENARIO], runs=runs, jobs=jobs, out=d)
         dt = time.perf_counter() - t0
+        own = _process_cpu() - own0
         busy, steal = (b - a for a, b in zip((busy0, steal0), _cpu_times(), strict=True))
     parts = {k: v / runs for k, v in zip(PARTS, _COUNTS[:], strict=True)}
+    timed = sum(parts[k] for k in ("simulation", "scoring", "summary", "csv"))  # simulation: with plant
     parts["simulation"] -= parts["plant"]
+    # The rest, by where it runs: the supervisors (this process and its pool workers, which
+    # the pool has reaped by now) beyond their timed parts; and what no campaign process
+    # counts (the OS, the children's sends). /proc/stat's busy time is sampled at each clock
+    # tick, the processes' times are exact: at --jobs 1, whose children run in short bursts on
+    # an otherwise idle core, the ticks miss ~1 % and the difference goes negative (shown as 0).
+    parts["supervisors"] = max(0.0, own / runs - timed)
+    parts["os"] = max(0.0, busy / runs - own / runs - parts["detectors"] - parts["children"])
     work = parts["plant"] + parts["detectors"]
     return runs / dt, busy / runs, work, steal / (dt * (os.cpu_count() or 1)), parts
+
+
+def _process_cpu() -> float:
+    """CPU seconds of this process and of its reaped children (the pool's workers) [s]."""
+    import resource
+
+    me, kids = (resource.getrusage(w) for w in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN))
+    return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
 
 
 _PINNED = """
@@ -244,7 +264,7 @@ def main(runs: int = 200, rounds: int = 2) -> None:
             stolen = []
             for jobs in (1, 2):
                 rate, cpu, work, steal, parts = campaign(runs, jobs)
-                for k in HARNESS_PARTS:
+                for k in (*HARNESS_PARTS, "supervisors", "os"):
                     if cpu > 0:
                         fig.setdefault(f"{k}{jobs}", []).append(parts[k] / cpu)
                 fig[f"r{jobs}"].append(rate)
@@ -293,7 +313,9 @@ def main(runs: int = 200, rounds: int = 2) -> None:
             listed = sum(shares[k] for k in HARNESS_PARTS[:4])
             line += "\n           harness by part (share of the busy CPU): "
             line += ", ".join(f"{k} {v:.1%}" for k, v in shares.items())
-            line += f", the rest (supervisors' sandbox messages, pool, OS) {rest:.1%}"
+            line += f", the rest {rest:.1%}: the supervisors' sandbox messages and pool"
+            line += f" {med[f'supervisors{jobs}']:.1%}, the OS and the children's sends"
+            line += f" {med[f'os{jobs}']:.1%}"
             line += f"\n           the goal's list (simulation bookkeeping, scoring, CSV): {listed:.1%}"
             line += f"; the sandbox (children + the rest): {med[f'h{jobs}'] - listed:.1%}"
         print(line)
