@@ -89,8 +89,8 @@ def work_cpu_per_run(n: int = 20) -> float:
 
 #: CPU seconds counted in a campaign's processes, by part (shared memory: forked workers add to
 #: it): the work (plant kernels, detectors' run) and the harness parts that can be timed where
-#: they run. The rest of the machine's busy time is the sandbox messages (both sides), the CSV,
-#: the pool and the OS.
+#: they run. The rest of the machine's busy time is the supervisors' side of the sandbox
+#: messages, the pool and the OS (split in :func:`campaign`).
 PARTS = ("plant", "detectors", "simulation", "scoring", "summary", "csv", "children")
 #: The harness parts printed, in order: the first four are the goal's list (simulation
 #: bookkeeping, scoring, CSV), ``children`` the sandbox children's own work around ``run``.
@@ -207,7 +207,7 @@ def campaign(runs: int, jobs: int) -> tuple[float, float, float, float, dict[str
         own = _process_cpu() - own0
         busy, steal = (b - a for a, b in zip((busy0, steal0), _cpu_times(), strict=True))
     parts = {k: v / runs for k, v in zip(PARTS, _COUNTS[:], strict=True)}
-    timed = sum(parts[k] for k in ("simulation", "scoring", "summary", "csv"))  # simulation: with plant
+    timed = sum(parts[k] for k in HARNESS_PARTS[:4])  # the supervisors' parts; simulation with plant
     parts["simulation"] -= parts["plant"]
     # The rest, by where it runs: the supervisors (this process and its pool workers, which
     # the pool has reaped by now) beyond their timed parts; and what no campaign process

@@ -617,10 +617,15 @@ class Sandbox:
         if not self._pending:
             return True
         if isinstance(payload, TrialPayload):
-            if self._use_slots and shared_slots.TrialSlots.fits(payload.block):
+            if self._slotted(payload):
                 return len(self._pending) < shared_slots.SLOTS
             payload = payload.nbytes
         return payload + 4096 <= self._sndbuf // 2
+
+    def _slotted(self, payload: TrialPayload) -> bool:
+        """Whether ``payload``'s arrays go through a slot (the running child maps the shared
+        file, and they fit one), not inline through the socket."""
+        return self._use_slots and shared_slots.TrialSlots.fits(payload.block)
 
     @property
     def pending(self) -> int:
@@ -748,13 +753,12 @@ class Sandbox:
         # detector's construction, its code identity) is not its run, and took over 1 s on a
         # loaded machine.
         sent = time.perf_counter()
-        slots = self._slots if self._use_slots else None
         try:
-            if slots is not None and slots.fits(payload.block) and len(self._pending) < shared_slots.SLOTS:
+            if self._slots is not None and self._slotted(payload) and len(self._pending) < shared_slots.SLOTS:
                 # The arrays into the next slot, the rest (header, skeleton, slot) through the
                 # socket: the child maps the slot instead of receiving ~160 kB and copying it.
-                offset = slots.put(payload.block)  # type: ignore[arg-type]
-                head, skeleton, pad = payload.parts[:3]
+                head, skeleton, pad, block = payload.parts
+                offset = self._slots.put(block)
                 self._conn.send(b"S" if scoring_only else b"R", head, skeleton, pad, _OFFSET.pack(offset))
             else:
                 self._conn.send(b"s" if scoring_only else b"r", *payload.parts)
@@ -852,8 +856,11 @@ class TrialPayload:
 
     parts: tuple[Any, ...]
     nbytes: int
-    #: The ``(k, n)`` block of the per-sample arrays (the last part), for a trial slot.
-    block: np.ndarray | None = None
+
+    @property
+    def block(self) -> np.ndarray | None:
+        """The ``(k, n)`` block of the per-sample arrays (the last part), for a trial slot."""
+        return self.parts[-1] if self.parts else None
 
 
 _TRIAL_HEAD = struct.Struct("<III")
@@ -917,7 +924,7 @@ def trial_payload(observations: Observations, model: NominalModel) -> TrialPaylo
     pad = b"\0" * (-(1 + _TRIAL_HEAD.size + len(skeleton)) % 8)
     head = _TRIAL_HEAD.pack(len(skeleton) + len(pad), block.shape[0], n)
     parts = (head, skeleton, pad, block)
-    return TrialPayload(parts, _TRIAL_HEAD.size + len(skeleton) + len(pad) + block.nbytes, block)
+    return TrialPayload(parts, _TRIAL_HEAD.size + len(skeleton) + len(pad) + block.nbytes)
 
 
 #: The last trial skeleton a child unpickled: (its bytes, its objects), replaced whole.
