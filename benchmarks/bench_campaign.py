@@ -48,8 +48,9 @@ from pathlib import Path
 
 import fddbench.sim.simulate as simulate_module
 from fddbench import load_scenario
-from fddbench.detect import sandbox as sandbox_module
 from fddbench.detect.registry import make_detector
+from fddbench.detect.sandbox import supervisor as sandbox_module
+from fddbench.detect.sandbox import wire as wire_module
 from fddbench.detector import NominalModel
 from fddbench.sim.simulate import simulate_pair
 from fddbench.study.campaign import run_campaign
@@ -129,7 +130,8 @@ def count_work_in_campaigns() -> None:
       reading the trial, checking the inputs, packing the output), as the child reports it.
     """
     import fddbench.score.summary as summary_module
-    import fddbench.study.campaign as campaign_module
+    import fddbench.study.campaign.execute as campaign_module
+    import fddbench.study.campaign.run as run_module
 
     for name in ("simulate_closed_loop", "simulate_closed_loop_pair"):
         setattr(simulate_module, name, _timed(getattr(simulate_module, name), "plant"))
@@ -137,11 +139,11 @@ def count_work_in_campaigns() -> None:
     for name in ("simulate_pair", "simulate"):
         setattr(campaign_module, name, _timed(getattr(campaign_module, name), "simulation"))
     campaign_module._row = _timed(campaign_module._row, "scoring")
-    sandbox_module._output_from_arrays = _timed(sandbox_module._output_from_arrays, "scoring")
-    campaign_module.read_runs_frame = _timed(campaign_module.read_runs_frame, "summary")
+    wire_module.output_from_arrays = _timed(wire_module.output_from_arrays, "scoring")
+    run_module.read_runs_frame = _timed(run_module.read_runs_frame, "summary")
     summary_module.summarise = _timed(summary_module.summarise, "summary")
-    campaign_module.sort_rows_file = _timed(campaign_module.sort_rows_file, "csv")
-    campaign_module.RowWriter.write = _timed(campaign_module.RowWriter.write, "csv")
+    run_module.sort_rows_file = _timed(run_module.sort_rows_file, "csv")
+    run_module.RowWriter.write = _timed(run_module.RowWriter.write, "csv")
     collect = sandbox_module.Sandbox.collect
 
     def counted(self, *args, **kwargs):

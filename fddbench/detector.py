@@ -18,16 +18,14 @@ This module is the whole plugin API and stays stable: a plugin imports from here
 from __future__ import annotations
 
 import dataclasses
-import math
+import inspect
 import typing
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any, ClassVar
 
 import numpy as np
 
-from .errors import InputError
 from .plant.aero import load_terms
 from .plant.params import FlightPoint, PlantParams
 from .sim.trial import Observations
@@ -40,14 +38,9 @@ __all__ = [
     "Observations",
     "StreamingDetector",
     "band_alarm",
-    "coerce_value",
     "initial_state",
-    "make_tuning",
-    "output_problem",
     "persistence_samples",
     "persistent",
-    "read_tuning_file",
-    "tuning_fields",
 ]
 
 
@@ -231,38 +224,6 @@ class DetectorOutput:
         return out
 
 
-def output_problem(out: object, n: int) -> str | None:
-    """What makes ``out`` unusable for a trial of ``n`` samples, or None.
-
-    Every per-sample array needs ``n`` rows and finite values; shared by the contract check
-    and the campaign's scorer so both reject the same outputs with the same words.
-    """
-    if not isinstance(out, DetectorOutput):
-        return f"run() returned {type(out).__name__}, expected DetectorOutput"
-    if out.fault_class is not None and not (
-        isinstance(out.fault_class, str) and 0 < len(out.fault_class) <= 64
-    ):
-        return f"fault_class must be a short string naming a fault kind, got {out.fault_class!r}"
-    with np.errstate(over="ignore"):  # a sum of finite values may overflow (_all_finite)
-        for name, arr in out.arrays().items():
-            a = np.asarray(arr)
-            if a.ndim == 0 or a.shape[0] != n:
-                return f"{name} has shape {a.shape}, expected ({n}, ...)"
-            if a.dtype != bool and not _all_finite(a):
-                first = int(np.argmax(~np.isfinite(a).reshape(n, -1).all(axis=1)))
-                return f"{name} contains NaN or inf (first at sample {first})"
-    return None
-
-
-def _all_finite(a: np.ndarray) -> bool:
-    """``np.all(np.isfinite(a))``; for floats, first from their sum (nan and inf propagate into
-    it, so a finite sum means finite values), which allocates nothing: only a sum that is not
-    finite (a bad value, or an overflow) needs the element-wise check."""
-    if a.dtype.kind == "f" and math.isfinite(np.add.reduce(a, axis=None)):
-        return True
-    return bool(np.isfinite(a).all())
-
-
 def persistence_samples(persistence_s: float, sample_period: float) -> int:
     """Consecutive samples that span ``persistence_s`` (1 for no persistence).
 
@@ -288,100 +249,34 @@ def persistent(condition: np.ndarray, samples: int) -> np.ndarray:
 
 
 # --------------------------------------------------------------------------------------------
-# Tunings
-
-
-def tuning_fields(tuning_cls: type) -> dict[str, Any]:
-    """Field name -> resolved type of a tuning dataclass."""
-    hints = typing.get_type_hints(tuning_cls)
-    return {f.name: hints[f.name] for f in dataclasses.fields(tuning_cls)}
-
-
-def _type_name(tp: Any) -> str:
-    return getattr(tp, "__name__", str(tp))
-
-
-def _finite(value: Any, source: str, key: str) -> Any:
-    """``value`` unchanged, unless it is (or holds) a NaN or an infinity."""
-    items = value if isinstance(value, tuple) else (value,)
-    if any(isinstance(v, float) and not math.isfinite(v) for v in items):
-        raise InputError(source, key, f"expected a finite number, got {value!r}")
-    return value
-
-
-def coerce_value(tuning_cls: type, key: str, value: Any, source: str) -> Any:
-    """Check/convert ``value`` for field ``key``; strings (from ``--set``) are parsed."""
-    fields_ = tuning_fields(tuning_cls)
-    if key not in fields_:
-        raise InputError(source, key, f"unknown tuning key for {tuning_cls.__qualname__}", ", ".join(fields_))
-    tp = fields_[key]
-    origin = typing.get_origin(tp)
-    try:
-        if isinstance(value, str) and tp is not str:
-            if tp is bool:
-                if value.lower() not in ("true", "false", "1", "0", "yes", "no"):
-                    raise ValueError(value)
-                return value.lower() in ("true", "1", "yes")
-            if origin is tuple:
-                parts = [p for p in value.strip("()[]").split(",") if p.strip()]
-                return _finite(tuple(float(p) for p in parts), source, key)
-            return _finite(tp(value), source, key)
-        if tp is float and isinstance(value, int | float) and not isinstance(value, bool):
-            return _finite(float(value), source, key)
-        if tp is int and isinstance(value, int) and not isinstance(value, bool):
-            return value
-        if tp is bool and isinstance(value, bool):
-            return value
-        if tp is str and isinstance(value, str):
-            return value
-        if origin is tuple and isinstance(value, list | tuple):
-            return _finite(tuple(float(v) for v in value), source, key)
-    except (TypeError, ValueError):
-        pass
-    raise InputError(source, key, f"expected {_type_name(tp)}, got {value!r}")
-
-
-def make_tuning(tuning_cls: type, values: dict[str, Any], source: str) -> Any:
-    """Build a tuning from defaults plus ``values`` (checked key by key)."""
-    coerced = {k: coerce_value(tuning_cls, k, v, source) for k, v in values.items()}
-    tuning = tuning_cls(**coerced)
-    validate = getattr(tuning, "validate", None)
-    if validate is not None:
-        problem = validate()
-        if problem:
-            key, msg = problem
-            raise InputError(source, key, msg)
-    return tuning
-
-
-def read_tuning_file(path: Path) -> tuple[str | None, str, dict[str, Any]]:
-    """Read a tuning TOML: ``(detector id or None, description, params)``."""
-    from .sim.tables import read_toml_file
-
-    _, data = read_toml_file(path, "tuning file")
-    unknown = set(data) - {"detector", "description", "params"}
-    if unknown:
-        raise InputError(str(path), sorted(unknown)[0], "unknown key", "detector, description, params")
-    params = data.get("params", {})
-    if not isinstance(params, dict):
-        raise InputError(str(path), "params", "expected a table")
-    return data.get("detector"), str(data.get("description", "")), params
-
-
-# --------------------------------------------------------------------------------------------
 # Base classes
 
 
 class Detector(ABC):
-    """Base class of detectors. Subclasses set ``id``, ``summary``, ``Tuning`` and ``run``."""
+    """Base class of detectors. Subclasses set ``id``, ``summary``, ``Tuning`` and ``run``.
+
+    ``Tuning`` is checked when a concrete subclass is defined: it must be a frozen dataclass
+    whose every field has a default, so that a plugin that forgets it fails at its import with
+    one line, not later inside a campaign.
+    """
 
     id: ClassVar[str] = ""
     summary: ClassVar[str] = ""
     Tuning: ClassVar[type] = type(None)
 
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        if inspect.isabstract(cls):
+            return
+        problem = _tuning_problem(cls.Tuning)
+        if problem:
+            raise TypeError(f"{cls.__module__}.{cls.__qualname__}.Tuning {problem}")
+
     def __init__(self, tuning: Any = None, **overrides: Any) -> None:
         base = tuning if tuning is not None else self.Tuning()
         if overrides:
+            from .detect.tuning import make_tuning
+
             values = dataclasses.asdict(base)
             values.update(overrides)
             base = make_tuning(self.Tuning, values, f"{self.id} tuning")
@@ -397,6 +292,22 @@ class Detector(ABC):
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}({self.tuning!r})"
+
+
+def _tuning_problem(tuning_cls: Any) -> str | None:
+    """Why ``tuning_cls`` cannot be a detector's ``Tuning``, or None."""
+    if not (isinstance(tuning_cls, type) and dataclasses.is_dataclass(tuning_cls)):
+        return "must be a frozen dataclass (declare `Tuning = MyTuning` on the class)"
+    if not tuning_cls.__dataclass_params__.frozen:  # type: ignore[attr-defined]
+        return "must be frozen: @dataclass(frozen=True)"
+    missing = [
+        f.name
+        for f in dataclasses.fields(tuning_cls)
+        if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING
+    ]
+    if missing:
+        return f"needs a default for every field (none for {', '.join(missing)})"
+    return None
 
 
 class FlightSample(typing.NamedTuple):
@@ -416,38 +327,53 @@ class StreamingDetector(Detector):
     measurement and :class:`FlightSample`, and nothing later. ``step`` returns
     ``(alarm, indicator)`` or ``(alarm, indicator, estimate, variance)``; with the last two the
     output carries ``estimate`` and ``variance`` and the plugin appears in the x4 figures.
-
-    (The older ``step(k, observations, model)`` form, three parameters, is still accepted: it
-    gets the whole record and must read index ``k`` only.)
     """
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        names = list(inspect.signature(cls.step).parameters)
+        if len(names) == 4:  # self, k, observations, model: the form removed in schema 4
+            raise TypeError(
+                f"{cls.__module__}.{cls.__qualname__}.step{tuple(names[1:])} is the removed legacy "
+                "form; write step(k, u, y, flight) (see StreamingDetector)"
+            )
 
     @abstractmethod
     def reset(self, model: NominalModel) -> None:
         """Prepare for a new trial (keep ``model`` if ``step`` needs it)."""
 
     @abstractmethod
-    def step(self, k: int, *args: Any) -> tuple[Any, ...]:
-        """Process sample ``k``; see the class docstring for the arguments and the result."""
+    def step(self, k: int, u: float, y: float, flight: FlightSample) -> tuple[Any, ...]:
+        """Process sample ``k``.
+
+        Parameters
+        ----------
+        k : int
+            Sample index.
+        u : float
+            Valve command at ``k`` [-1, 1].
+        y : float
+            Measured rod position at ``k`` [m].
+        flight : FlightSample
+            Measured flight data at ``k``.
+
+        Returns
+        -------
+        tuple
+            ``(alarm, indicator)`` or ``(alarm, indicator, estimate, variance)``.
+        """
 
     def run(self, observations: Observations, model: NominalModel) -> DetectorOutput:
         """Call :meth:`reset` then :meth:`step` for every sample."""
-        import inspect
-
         self.reset(model)
         n = observations.n_samples
-        params = list(inspect.signature(self.step).parameters)
-        legacy = len(params) == 3  # step(k, observations, model), the older form
         alarm = np.zeros(n, dtype=bool)
         indicator = np.zeros(n)
         estimate = variance = None
         o = observations
         for k in range(n):
-            if legacy:
-                out = self.step(k, observations, model)
-            else:
-                out = self.step(
-                    k, float(o.u[k]), float(o.y[k]), FlightSample(o.qbar[k], o.alpha[k], o.p[k], o.V[k])
-                )
+            flight = FlightSample(float(o.qbar[k]), float(o.alpha[k]), float(o.p[k]), float(o.V[k]))
+            out = self.step(k, float(o.u[k]), float(o.y[k]), flight)
             alarm[k], indicator[k] = bool(out[0]), float(out[1])
             if len(out) >= 4:
                 if estimate is None or variance is None:

@@ -53,6 +53,7 @@ def main() -> None:
         run_cmd,
         scaffold_cmd,
         simulate_cmd,
+        sweep_cmd,
     )
 
     try:

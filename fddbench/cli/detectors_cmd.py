@@ -27,7 +27,7 @@ def list_detectors() -> None:
 def list_tunings_command(detector: str | None = typer.Argument(None, help="Only this detector.")) -> None:
     """Tunings of each detector (in-tree, or beside a plugin's module), with their descriptions."""
     from ..detect.registry import load_detector_class, registered, tuning_files
-    from ..detector import read_tuning_file
+    from ..detect.tuning import read_tuning_file
 
     ids = [detector] if detector else list(registered())
     for did in ids:

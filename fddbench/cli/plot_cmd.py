@@ -18,13 +18,10 @@ app.add_typer(plot_app, name="plot")
 
 
 def _contenders(detector: list[str], tuning: list[str], set_: list[str]) -> list[Any]:
-    """Plain ids take --tuning/--set; ``ID=TUNING,KEY=VALUE`` specs (as in compare) stand alone."""
+    """Contenders ``DETECTOR[=TUNING][,KEY=VALUE...]``, as in every command."""
     from ..study.campaign import build_contenders
-    from ..study.compare import parse_contender_spec
 
-    plain = [d for d in detector if "=" not in d and "," not in d]
-    built = dict(zip(plain, build_contenders(plain, tuning, set_), strict=True))
-    return [built[d] if d in built else parse_contender_spec(d) for d in detector]
+    return build_contenders(detector, tuning, set_)
 
 
 @plot_app.command("run")

@@ -14,12 +14,13 @@ import numpy as np
 
 #: Fault-free runs of the false-alarm check (``check-detector --runs``).
 from ..defaults import DEFAULT_FAULT_FREE_RUNS
-from ..detector import Detector, DetectorOutput, NominalModel, output_problem
+from ..detector import Detector, DetectorOutput, NominalModel
 from ..score.metrics import false_alarm_episodes
 from ..score.stats import wilson_interval
 from ..sim.scenario import load_scenario
 from ..sim.simulate import simulate
 from ..sim.trial import Observations
+from .outputs import output_problem
 from .sandbox import DetectorRef, SandboxedDetector, SandboxedFactory
 
 #: A false-alarm-run rate above this is reported as a warning (a tuning matter, not a broken contract).

@@ -15,8 +15,9 @@ from importlib import metadata, resources
 from pathlib import Path
 from typing import Any
 
-from ..detector import Detector, make_tuning, read_tuning_file
+from ..detector import Detector
 from ..errors import InputError
+from .tuning import make_tuning, read_tuning_file
 
 GROUP = "fddbench.detectors"
 DEFAULT_TUNING = "default"

@@ -3,14 +3,12 @@
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import pandas as pd
 
 from ..errors import InputError
-from .results import ID_COLUMNS, RUN_COLUMNS, TIMING_COLUMNS, read_runs_frame
+from .results import ID_COLUMNS, RUN_COLUMNS, STATUSES, TIMING_COLUMNS, Results, read_runs_frame
 
 #: Columns holding true / false / empty.
 BOOL_COLUMNS = ("detected", "isolated_correctly")
@@ -20,40 +18,16 @@ CATEGORY_COLUMNS = ("scenario", "contender", "detector", "tuning", "status", "fa
 TEXT_COLUMNS = ("message",)
 
 
-@dataclass(frozen=True)
-class Results:
-    """A results folder: ``runs`` and ``summary`` as typed DataFrames, the manifest as a dict.
-
-    Attributes
-    ----------
-    runs : DataFrame
-        ``runs.csv``: ids as ``category``, ``detected`` and ``isolated_correctly`` as nullable
-        ``boolean``, ``run`` / ``seed`` / counts as ``Int64``, every other number as nullable
-        ``Float64`` (missing = ``<NA>``, never the string ``"nan"``).
-    summary : DataFrame
-        ``summary.csv`` with the same conventions.
-    manifest : dict
-        ``manifest.json``.
-    confusion : DataFrame or None
-        ``confusion.csv`` when some contender named fault kinds.
-    path : Path
-        The folder.
-    """
-
-    runs: pd.DataFrame
-    summary: pd.DataFrame
-    manifest: dict[str, Any]
-    confusion: pd.DataFrame | None
-    path: Path
-
-
 def _typed(frame: pd.DataFrame, int_columns: tuple[str, ...]) -> pd.DataFrame:
+    """``frame`` (read as text) with the result files' column types."""
     out = {}
     for c in frame.columns:
         s = frame[c]
         if c in BOOL_COLUMNS:
             text = s.astype("string").str.lower()
             out[c] = text.map({"true": True, "false": False}).astype("boolean")
+        elif c == "status":
+            out[c] = s.astype("string").replace("", pd.NA).astype(pd.CategoricalDtype(list(STATUSES)))
         elif c in CATEGORY_COLUMNS:
             out[c] = s.astype("string").replace("", pd.NA).astype("category")
         elif c in TEXT_COLUMNS:
@@ -68,6 +42,21 @@ def _typed(frame: pd.DataFrame, int_columns: tuple[str, ...]) -> pd.DataFrame:
 _RUN_INTS = ("run", "seed", "false_alarm_episodes", "alarm_onsets_pre_fault")
 _SUMMARY_INTS = ("runs", "ok_runs", "failed_runs", "fault_runs", "detected_runs", "false_alarm_runs",
                  "false_alarm_episodes", "alarm_onsets_pre_fault", "isolated_runs")  # fmt: skip
+
+
+def typed_runs(frame: pd.DataFrame) -> pd.DataFrame:
+    """Rows of ``runs.csv`` as :func:`read_runs_frame` reads them, typed as in :class:`Results`."""
+    return _typed(frame, _RUN_INTS)
+
+
+def typed_summary(frame: pd.DataFrame) -> pd.DataFrame:
+    """Rows of ``summary.csv`` (as computed, or read as text), typed as in :class:`Results`."""
+    return _typed(frame, _SUMMARY_INTS)
+
+
+def typed_confusion(frame: pd.DataFrame) -> pd.DataFrame:
+    """Rows of ``confusion.csv``, typed as in :class:`Results`."""
+    return _typed(frame, ("runs",))
 
 
 def load_results(path: str | Path) -> Results:
@@ -93,14 +82,13 @@ def load_results(path: str | Path) -> Results:
             raise InputError(
                 str(root), name, "not a results folder: file missing", "runs.csv, summary.csv, manifest.json"
             )
-    runs = _typed(read_runs_frame(root / "runs.csv"), _RUN_INTS)
-    summary_raw = pd.read_csv(root / "summary.csv", dtype=str, keep_default_na=False)
-    summary = _typed(summary_raw, _SUMMARY_INTS)
+    runs = typed_runs(read_runs_frame(root / "runs.csv"))
+    summary = typed_summary(pd.read_csv(root / "summary.csv", dtype=str, keep_default_na=False))
     manifest = json.loads((root / "manifest.json").read_text())
     conf_path = root / "confusion.csv"
     confusion = None
     if conf_path.is_file():
-        confusion = _typed(pd.read_csv(conf_path, dtype=str, keep_default_na=False), ("runs",))
+        confusion = typed_confusion(pd.read_csv(conf_path, dtype=str, keep_default_na=False))
     return Results(runs, summary, manifest, confusion, root)
 
 
@@ -119,7 +107,7 @@ def export_results(path: str | Path, fmt: str = "parquet", out: str | Path | Non
             "--format", fmt, "pyarrow is not installed", "pip install 'fddbench[parquet]'"
         ) from None
     res = load_results(path)
-    dest = Path(out) if out is not None else res.path
+    dest = Path(out) if out is not None else Path(path)
     dest.mkdir(parents=True, exist_ok=True)
     written = []
     for name, frame in (("runs", res.runs), ("summary", res.summary), ("confusion", res.confusion)):
@@ -131,4 +119,4 @@ def export_results(path: str | Path, fmt: str = "parquet", out: str | Path | Non
 
 
 __all__ = ["BOOL_COLUMNS", "CATEGORY_COLUMNS", "ID_COLUMNS", "RUN_COLUMNS", "TIMING_COLUMNS", "Results",
-           "export_results", "load_results"]  # fmt: skip
+           "export_results", "load_results", "typed_runs", "typed_summary"]  # fmt: skip

@@ -8,9 +8,20 @@ import json
 import math
 import os
 import time
+import typing
 from collections.abc import Callable, Iterable, Iterator
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, Literal
+
+if TYPE_CHECKING:
+    import pandas as pd
+
+#: What became of one (scenario, contender, run): the detector's run succeeded (``ok``), raised
+#: or returned an unusable output (``error``), passed the time limit (``timeout``), or its
+#: process died (``crashed``).
+Status = Literal["ok", "error", "timeout", "crashed"]
+STATUSES: tuple[Status, ...] = typing.get_args(Status)
 
 #: Bump when columns are added, removed or change meaning.
 SCHEMA_VERSION = 3
@@ -62,6 +73,23 @@ RUN_COLUMNS = ID_COLUMNS + PARAMETER_COLUMNS + METRIC_COLUMNS
 TIMING_COLUMNS = ("detector_s_per_sample",)
 
 
+def is_missing(v: Any) -> bool:
+    """Whether a cell value means "no value": None, NaN or pandas' ``NA``.
+
+    Parameters
+    ----------
+    v : object
+        A value of a result row (from a typed or an untyped frame).
+
+    Returns
+    -------
+    bool
+    """
+    if v is None or type(v).__name__ == "NAType":  # pandas' NA, without importing pandas
+        return True
+    return isinstance(v, float) and math.isnan(v)
+
+
 def _cell(v: Any) -> str:
     if v is None:
         return ""
@@ -69,7 +97,7 @@ def _cell(v: Any) -> str:
         return "true" if v else "false"
     if isinstance(v, float):
         return "" if math.isnan(v) else repr(v)  # repr round-trips exactly
-    return str(v)
+    return "" if is_missing(v) else str(v)
 
 
 #: At most one fsync per this many seconds: a killed campaign loses nothing (every batch is
@@ -235,3 +263,30 @@ def read_runs_frame(source: Any) -> Any:
         keep_default_na=False,
         na_values={c: [""] for c in RUN_COLUMNS if c not in STRING_COLUMNS},
     )
+
+
+@dataclass(frozen=True)
+class Results:
+    """A results folder: ``runs`` and ``summary`` as typed DataFrames, the manifest as a dict.
+
+    Attributes
+    ----------
+    runs : DataFrame
+        ``runs.csv``: ids as ``category``, ``detected`` and ``isolated_correctly`` as nullable
+        ``boolean``, ``run`` / ``seed`` / counts as ``Int64``, every other number as nullable
+        ``Float64`` (missing = ``<NA>``, never the string ``"nan"``).
+    summary : DataFrame
+        ``summary.csv`` with the same conventions.
+    manifest : dict
+        ``manifest.json``.
+    confusion : DataFrame or None
+        ``confusion.csv`` when some contender named fault kinds.
+    path : Path or None
+        The folder (None for a campaign kept in memory).
+    """
+
+    runs: pd.DataFrame
+    summary: pd.DataFrame
+    manifest: dict[str, Any]
+    confusion: pd.DataFrame | None
+    path: Path | None

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .tables import Table
+from .toml_tables import Table
 
 DIST_KINDS = ("fixed", "normal", "uniform", "lognormal")
 

@@ -25,7 +25,7 @@ import numpy as np
 
 from ..plant.params import FlightPoint
 from .distributions import Distribution, parse_distribution
-from .tables import Table
+from .toml_tables import Table
 
 FT = 0.3048
 _G, _R, _GAMMA = 9.80665, 287.05287, 1.4

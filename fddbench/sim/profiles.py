@@ -15,7 +15,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from .tables import Table
+from .toml_tables import Table
 
 
 class CommandProfile(ABC):

@@ -27,7 +27,7 @@ from .envelope import FlightEnvelope, parse_flight
 from .faults import Fault, FaultDraw, parse_fault
 from .profiles import CommandProfile, parse_profile
 from .streams import run_streams
-from .tables import Table, read_toml_file
+from .toml_tables import Table, read_toml_file
 
 #: Parameters a scenario may make uncertain; each draw is a multiplicative factor on the nominal.
 UNCERTAIN_PARAMETERS = (

@@ -17,6 +17,7 @@ import numpy as np
 from ..detector import persistence_samples as detector_persistence
 from ..detector import persistent
 from ..score import metrics as m
+from ..score.results import is_missing
 
 
 def persistent_max(indicator: np.ndarray, samples: int) -> float:
@@ -58,8 +59,8 @@ def rescore(
 ) -> dict[str, Any]:
     """A copy of ``row`` whose detection metrics use ``indicator > threshold`` (with persistence)."""
     t = np.arange(len(indicator)) * Ts
-    t_f = row.get("fault_time_s")
-    t_f = None if t_f is None or (isinstance(t_f, float) and math.isnan(t_f)) else float(t_f)
+    raw = row.get("fault_time_s")
+    t_f = None if raw is None or is_missing(raw) else float(raw)
     alarm = persistent(np.asarray(indicator) > threshold, samples)
     out = dict(row)
     out.update(m.detection_metrics(t, alarm, t_f, merge_gap_s))

@@ -13,7 +13,6 @@ import pandas as pd
 from ..errors import InputError
 from ..score.results import read_runs_frame
 from ..score.stats import mcnemar_exact, paired_bootstrap
-from .campaign import Contender
 
 NSD = "no significant difference at 95 %"
 #: False-alarm-run rates whose point estimates differ by more than this are "different" even
@@ -34,19 +33,6 @@ COMPARE_COLUMNS = (
     "pairs",
     "verdict",
 )
-
-
-def parse_contender_spec(spec: str, label: str | None = None) -> Contender:
-    """``ID_OR_PATH[=TUNING][,KEY=VALUE...]`` -> Contender (label: the spec, or ``label``)."""
-    head, *sets = spec.split(",")
-    det, sep, tuning = head.partition("=")
-    overrides = []
-    for item in sets:
-        k, s, v = item.partition("=")
-        if not s or not k:
-            raise InputError("--detector", spec, f"bad override {item!r}", "ID[=TUNING][,KEY=VALUE...]")
-        overrides.append((k.strip(), v.strip()))
-    return Contender(det.strip(), tuning.strip() if sep else None, tuple(overrides), label or "")
 
 
 def _bool(s: pd.Series) -> np.ndarray:
@@ -268,7 +254,7 @@ def load_result_folders(folders: list[Path]) -> tuple[pd.DataFrame, list[str], l
 
 def format_compare(cmp: pd.DataFrame) -> str:
     """Human-readable paired differences (a table sized to its cells)."""
-    from .tables import render_table
+    from .terminal import render_table
 
     if cmp.empty:
         return "(only one contender: nothing to compare)"

@@ -27,7 +27,7 @@ from ..detect.registry import list_tunings, registered
 from ..errors import InputError
 from ..score.summary import summarise_group
 from ..sim.scenario import load_scenario
-from ..sim.tables import Table, read_toml_file
+from ..sim.toml_tables import Table, read_toml_file
 from .calibration import CalibrationError, calibrate_contenders
 from .campaign import Contender, run_campaign
 

@@ -5,10 +5,14 @@ from __future__ import annotations
 import itertools
 import math
 import re
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
+from ..defaults import DEFAULT_SEED
 from ..detect.sandbox import DetectorRef, describe
 from ..errors import InputError
 from .campaign import Contender
@@ -113,3 +117,110 @@ def sweep_frame(summary_overall: pd.DataFrame, contenders: list[Contender], keys
     )
     first = [*keys, "pareto", "contender"]
     return frame[first + [c for c in frame.columns if c not in first]]
+
+
+@dataclass
+class Sweep:
+    """What a sweep produced (also written to ``out``).
+
+    Attributes
+    ----------
+    frame : DataFrame
+        ``sweep.csv``: one row per grid point, its values, pooled aggregates and Pareto flag.
+    keys : list of str
+        The grid's keys.
+    text : str
+        The grid as a terminal table, with its Pareto count.
+    out : Path
+        The folder written.
+    figures : list of Path
+        The Pareto-front figure (with ``plot``).
+    """
+
+    frame: pd.DataFrame
+    keys: list[str]
+    text: str
+    out: Path
+    figures: list[Path] = field(default_factory=list)
+
+
+def run_sweep(
+    detector: str,
+    grid: list[str],
+    scenarios: Sequence[str],
+    *,
+    out: str | Path,
+    tuning: str | None = None,
+    runs: int = 20,
+    seed: int = DEFAULT_SEED,
+    jobs: int | None = None,
+    force: bool = False,
+    max_grid: int = MAX_GRID_POINTS,
+    plot: bool = False,
+    progress: Callable[[int, int], None] | None = None,
+    command_line: str | None = None,
+) -> Sweep:
+    """Run every point of a tuning grid on the same seeds and mark the Pareto front.
+
+    Parameters
+    ----------
+    detector : str
+        Detector id or ``path/file.py:Class``.
+    grid : list of str
+        ``KEY=v1,v2`` | ``KEY=linspace(a,b,n)`` | ``KEY=logspace(a,b,n)`` items.
+    scenarios : sequence of str
+        Scenario ids or TOML paths.
+    out : path
+        Output folder (the campaign's files and ``sweep.csv``).
+    tuning : str, optional
+        Base tuning name or path.
+    runs, seed, jobs, force, progress, command_line
+        As :func:`~fddbench.run_campaign`.
+    max_grid : int
+        Largest number of grid points allowed.
+    plot : bool
+        Write the Pareto-front figure.
+
+    Returns
+    -------
+    Sweep
+    """
+    from ..score.summary import summarise_overall
+    from .campaign import run_campaign
+
+    contenders, keys = grid_contenders(detector, tuning, grid, max_grid)
+    res = run_campaign(
+        contenders,
+        scenarios,
+        runs=runs,
+        seed=seed,
+        jobs=jobs,
+        out=out,
+        force=force,
+        progress=progress,
+        command_line=command_line,
+    )
+    out = Path(out)
+    frame = sweep_frame(summarise_overall(res.runs, [c.name for c in contenders]), contenders, keys)
+    frame.to_csv(out / "sweep.csv", index=False)
+    figures: list[Path] = []
+    if plot:
+        from .plots import plot_pareto
+
+        figures = plot_pareto(frame, keys, out / "figures", list(scenarios), runs)
+    return Sweep(frame, keys, _sweep_text(frame, keys), out, figures)
+
+
+def _sweep_text(frame: pd.DataFrame, keys: list[str]) -> str:
+    """The grid with its rates, intervals and median delay, and the Pareto count."""
+    shown = frame[[*keys, "pareto"]].copy()
+    for name, label in (("detection_rate", "detection [95 %]"), ("false_alarm_rate", "FA runs [95 %]")):
+        shown[label] = [
+            f"{v:.2f} [{lo:.2f}, {hi:.2f}]" if pd.notna(v) else "-"
+            for v, lo, hi in zip(frame[name], frame[f"{name}_lo"], frame[f"{name}_hi"], strict=True)
+        ]
+    shown["delay median s"] = [f"{v:.3g}" if pd.notna(v) else "-" for v in frame["delay_median_s"]]
+    count = (
+        f"{int(frame['pareto'].sum())} Pareto-optimal of {len(frame)} points (delay median, false-alarm rate)"
+    )
+    return shown.to_string(index=False) + "\n" + count

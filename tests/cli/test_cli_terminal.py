@@ -11,7 +11,7 @@ from pathlib import Path
 import pandas as pd
 
 from fddbench.cli.options import Progress
-from fddbench.study.tables import render_table
+from fddbench.study.terminal import render_table
 
 from .test_cli_simulate import fddbench
 

@@ -13,6 +13,7 @@ import pandas as pd
 import pytest
 
 import fddbench.study.campaign as campaign
+import fddbench.study.campaign.executors as executors
 from fddbench.errors import InputError
 from fddbench.score.results import RowWriter
 from fddbench.study.campaign import Contender, run_campaign
@@ -207,13 +208,13 @@ def test_unreachable_or_bad_scheduler_is_one_line_within_10_s(tmp_path: Path) ->
 
 def test_jobs_are_capped_at_the_number_of_tasks(monkeypatch) -> None:
     seen = []
-    real = campaign.ProcessPoolExecutor
+    real = executors.ProcessPoolExecutor
 
     def pool(*args, **kw):
         seen.append(kw["max_workers"])
         return real(*args, **kw)
 
-    monkeypatch.setattr(campaign, "ProcessPoolExecutor", pool)
+    monkeypatch.setattr(executors, "ProcessPoolExecutor", pool)
     run_campaign(["ekf"], NOMINAL, runs=3, seed=1, jobs=1000)
     assert seen == [3]
 

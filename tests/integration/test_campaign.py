@@ -13,11 +13,12 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
+import fddbench
 from fddbench import load_scenario
 from fddbench.errors import InputError
 from fddbench.score.results import RUN_COLUMNS, SCHEMA_VERSION, TIMING_COLUMNS, read_runs_frame
 from fddbench.study import campaign
-from fddbench.study.campaign import Contender, run_campaign
+from fddbench.study.campaign import Contender, execute, executors, run_campaign
 
 FIXTURES = Path(__file__).resolve().parents[1] / "fixtures" / "broken_detectors.py"
 
@@ -31,7 +32,7 @@ def test_rows_do_not_depend_on_jobs_and_match_the_files(tmp_path: Path) -> None:
     serial = run_campaign(["ekf", "aekf"], runs=4, seed=3, jobs=1)
     parallel = run_campaign(["ekf", "aekf"], runs=4, seed=3, jobs=2, out=tmp_path / "p")
     _same_rows(serial.runs, parallel.runs)
-    _same_rows(parallel.runs, read_runs_frame(tmp_path / "p" / "runs.csv"))
+    _same_rows(parallel.runs, fddbench.load_results(tmp_path / "p").runs)
     assert list(parallel.runs.columns) == list(RUN_COLUMNS)
     assert len(serial.runs) == 2 * 4 * 2 and set(serial.runs["status"]) == {"ok"}
     manifest = json.loads((tmp_path / "p" / "manifest.json").read_text())
@@ -52,8 +53,8 @@ def test_rows_do_not_depend_on_jobs_and_match_the_files(tmp_path: Path) -> None:
 def test_runs_simulated_in_pairs_give_the_rows_of_runs_alone(monkeypatch) -> None:
     # Campaigns pair consecutive runs of a scenario in one plant integration (execute_tasks).
     paired = run_campaign(["ekf", "aekf"], scenarios=["addsafe-disconnection"], runs=3, seed=5, jobs=1)
-    singles = campaign._units
-    monkeypatch.setattr(campaign, "_units", lambda tasks, pair=True: singles(tasks, pair=False))
+    singles = executors._units
+    monkeypatch.setattr(executors, "_units", lambda tasks, pair=True: singles(tasks, pair=False))
     alone = run_campaign(["ekf", "aekf"], scenarios=["addsafe-disconnection"], runs=3, seed=5, jobs=1)
     _same_rows(paired.runs, alone.runs)
 
@@ -61,7 +62,7 @@ def test_runs_simulated_in_pairs_give_the_rows_of_runs_alone(monkeypatch) -> Non
 def test_a_run_that_fails_to_simulate_does_not_fail_its_partner(monkeypatch) -> None:
     sc = load_scenario("addsafe-nominal")
     tasks = [campaign.Task(campaign.ScenarioRef.of(sc), run, 1, (Contender("ekf"),)) for run in (0, 1)]
-    real = campaign.simulate
+    real = execute.simulate
 
     def simulate(scenario, run, seed):
         if run == 1:
@@ -71,8 +72,8 @@ def test_a_run_that_fails_to_simulate_does_not_fail_its_partner(monkeypatch) -> 
     def simulate_pair(*args, **kwargs):
         raise ZeroDivisionError("made up")
 
-    monkeypatch.setattr(campaign, "simulate", simulate)
-    monkeypatch.setattr(campaign, "simulate_pair", simulate_pair)
+    monkeypatch.setattr(execute, "simulate", simulate)
+    monkeypatch.setattr(execute, "simulate_pair", simulate_pair)
     first, second = campaign.execute_tasks(tasks)
     assert [r["status"] for r in first] == ["ok"]
     assert [r["status"] for r in second] == ["error"] and "made up" in second[0]["message"]
@@ -84,7 +85,7 @@ def test_a_worker_that_dies_loses_no_run(tmp_path: Path, monkeypatch) -> None:
     and the others in flight with it; they are run again, one unit per message, and every run
     ends with the rows of an undisturbed campaign."""
     marker = tmp_path / "died"
-    real = campaign.execute_tasks
+    real = executors.execute_tasks
 
     def dies_once(tasks):
         if any(t.run == 17 for t in tasks) and not marker.exists():
@@ -94,14 +95,14 @@ def test_a_worker_that_dies_loses_no_run(tmp_path: Path, monkeypatch) -> None:
 
     clean = run_campaign(["ekf"], scenarios=["addsafe-nominal"], runs=80, seed=2, jobs=2)
     batches: list[list[list[int]]] = []
-    real_batches = campaign._batches
+    real_batches = executors._batches
 
     def recorded(*args):
         batches.append(list(real_batches(*args)))
         return iter(batches[-1])
 
-    monkeypatch.setattr(campaign, "_batches", recorded)
-    monkeypatch.setattr(campaign, "execute_tasks", dies_once)
+    monkeypatch.setattr(executors, "_batches", recorded)
+    monkeypatch.setattr(executors, "execute_tasks", dies_once)
     hit = run_campaign(["ekf"], scenarios=["addsafe-nominal"], runs=80, seed=2, jobs=2)
     assert marker.exists() and set(hit.runs["status"]) == {"ok"}
     _same_rows(clean.runs, hit.runs)
@@ -112,14 +113,14 @@ def test_work_units_pair_consecutive_runs_of_one_scenario_and_seed() -> None:
     a, b = (campaign.ScenarioRef.of(load_scenario(s)) for s in ("addsafe-nominal", "addsafe-disconnection"))
     tasks = [campaign.Task(ref, run, seed, ()) for ref, run, seed in
              [(a, 0, 1), (a, 1, 1), (a, 2, 1), (b, 0, 1), (b, 1, 1), (b, 2, 2)]]  # fmt: skip
-    units = campaign._units(tasks)
+    units = executors._units(tasks)
     assert [[(t.scenario.id, t.run) for t in u] for u in units] == [
         [("addsafe-nominal", 0), ("addsafe-nominal", 1)],
         [("addsafe-nominal", 2)],
         [("addsafe-disconnection", 0), ("addsafe-disconnection", 1)],
         [("addsafe-disconnection", 2)],
     ]
-    assert [len(u) for u in campaign._units(tasks, pair=False)] == [1] * 6
+    assert [len(u) for u in executors._units(tasks, pair=False)] == [1] * 6
 
 
 def test_out_folder_rules(tmp_path: Path) -> None:

@@ -6,7 +6,8 @@ from importlib.metadata import packages_distributions, version
 
 import pytest
 
-from fddbench.detect.sandbox import DetectorRef, _distribution_of, describe
+from fddbench.detect.identity import distribution_of as _distribution_of
+from fddbench.detect.sandbox import DetectorRef, describe
 
 
 def _slow_answer(top: str) -> str | None:

@@ -11,7 +11,8 @@ import pytest
 from fddbench.errors import InputError
 from fddbench.score.stats import mcnemar_exact
 from fddbench.study.calibration import calibrate_threshold, persistent_max, rescore
-from fddbench.study.compare import NSD, compare_frame, parse_contender_spec
+from fddbench.study.campaign import Contender
+from fddbench.study.compare import NSD, compare_frame
 from fddbench.study.sweep import grid_contenders, pareto_mask, parse_grid_item
 
 
@@ -83,16 +84,16 @@ def test_identical_contenders_are_not_significantly_different() -> None:
 
 
 def test_contender_spec() -> None:
-    c = parse_contender_spec("aekf=paper,gamma0=4,lam=0.3")
+    c = Contender.parse("aekf=paper,gamma0=4,lam=0.3")
     assert (c.detector, c.tuning, c.overrides, c.name) == (
         "aekf",
         "paper",
         (("gamma0", "4"), ("lam", "0.3")),
         "aekf=paper,gamma0=4,lam=0.3",
     )
-    assert parse_contender_spec("ekf", "base").name == "base"
+    assert Contender.parse("ekf", "base").name == "base"
     with pytest.raises(InputError):
-        parse_contender_spec("ekf,gamma0")
+        Contender.parse("ekf,gamma0")
 
 
 def test_grid_forms_and_validation() -> None:

@@ -6,7 +6,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from fddbench.detector import DetectorOutput, output_problem
+from fddbench.detect.outputs import output_problem
+from fddbench.detector import DetectorOutput
 from fddbench.score.metrics import isolation
 from fddbench.score.results import RUN_COLUMNS
 from fddbench.score.summary import confusion_matrix, summarise_group

@@ -22,13 +22,8 @@ PLUGIN_NAMES = [
     "StreamingDetector",
     "band_alarm",
     "initial_state",
-    "coerce_value",
-    "make_tuning",
-    "output_problem",
     "persistence_samples",
     "persistent",
-    "read_tuning_file",
-    "tuning_fields",
 ]
 
 # What each stage may not import (stages import downwards only).

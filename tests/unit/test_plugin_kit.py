@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -10,6 +11,7 @@ import pytest
 
 from fddbench import load_scenario, simulate
 from fddbench.detector import (
+    Detector,
     FlightSample,
     NominalModel,
     StreamingDetector,
@@ -84,18 +86,6 @@ class _Echo(StreamingDetector):
         return y > 0.0, y, y, 1.0
 
 
-class _Legacy(StreamingDetector):
-    id = "legacy"
-    summary = "test"
-    Tuning = _T
-
-    def reset(self, model: NominalModel) -> None:
-        pass
-
-    def step(self, k, observations, model):
-        return False, float(observations.y[k])
-
-
 def test_streaming_detector_gets_one_sample_and_may_return_estimates() -> None:
     trial, m = _case()
     o = trial.observations
@@ -106,5 +96,52 @@ def test_streaming_detector_gets_one_sample_and_may_return_estimates() -> None:
     assert (k, u, y) == (7, o.u[7], o.y[7]) and fl == FlightSample(o.qbar[7], o.alpha[7], o.p[7], o.V[7])
     np.testing.assert_array_equal(out.estimate, o.y)
     assert out.variance is not None and (out.variance == 1.0).all()
-    legacy = _Legacy().run(o, m)
-    np.testing.assert_array_equal(legacy.indicator, o.y) and legacy.estimate is None
+
+
+def test_the_removed_legacy_step_form_fails_at_class_definition() -> None:
+    with pytest.raises(TypeError, match=r"step\(k, u, y, flight\)"):
+
+        class _Legacy(StreamingDetector):
+            id = "legacy"
+            summary = "test"
+            Tuning = _T
+
+            def reset(self, model: NominalModel) -> None:
+                pass
+
+            def step(self, k, observations, model):  # type: ignore[override]
+                return False, float(observations.y[k])
+
+
+def test_a_detector_without_a_frozen_tuning_fails_at_class_definition() -> None:
+    with pytest.raises(TypeError, match="Tuning must be a frozen dataclass"):
+
+        class _NoTuning(Detector):
+            id = "no-tuning"
+
+            def run(self, observations, model):  # type: ignore[override]
+                raise AssertionError
+
+    @dataclasses.dataclass
+    class _Mutable:
+        x: float = 1.0
+
+    with pytest.raises(TypeError, match="must be frozen"):
+
+        class _MutableTuning(Detector):
+            Tuning = _Mutable
+
+            def run(self, observations, model):  # type: ignore[override]
+                raise AssertionError
+
+    @dataclasses.dataclass(frozen=True)
+    class _NoDefault:
+        x: float
+
+    with pytest.raises(TypeError, match="default for every field"):
+
+        class _NoDefaults(Detector):
+            Tuning = _NoDefault
+
+            def run(self, observations, model):  # type: ignore[override]
+                raise AssertionError

@@ -79,8 +79,8 @@ class Good(StreamingDetector):
     Tuning = T
     def reset(self, model):
         self.count_ = 0
-    def step(self, k, obs, model):
-        err = abs(obs.x_cmd[k] - obs.y[k])
+    def step(self, k, u, y, flight):
+        err = abs(y)
         return err > self.tuning.threshold, err
 
 class Peeking(Detector):

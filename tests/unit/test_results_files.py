@@ -8,7 +8,7 @@ from concurrent.futures import Future
 from pathlib import Path
 
 from fddbench.score.results import iter_records, parse_record, repair_partial_line, sort_rows_file
-from fddbench.study import campaign
+from fddbench.study.campaign import executors as campaign
 
 ROWS = [
     ["scenario", "run", "message"],

@@ -10,7 +10,10 @@ import pytest
 
 from fddbench import load_scenario
 from fddbench.detect.channel import Channel
-from fddbench.detect.sandbox import _pack, _read_trial, _unpack, trial_payload
+from fddbench.detect.sandbox.wire import pack as _pack
+from fddbench.detect.sandbox.wire import read_trial as _read_trial
+from fddbench.detect.sandbox.wire import trial_payload
+from fddbench.detect.sandbox.wire import unpack as _unpack
 from fddbench.detector import NominalModel, Observations
 from fddbench.sim.simulate import simulate
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 import importlib
 import pkgutil
 
-from ..tables import Table
+from ..toml_tables import Table
 from .base import Effects, Fault, FaultDraw, Key, NoFault
 
 FAULTS: dict[str, type[Fault]] = {}

@@ -15,7 +15,7 @@ import numpy as np
 
 from ...plant.params import ActuatorParams
 from ..distributions import Distribution, parse_distribution
-from ..tables import Table
+from ..toml_tables import Table
 
 
 @dataclass

@@ -8,7 +8,7 @@ from typing import ClassVar
 import numpy as np
 
 from ...plant.params import ActuatorParams
-from ..tables import Table
+from ..toml_tables import Table
 from . import register_fault
 from .base import Effects, Fault, Key
 

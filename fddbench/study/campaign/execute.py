@@ -1,0 +1,210 @@
+"""Executing one work unit: simulate a trial once, score it against every contender.
+
+One task is one (scenario, run): the trial is simulated once and scored against every contender
+that still lacks a row for it, so comparisons are paired and resuming recomputes nothing. Each
+contender runs in its own sandboxed process (:mod:`fddbench.detect.sandbox`) that receives only
+the observations and the nominal model; this process keeps the truth.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from functools import lru_cache
+from pathlib import Path
+from typing import Any
+
+from ...defaults import DEFAULT_TIME_LIMIT_S
+from ...detect.sandbox import Outcome, TrialPayload, sandbox_for, trial_payload
+from ...detector import NominalModel
+from ...score.scoring import score_run
+from ...sim.scenario import Scenario, parse_scenario
+from ...sim.simulate import simulate, simulate_pair
+from .contenders import Contender
+
+
+@dataclass(frozen=True)
+class ScenarioRef:
+    """A scenario shipped to workers by content, so any process or machine can rebuild it."""
+
+    id: str
+    text: str
+    source: str
+    base_dir: str
+    sha256: str
+
+    @classmethod
+    def of(cls, scenario: Scenario) -> ScenarioRef:
+        """Reference to a loaded scenario."""
+        return cls(
+            scenario.id, scenario.text, scenario.source, str(Path(scenario.source).parent), scenario.sha256
+        )
+
+    def load(self) -> Scenario:
+        """The scenario (cached per process)."""
+        return _parse_cached(self.text, self.source, self.base_dir, self.id)
+
+
+@lru_cache(maxsize=32)
+def _parse_cached(text: str, source: str, base_dir: str, sid: str) -> Scenario:
+    return parse_scenario(tomllib.loads(text), source, Path(base_dir), text, default_id=sid)
+
+
+@dataclass(frozen=True)
+class Task:
+    """One (scenario, run) and the contenders to score on it."""
+
+    scenario: ScenarioRef
+    run: int
+    seed: int
+    contenders: tuple[Contender, ...]
+    time_limit_s: float = DEFAULT_TIME_LIMIT_S
+    keep_indicator: bool = False
+    merge_gap_s: float | None = None
+    post_window_s: float | None = None
+
+
+def execute_task(task: Task) -> list[dict[str, Any]]:
+    """Simulate the task's trial once and score every contender on it; failures become rows.
+
+    Each contender runs in its own sandboxed process (:mod:`fddbench.detect.sandbox`) that
+    receives only the observations and the nominal model; this process keeps the truth.
+    """
+    return execute_tasks((task,))[0]
+
+
+def execute_tasks(tasks: Sequence[Task]) -> list[list[dict[str, Any]]]:
+    """:func:`execute_task` of each task; two runs of one scenario share one plant integration.
+
+    The pair's trials are the ones each run alone gives, bit for bit
+    (:func:`fddbench.sim.simulate.simulate_pair`); if the pair fails, each run is simulated
+    alone, so that a failing run's error is its own rows only.
+
+    Parameters
+    ----------
+    tasks : sequence of Task
+        One task, or two (paired when they share scenario and seed).
+
+    Returns
+    -------
+    list of list of dict
+        The rows of each task, in the order of ``tasks``.
+    """
+    trials: list[Any] = []
+    if len(tasks) == 2 and _pairable(tasks[0], tasks[1]):
+        try:
+            scenario = tasks[0].scenario.load()
+            trials = list(simulate_pair(scenario, (tasks[0].run, tasks[1].run), tasks[0].seed))
+        except Exception:  # one of them is broken: find which, alone
+            trials = []
+    if not trials:
+        trials = [_simulate_task(t) for t in tasks]
+    return _score_tasks(tasks, trials)
+
+
+def _pairable(a: Task, b: Task) -> bool:
+    return a.scenario == b.scenario and a.seed == b.seed
+
+
+def _simulate_task(task: Task) -> Any:
+    """The task's Trial, or the exception that stopped its simulation."""
+    try:
+        return simulate(task.scenario.load(), run=task.run, seed=task.seed)
+    except Exception as exc:  # a broken scenario or plant must not stop the campaign
+        return exc
+
+
+@dataclass
+class _Scoring:
+    """One task's trial on its way through the sandboxes: what its rows need."""
+
+    task: Task
+    trial: Any
+    base: dict[str, Any]
+    merge_gap: float
+    window: float
+    payload: TrialPayload = TrialPayload((), 0)
+    rows: list[dict[str, Any]] = field(default_factory=list)
+
+
+def _score_tasks(tasks: Sequence[Task], trials: Sequence[Any]) -> list[list[dict[str, Any]]]:
+    """Score every contender of each task on its simulated trial (or its simulation error).
+
+    Every trial goes to every sandbox before any is waited for: a run's contenders work side
+    by side, and each child has the unit's next trial queued when it answers one (no round trip
+    to this process in between). The outcomes are then collected in the order sent. A trial
+    queued in a child that died or was killed on the one before is sent again, to a new child.
+    """
+    jobs: list[tuple[_Scoring, Contender, Any, Any]] = []
+    done: list[_Scoring] = []
+    failed: set[int] = set()  # sandboxes that hold no queued trial of this unit's any more
+    for task, trial in zip(tasks, trials, strict=True):
+        s = _start_scoring(task, trial)
+        done.append(s)
+        if s.rows:  # the simulation failed: one error row per contender
+            continue
+        for c in task.contenders:
+            box = sandbox_for(c.ref)
+            queue = id(box) not in failed and box.can_queue(s.payload.nbytes)
+            early = box.submit(s.payload, scoring_only=True) if queue else _DEFERRED
+            if early is not None:  # deferred, or its send failed: nothing more goes there now
+                failed.add(id(box))
+            jobs.append((s, c, box, early))
+    for s, c, box, early in jobs:
+        # Deferred, not delivered (its send failed: "crashed"), or queued in a child that died
+        # or was killed since: this trial never ran, so it is sent now, to a new child. The
+        # box then holds no other trial of this unit, so the replies stay in order.
+        unsent = early is not None and early.status == "crashed"  # _DEFERRED included
+        if unsent or (early is None and not box.pending):
+            early = box.submit(s.payload, scoring_only=True)
+        outcome = early or box.collect(s.trial.observations.n_samples, s.task.time_limit_s)
+        s.rows.append(_row(s, c, box, outcome))
+    return [s.rows for s in done]
+
+
+#: A job not sent yet: it could not be queued in its sandbox (see Sandbox.can_queue), or an
+#: earlier send there failed.
+_DEFERRED = Outcome("crashed", None, "not sent yet", 0.0)
+
+
+def _start_scoring(task: Task, trial: Any) -> _Scoring:
+    """The task's scoring context with its trial's payload, or with its error rows."""
+    scenario = task.scenario.load()
+    base = {"scenario": scenario.id, "run": task.run, "seed": task.seed, "fault_kind": scenario.fault.kind}
+    merge_gap = scenario.scoring.merge_gap_s if task.merge_gap_s is None else task.merge_gap_s
+    window = scenario.scoring.post_window_s if task.post_window_s is None else task.post_window_s
+    s = _Scoring(task, trial, base, merge_gap, window)
+    try:
+        if isinstance(trial, Exception):
+            raise trial
+        model = NominalModel.from_scenario(scenario, trial.observations)
+        s.payload = trial_payload(trial.observations, model)
+    except Exception as exc:  # a broken scenario or plant must not stop the campaign
+        message = f"simulation failed: {type(exc).__name__}: {exc}"
+        s.rows = [{**base, **_ids(c), "status": "error", "message": message} for c in task.contenders]
+    return s
+
+
+def _row(s: _Scoring, c: Contender, box: Any, outcome: Any) -> dict[str, Any]:
+    """The result row of contender ``c`` on the trial of ``s``."""
+    trial = s.trial
+    row = {**s.base, **trial.parameters, **_ids(c)}
+    row["status"], row["message"] = outcome.status, outcome.message
+    if outcome.status == "ok" and outcome.output is not None:
+        epsilon = float((box.info or {}).get("params", {}).get("epsilon", 0.02))
+        row.update(score_run(trial, outcome.output, outcome.seconds, epsilon, s.merge_gap, s.window))
+        if s.task.keep_indicator:
+            # Not a CSV column: threshold calibration re-scores runs from the raw indicator.
+            row["_indicator"] = outcome.output.indicator.astype(float)
+            row["_sample_period_s"] = trial.observations.sample_period
+    return row
+
+
+def _ids(c: Contender) -> dict[str, Any]:
+    return {"contender": c.name, "detector": c.detector, "tuning": c.tuning_name}
+
+
+def _crashed_rows(task: Task, message: str) -> list[dict[str, Any]]:
+    base = {"scenario": task.scenario.id, "run": task.run, "seed": task.seed}
+    return [{**base, **_ids(c), "status": "crashed", "message": message} for c in task.contenders]
