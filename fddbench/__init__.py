@@ -16,13 +16,17 @@ from typing import TYPE_CHECKING, Any
 from ._version import __version__
 
 if TYPE_CHECKING:  # pragma: no cover - for type checkers and IDEs only
-    from .detect.registry import make_detector
-    from .score.load import Results, export_results, load_results
+    from .detect.checks import run_checks
+    from .detect.registry import list_tunings, make_detector
+    from .score.load import export_results, load_results
+    from .score.results import Results
     from .sim.scenario import Scenario, draw, load_scenario
     from .sim.simulate import simulate
     from .sim.trial import Observations, Trial, Truth
     from .study.campaign import CampaignResult, Contender, run_campaign
     from .study.compare import compare
+    from .study.comparison import compare_contenders, compare_folders
+    from .study.sweep import run_sweep
 
 _EXPORTS: dict[str, str] = {
     "Observations": "fddbench.sim.trial",
@@ -33,13 +37,18 @@ _EXPORTS: dict[str, str] = {
     "load_scenario": "fddbench.sim.scenario",
     "simulate": "fddbench.sim.simulate",
     "make_detector": "fddbench.detect.registry",
+    "list_tunings": "fddbench.detect.registry",
+    "run_checks": "fddbench.detect.checks",
+    "compare_contenders": "fddbench.study.comparison",
+    "compare_folders": "fddbench.study.comparison",
+    "run_sweep": "fddbench.study.sweep",
     "CampaignResult": "fddbench.study.campaign",
     "Contender": "fddbench.study.campaign",
     "run_campaign": "fddbench.study.campaign",
     "compare": "fddbench.study.compare",
     "load_results": "fddbench.score.load",
     "export_results": "fddbench.score.load",
-    "Results": "fddbench.score.load",
+    "Results": "fddbench.score.results",
 }
 
 __all__ = [
@@ -52,12 +61,17 @@ __all__ = [
     "Truth",
     "__version__",
     "compare",
+    "compare_contenders",
+    "compare_folders",
     "draw",
     "export_results",
+    "list_tunings",
     "load_results",
     "load_scenario",
     "make_detector",
     "run_campaign",
+    "run_checks",
+    "run_sweep",
     "simulate",
 ]
 

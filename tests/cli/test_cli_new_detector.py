@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import os
+import re
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -33,3 +36,24 @@ def test_generated_skeleton_passes_check_detector_and_its_own_test(tmp_path, str
 def test_bad_name_is_refused() -> None:
     res = fddbench("new-detector", "My Detector!")
     assert res.returncode == 2 and "invalid detector id" in res.stderr
+
+
+@pytest.mark.parametrize("streaming", [False, True])
+def test_the_package_skeleton_passes_mypy_strict_and_imports_only_public_names(tmp_path, streaming) -> None:
+    root = tmp_path / "pkg"
+    res = fddbench(
+        "new-detector", "my-typed", "--package", str(root), *(["--streaming"] if streaming else [])
+    )
+    assert res.returncode == 0, res.stderr
+    for path in root.rglob("*.py"):
+        internals = [
+            ln for ln in path.read_text().splitlines() if re.match(r"from fddbench\.(?!detector\b)", ln)
+        ]
+        assert not internals, (path.name, internals)
+    # An editable install is invisible to mypy: MYPYPATH names the checkout (CONTRIBUTING.md).
+    env = {**os.environ, "MYPYPATH": str(Path(__file__).resolve().parents[2])}
+    res = subprocess.run(
+        [sys.executable, "-m", "mypy", "--no-incremental", "--cache-dir", str(tmp_path / "cache")],
+        capture_output=True, text=True, check=False, cwd=root, env=env,
+    )  # fmt: skip
+    assert res.returncode == 0, res.stdout[-3000:]

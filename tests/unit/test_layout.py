@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import ast
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -32,6 +33,9 @@ FORBIDDEN = {
     "plant": ("study", "cli", "score", "detect", "sim"),
     "score": ("study", "cli", "detect"),
     "detect": ("study", "cli"),
+    "study/campaign": ("cli",),
+    "study/leaderboard": ("cli",),
+    "study/plots": ("cli",),
     "estimation": ("study", "cli", "score", "detect"),
 }
 
@@ -108,3 +112,42 @@ def test_every_subpackage_is_listed_for_the_wheel() -> None:
         if "__pycache__" not in p.parts
     }
     assert found <= listed, f"add to pyproject [tool.setuptools] packages: {sorted(found - listed)}"
+
+
+def test_the_plugin_api_is_exactly_the_documented_one() -> None:
+    import fddbench.detector as api
+
+    page = (PACKAGE.parent / "docs" / "reference" / "plugin-api.rst").read_text()
+    documented = set(re.findall(r"^\.\. auto(?:class|function):: (\w+)", page, flags=re.M))
+    assert documented == set(api.__all__)
+
+
+#: The built-in detectors are harness code: the plugin API, and the compiled filter kernels and
+#: plant functions they share with the figures; never the stages that hold trials or rows.
+BUILTIN_MAY_IMPORT = {"detector", "estimation", "plant"}
+
+
+def test_built_in_detectors_import_only_the_plugin_api_and_the_kernels() -> None:
+    bad = []
+    paths = sorted((PACKAGE.parent / "detectors").glob("*.py"))
+    siblings = {p.stem for p in paths}  # `from .ekf import EKF`: one built-in extends another
+    for path in paths:
+        wrong = _imported_stages(path, PACKAGE.parent / "detectors") - BUILTIN_MAY_IMPORT - siblings
+        if wrong:
+            bad.append(f"detectors/{path.name} imports fddbench.{sorted(wrong)}")
+    assert not bad, bad
+
+
+#: Modules allowed past the size limit: compiled kernels (explicit loops) only.
+LONG_MODULES = {"estimation/kernels.py", "plant/kernels.py"}
+MAX_MODULE_LINES = 550
+
+
+def test_no_module_holds_several_jobs() -> None:
+    long = [
+        f"{p.relative_to(PACKAGE)}: {n} lines"
+        for p in sorted(PACKAGE.rglob("*.py"))
+        if (n := len(p.read_text(encoding="utf-8").splitlines())) > MAX_MODULE_LINES
+        and str(p.relative_to(PACKAGE)) not in LONG_MODULES
+    ]
+    assert not long, long

@@ -9,7 +9,8 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
-READMES = [ROOT / "README.md", ROOT / "CONTRIBUTING.md", ROOT / "detectors" / "README.md"]
+READMES = [ROOT / "README.md", ROOT / "CONTRIBUTING.md", ROOT / "detectors" / "README.md",
+           *sorted((ROOT / "docs").glob("*.md"))]  # fmt: skip
 
 
 def _blocks() -> list[tuple[str, int, str]]:

@@ -9,12 +9,37 @@ import zlib
 import numpy as np
 import pytest
 
+from fddbench import aot
 from fddbench.detector import DetectorOutput
+from fddbench.score import scoring
 from fddbench.score.scoring import score_run, score_run_reference
 from fddbench.sim.simulate import simulate
 
 N = 300
 TS = 0.01
+
+
+@pytest.fixture(autouse=True)
+def scoring_kernel(monkeypatch: pytest.MonkeyPatch) -> list[str]:
+    """``score_run`` on the compiled kernel, or on numba's JIT of it where no build exists:
+    without this, a checkout without the install-time build would compare the reference with
+    itself."""
+    calls: list[str] = []
+
+    def kernel(name: str):
+        calls.append(name)
+        return aot.kernel(name)
+
+    monkeypatch.setattr(scoring, "compiled", kernel)
+    return calls
+
+
+def test_the_scoring_kernel_is_what_is_tested(base, scoring_kernel: list[str]) -> None:
+    out = DetectorOutput(
+        alarm=np.zeros(base.observations.n_samples, bool), indicator=np.zeros(base.observations.n_samples)
+    )
+    score_run(base, out, 0.0)
+    assert scoring_kernel == ["score_counts"]
 
 
 @pytest.fixture(scope="module")
@@ -103,8 +128,7 @@ def test_campaign_trials_score_alike(base) -> None:
 
 
 def test_without_the_compiled_copy_the_definitions_score(base, monkeypatch) -> None:
-    import fddbench.score.scoring as scoring
-
+    monkeypatch.setattr(scoring, "compiled", aot.compiled)  # the real lookup, not the fixture's
     calls = []
     reference = scoring.score_run_reference
     monkeypatch.setattr(scoring, "score_run_reference", lambda *a: calls.append(a) or reference(*a))
