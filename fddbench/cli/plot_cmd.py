@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
 
 import typer
 
@@ -15,13 +14,6 @@ plot_app = typer.Typer(
     help="Figures: one run (the paper's Fig. 1-5) or a campaign.", no_args_is_help=True, rich_markup_mode=None
 )
 app.add_typer(plot_app, name="plot")
-
-
-def _contenders(detector: list[str], tuning: list[str], set_: list[str]) -> list[Any]:
-    """Contenders ``DETECTOR[=TUNING][,KEY=VALUE...]``, as in every command."""
-    from ..study.campaign import build_contenders
-
-    return build_contenders(detector, tuning, set_)
 
 
 @plot_app.command("run")
@@ -48,9 +40,10 @@ def plot_run_command(
     svg: bool = typer.Option(False, "--svg", help="Also write SVG."),
 ) -> None:
     """Simulate one trial, run the detectors and write the figures with their data as CSV."""
+    from ..study.campaign import build_contenders
     from ..study.plots import plot_run
 
-    paths = plot_run(scenario, run, seed, _contenders(detector, tuning, set_), out, svg, aekf_q)
+    paths = plot_run(scenario, run, seed, build_contenders(detector, tuning, set_), out, svg, aekf_q)
     for p in paths:
         typer.echo(f"wrote {p}")
 

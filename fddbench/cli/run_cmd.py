@@ -13,8 +13,8 @@ from ..defaults import DEFAULT_RUNS, DEFAULT_SEED
 from ..errors import InputError
 from .app import app
 from .options import (
-    CONTENDER_HELP,
     SCENARIOS_DEFAULT,
+    Detectors,
     Force,
     Jobs,
     Labels,
@@ -32,7 +32,7 @@ from .options import (
 
 @app.command("run")
 def run_command(
-    detector: Annotated[list[str], typer.Option("--detector", "-d", help=CONTENDER_HELP)],
+    detector: Detectors,
     tuning: list[str] = typer.Option([], "--tuning", help="DETECTOR=NAME_OR_PATH (repeatable)."),
     set_: list[str] = typer.Option([], "--set", help="DETECTOR.KEY=VALUE tuning override (repeatable)."),
     label: Labels = [],  # noqa: B006  (typer copies its defaults)

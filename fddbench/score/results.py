@@ -93,6 +93,8 @@ def is_missing(v: Any) -> bool:
 def _cell(v: Any) -> str:
     if v is None:
         return ""
+    if isinstance(v, str):
+        return v
     if isinstance(v, bool):
         return "true" if v else "false"
     if isinstance(v, float):
