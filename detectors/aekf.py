@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from fddbench.estimation.filters import INNOVATION_KINDS, NORMALISATIONS, Q_SCALINGS, AdaptiveSettings
+from fddbench.estimation.filters import AdaptiveSettings, Innovation, Normalisation, QScaling
 
 from .ekf import EKF, EKFTuning
 
@@ -26,10 +26,10 @@ class AEKFTuning(EKFTuning):
     gamma0, gamma1 : float
         Thresholds of mu (eq. 13) on the innovation statistic; in m^2 s when
         ``normalisation = "none"``, dimensionless (a ratio) when ``"baseline"``.
-    innovation : str
+    innovation : {'prediction', 'residual'}
         ``residual``: squared filter residuals over the window (the paper's text);
         ``prediction``: Boizot's open-loop prediction from the estimate at t - T.
-    normalisation : str
+    normalisation : {'baseline', 'none'}
         ``none``: compare I itself with gamma (the paper);
         ``baseline``: compare I with its own mean over ``baseline_s`` ending one window earlier,
         which makes gamma independent of the run's noise level and model mismatch.
@@ -47,7 +47,7 @@ class AEKFTuning(EKFTuning):
         The default, 10, runs at 0.5x the EKF's samples/s instead of 0.12x, with the same
         detection, delay and false alarms on 500 paired runs (``detectors/README.md``, "Cost of
         the prediction innovation").
-    q_scaling : str
+    q_scaling : {'fault-only', 'boizot'}
         ``boizot``: Q_theta = theta Delta Q Delta, Delta = diag(1, 1, 1, theta), as eq. (8)/(16);
         ``fault-only``: only the x4 entry adapts (theta^3 Q44), as the paper's text on eq. (16)
         says ("only the covariance of the augmented state related to the fault").
@@ -61,10 +61,10 @@ class AEKFTuning(EKFTuning):
     lam: float = 0.5
     gamma0: float = 5.0
     gamma1: float = 8.0
-    innovation: str = "prediction"
-    normalisation: str = "baseline"
+    innovation: Innovation = "prediction"
+    normalisation: Normalisation = "baseline"
     baseline_s: float = 5.0
-    q_scaling: str = "fault-only"
+    q_scaling: QScaling = "fault-only"
     prediction_substeps: int = 5
     prediction_restart: int = 10
 
@@ -85,13 +85,6 @@ class AEKFTuning(EKFTuning):
             return "lam", "must be >= 0"
         if not self.gamma1 > self.gamma0:
             return "gamma1", f"must be greater than gamma0 ({self.gamma0:g})"
-        for key, value, allowed in (
-            ("innovation", self.innovation, INNOVATION_KINDS),
-            ("normalisation", self.normalisation, NORMALISATIONS),
-            ("q_scaling", self.q_scaling, Q_SCALINGS),
-        ):
-            if value not in allowed:
-                return key, f"{value!r} is not one of {', '.join(allowed)}"
         return None
 
 
@@ -105,19 +98,19 @@ class AEKF(EKF):
     summary = "Adaptive EKF (Boizot et al.): Q adapted by the innovation; fault when x4_hat in [-eps, eps]"
     Tuning = AEKFTuning
 
-    def adaptation(self, sample_period: float) -> AdaptiveSettings:
+    def adaptation(self, sample_period_s: float) -> AdaptiveSettings:
         """Eq. (8)-(13) settings in kernel units (window and baseline in samples)."""
         t = self.tuning
         return AdaptiveSettings(
             enabled=True,
-            window_n=max(1, round(t.window_s / sample_period)),
+            window_n=max(1, round(t.window_s / sample_period_s)),
             rise_s=t.rise_s,
             theta1=t.theta1,
             lam=t.lam,
             gamma0=t.gamma0,
             gamma1=t.gamma1,
             innovation=t.innovation,
-            baseline_n=round(t.baseline_s / sample_period) if t.normalisation == "baseline" else 0,
+            baseline_n=round(t.baseline_s / sample_period_s) if t.normalisation == "baseline" else 0,
             fault_only=t.q_scaling == "fault-only",
             prediction_substeps=t.prediction_substeps,
             prediction_restart=t.prediction_restart,

@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from fddbench.detector import Detector, DetectorOutput, NominalModel, Observations
-from fddbench.estimation.filters import IMPLEMENTATIONS, Q_UNITS, AdaptiveSettings, run_augmented_filter
+from fddbench.estimation.filters import AdaptiveSettings, Implementation, QUnits, run_augmented_filter
 
 
 @dataclass(frozen=True)
@@ -18,7 +18,7 @@ class EKFTuning:
         Diagonal of Q in (state unit / s)^2 of the states named by ``q_units``; per sample
         ``Qd = Q Ts^2``. Default: the paper's printed Q_EKF read in SI units (the ``paper-si``
         tuning); calibrations we tried did not beat it (see ``detectors/README.md``).
-    q_units : str
+    q_units : {'si', 'normalised'}
         ``si``: Q is for x in SI units (m, m/s, -, -). ``normalised``: Q is for
         ``(x1 / stroke, x2 / v_max, x3, x4)``, the rod's half stroke ``r sin(25 deg)`` and its
         no-load speed ``phi_n / Ap`` of the nominal model, so ``Q_si = scale^2 Q``.
@@ -32,18 +32,18 @@ class EKFTuning:
         Fault band: alarm while |x4_hat| <= epsilon.
     persistence_s : float
         Time x4_hat must stay in the band before the alarm is raised [s].
-    implementation : str
+    implementation : {'compiled', 'reference'}
         ``compiled`` (numba kernel) or ``reference`` (numpy oracle, slow).
     """
 
     q: tuple[float, float, float, float] = (1e-5, 1e-3, 1e-3, 100.0)
-    q_units: str = "si"
+    q_units: QUnits = "si"
     r_scale: float = 1.0
     p0: tuple[float, float, float, float] = (1e-9, 1e-4, 1e-3, 1e-2)
     substeps: int = 10
     epsilon: float = 0.02
     persistence_s: float = 0.0
-    implementation: str = "compiled"
+    implementation: Implementation = "compiled"
 
     def validate(self) -> tuple[str, str] | None:
         """Return (key, problem) for the first invalid value, or None."""
@@ -57,10 +57,6 @@ class EKFTuning:
             return "substeps", "must be >= 1"
         if self.epsilon < 0 or self.persistence_s < 0:
             return "epsilon", "epsilon and persistence_s must be >= 0"
-        if self.q_units not in Q_UNITS:
-            return "q_units", f"{self.q_units!r} is not one of {', '.join(Q_UNITS)}"
-        if self.implementation not in IMPLEMENTATIONS:
-            return "implementation", f"must be one of {', '.join(IMPLEMENTATIONS)}"
         return None
 
 
@@ -71,7 +67,7 @@ class EKF(Detector):
     summary = "EKF on the augmented 4-state actuator model; fault when x4_hat in [-eps, eps]"
     Tuning = EKFTuning
 
-    def adaptation(self, sample_period: float) -> AdaptiveSettings:
+    def adaptation(self, sample_period_s: float) -> AdaptiveSettings:
         """Adaptation settings for the kernel: none for the plain EKF."""
         return AdaptiveSettings(enabled=False)
 
@@ -88,6 +84,6 @@ class EKF(Detector):
             substeps=t.substeps,
             epsilon=t.epsilon,
             persistence_s=t.persistence_s,
-            adaptive=self.adaptation(model.sample_period),
+            adaptive=self.adaptation(model.sample_period_s),
             implementation=t.implementation,
         )

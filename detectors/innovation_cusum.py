@@ -26,7 +26,7 @@ from fddbench.detector import (
     persistence_samples,
     persistent,
 )
-from fddbench.estimation.filters import Q_UNITS, AdaptiveSettings, run_augmented_filter
+from fddbench.estimation.filters import AdaptiveSettings, QUnits, run_augmented_filter
 
 from .ekf import EKFTuning
 
@@ -54,7 +54,7 @@ class InnovationCusumTuning:
     q : tuple of 4 floats
         The EKF's Q diagonal (``q_units``), as for ``ekf``; default the EKF with the A-EKF's base
         Q in SI units, whose rigid x4 leaves the fault in the innovations instead of absorbing it.
-    q_units : str
+    q_units : {'si', 'normalised'}
         ``si`` or ``normalised`` (see ``ekf``).
     r_scale : float
         R as a multiple of the nominal sensor variance.
@@ -70,7 +70,7 @@ class InnovationCusumTuning:
     """
 
     q: tuple[float, float, float, float] = (1e-5, 1e-3, 1e-3, 1e-2)
-    q_units: str = "si"
+    q_units: QUnits = "si"
     r_scale: float = 1.0
     drift: float = 0.5
     threshold: float = 15.0
@@ -81,8 +81,6 @@ class InnovationCusumTuning:
         """Return (key, problem) for the first invalid value, or None."""
         if len(self.q) != 4 or any(v < 0 for v in self.q):
             return "q", "needs 4 non-negative entries"
-        if self.q_units not in Q_UNITS:
-            return "q_units", f"{self.q_units!r} is not one of {', '.join(Q_UNITS)}"
         if self.r_scale <= 0 or self.threshold <= 0 or self.drift < 0:
             return "threshold", "r_scale and threshold must be > 0, drift >= 0"
         if self.persistence_s < 0 or self.warmup_s < 0:
@@ -110,10 +108,10 @@ class InnovationCusum(Detector):
         # A filter that blows up has met a plant its model cannot explain (e.g. a rod at its end
         # stop): from there on the innovation counts as a large shift.
         z = np.where(ekf.traces["diverged"] > 0, DIVERGED_Z, z)
-        z[: min(z.size, round(t.warmup_s / model.sample_period))] = 0.0
+        z[: min(z.size, round(t.warmup_s / model.sample_period_s))] = 0.0
         up, down = page_cusum(z, t.drift)
         stat = np.maximum(up, down)
-        alarm = persistent(stat > t.threshold, persistence_samples(t.persistence_s, model.sample_period))
+        alarm = persistent(stat > t.threshold, persistence_samples(t.persistence_s, model.sample_period_s))
         return DetectorOutput(
             alarm=alarm,
             indicator=stat,

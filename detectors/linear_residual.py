@@ -111,7 +111,7 @@ class LinearResidual(Detector):
             model.plant,
             model.flight,
             t.operating_point_m,
-            model.sample_period,
+            model.sample_period_s,
             tuple(t.q),
             t.r_scale * model.measurement_variance,
         )
@@ -125,7 +125,7 @@ class LinearResidual(Detector):
         e = linear_predictor(
             Ad, Bd, C, L, np.ascontiguousarray(observations.y), np.ascontiguousarray(observations.u), y0, u0
         )
-        Ts = model.sample_period
+        Ts = model.sample_period_s
         stat = windowed_mean(e * e / S, max(1, round(t.window_s / Ts)))
         alarm = persistent(stat > t.threshold, persistence_samples(t.persistence_s, Ts))
         return DetectorOutput(alarm=alarm, indicator=stat, traces={"residual": e, "statistic": stat})

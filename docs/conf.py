@@ -27,7 +27,7 @@ source_suffix = {".rst": "restructuredtext", ".md": "markdown"}
 exclude_patterns = ["_build", "figures/*.csv"]
 html_theme = "pydata_sphinx_theme"
 html_title = f"fddbench {__version__}"
-html_theme_options = {"navigation_with_keys": False}
+html_theme_options = {"navigation_with_keys": False, "header_links_before_dropdown": 3}
 
 myst_heading_anchors = 3
 numpydoc_show_class_members = False

@@ -22,7 +22,7 @@ import inspect
 import typing
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Literal
 
 import numpy as np
 
@@ -56,7 +56,7 @@ class NominalModel:
         Nominal parameters (C_H0 calibrated at the scenario's reference flight point).
     flight : FlightPoint
         The scenario's reference flight point (nominal, not the run's draw).
-    sample_period : float
+    sample_period_s : float
         Sample period [s].
     position_noise_m : float
         Nominal rod-sensor noise std [m] (from the sensor's datasheet, not the run's draw).
@@ -69,7 +69,7 @@ class NominalModel:
 
     plant: PlantParams
     flight: FlightPoint
-    sample_period: float
+    sample_period_s: float
     position_noise_m: float
     quantisation_step_m: float
     gain: np.ndarray
@@ -90,7 +90,7 @@ class NominalModel:
         return cls(
             plant=plant,
             flight=scenario.flight,
-            sample_period=scenario.sample_period_s,
+            sample_period_s=scenario.sample_period_s,
             position_noise_m=scenario.sensor.position_noise_m,
             quantisation_step_m=scenario.quantisation_step_m,
             gain=gain,
@@ -154,7 +154,7 @@ class NominalModel:
 
         return step_at(
             np.asarray(x, dtype=float), float(u), self.plant.actuator.M, self.gain[k], self.ch_const[k],
-            self.vector, self.sample_period, int(substeps),
+            self.vector, self.sample_period_s, int(substeps),
         )  # fmt: skip
 
     def transition(
@@ -166,10 +166,10 @@ class NominalModel:
 
         return transition_at(
             np.asarray(x, dtype=float), float(u), self.plant.actuator.M, self.gain[k], self.ch_const[k],
-            self.vector, self.sample_period, int(substeps),
+            self.vector, self.sample_period_s, int(substeps),
         )  # fmt: skip
 
-    def process_noise(self, q: Any, q_units: str = "si") -> np.ndarray:
+    def process_noise(self, q: Any, q_units: Literal["si", "normalised"] = "si") -> np.ndarray:
         """Per-sample process noise ``Qd = diag(Q) Ts^2`` (4 x 4), the built-ins' convention.
 
         ``q`` holds the diagonal of Q in (state unit / s)^2; ``q_units = "normalised"`` reads it
@@ -177,7 +177,7 @@ class NominalModel:
         """
         from .estimation.filters import q_in_si
 
-        return np.diag(q_in_si(tuple(q), q_units, self) * self.sample_period**2)
+        return np.diag(q_in_si(tuple(q), q_units, self) * self.sample_period_s**2)
 
 
 @dataclass
@@ -224,13 +224,13 @@ class DetectorOutput:
         return out
 
 
-def persistence_samples(persistence_s: float, sample_period: float) -> int:
+def persistence_samples(persistence_s: float, sample_period_s: float) -> int:
     """Consecutive samples that span ``persistence_s`` (1 for no persistence).
 
     One rule for every built-in decision and for threshold calibration, so a calibrated
     threshold reproduces the detector's own persistence.
     """
-    return max(1, round(persistence_s / sample_period) + 1)
+    return max(1, round(persistence_s / sample_period_s) + 1)
 
 
 def persistent(condition: np.ndarray, samples: int) -> np.ndarray:
@@ -399,8 +399,8 @@ def initial_state(first: Observations | float, model: NominalModel) -> np.ndarra
 
 
 def band_alarm(
-    estimate: np.ndarray, epsilon: float, persistence_s: float, sample_period: float
+    estimate: np.ndarray, epsilon: float, persistence_s: float, sample_period_s: float
 ) -> np.ndarray:
     """The paper's decision: alarm while ``|estimate| <= epsilon`` for ``persistence_s`` seconds."""
     inside = np.abs(np.asarray(estimate, dtype=float)) <= epsilon
-    return persistent(inside, persistence_samples(persistence_s, sample_period))
+    return persistent(inside, persistence_samples(persistence_s, sample_period_s))

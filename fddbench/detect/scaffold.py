@@ -46,7 +46,7 @@ def model_step(y_hat: float, x_cmd: float, model: NominalModel) -> float:
     """One sample of the first-order closed-loop model of the rod position [m]."""
     a = model.plant.actuator
     u = min(1.0, max(-1.0, a.K * (x_cmd - y_hat)))
-    return y_hat + model.sample_period * a.phi_n / a.Ap * u
+    return y_hat + model.sample_period_s * a.phi_n / a.Ap * u
 '''
 
 _BATCH_BODY = '''
@@ -66,7 +66,7 @@ class {cls}({base}):
         for k in range(n):
             residual[k] = observations.y[k] - y_hat
             y_hat = model_step(y_hat, float(observations.x_cmd[k]), model)
-        window = max(1, round(self.tuning.window_s / model.sample_period))
+        window = max(1, round(self.tuning.window_s / model.sample_period_s))
         energy = np.cumsum(np.concatenate([[0.0], residual**2 / model.measurement_variance]))
         ends = np.arange(1, n + 1)
         lo = np.maximum(0, ends - window)
@@ -102,7 +102,7 @@ class {cls}({base}):
         self.cusum_ = max(0.0, self.cusum_ + z - self.tuning.drift)
         # One-sample prediction from this measurement: the no-load rod speed phi_n / Ap * u.
         a = model.plant.actuator
-        self.y_hat_ = y + model.sample_period * a.phi_n / a.Ap * u
+        self.y_hat_ = y + model.sample_period_s * a.phi_n / a.Ap * u
         return self.cusum_ > self.tuning.threshold, self.cusum_
 '''
 

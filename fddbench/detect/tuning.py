@@ -23,7 +23,20 @@ def tuning_fields(tuning_cls: type) -> dict[str, Any]:
 
 
 def _type_name(tp: Any) -> str:
+    if typing.get_origin(tp) is typing.Literal:
+        return "one of " + ", ".join(map(str, typing.get_args(tp)))
     return getattr(tp, "__name__", str(tp))
+
+
+def literal_problem(tuning: Any) -> tuple[str, str] | None:
+    """``(key, problem)`` for the first field whose value is not one of its ``Literal`` type's."""
+    for name, tp in tuning_fields(type(tuning)).items():
+        if typing.get_origin(tp) is typing.Literal:
+            allowed = typing.get_args(tp)
+            value = getattr(tuning, name)
+            if value not in allowed:
+                return name, f"{value!r} is not one of {', '.join(map(str, allowed))}"
+    return None
 
 
 def _finite(value: Any, source: str, key: str) -> Any:
@@ -41,6 +54,10 @@ def coerce_value(tuning_cls: type, key: str, value: Any, source: str) -> Any:
         raise InputError(source, key, f"unknown tuning key for {tuning_cls.__qualname__}", ", ".join(fields_))
     tp = fields_[key]
     origin = typing.get_origin(tp)
+    if origin is typing.Literal:
+        if value in typing.get_args(tp):
+            return value
+        raise InputError(source, key, f"{value!r} is not allowed", ", ".join(map(str, typing.get_args(tp))))
     try:
         if isinstance(value, str) and tp is not str:
             if tp is bool:
@@ -71,11 +88,10 @@ def make_tuning(tuning_cls: type, values: dict[str, Any], source: str) -> Any:
     coerced = {k: coerce_value(tuning_cls, k, v, source) for k, v in values.items()}
     tuning = tuning_cls(**coerced)
     validate = getattr(tuning, "validate", None)
-    if validate is not None:
-        problem = validate()
-        if problem:
-            key, msg = problem
-            raise InputError(source, key, msg)
+    problem = literal_problem(tuning) or (validate() if validate is not None else None)
+    if problem:
+        key, msg = problem
+        raise InputError(source, key, msg)
     return tuning
 
 

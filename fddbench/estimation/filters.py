@@ -2,18 +2,26 @@
 
 from __future__ import annotations
 
+import typing
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 
 from ..detector import DetectorOutput, NominalModel, initial_state, persistence_samples, persistent
 from ..sim.trial import Observations
 
-INNOVATION_KINDS = ("residual", "prediction")
-NORMALISATIONS = ("none", "baseline")
-Q_SCALINGS = ("boizot", "fault-only")
-IMPLEMENTATIONS = ("compiled", "reference")
-Q_UNITS = ("si", "normalised")
+#: The choices of the filters' tunings; a tuning field of one of these types accepts only its values.
+Innovation = Literal["residual", "prediction"]
+Normalisation = Literal["none", "baseline"]
+QScaling = Literal["boizot", "fault-only"]
+Implementation = Literal["compiled", "reference"]
+QUnits = Literal["si", "normalised"]
+INNOVATION_KINDS: tuple[Innovation, ...] = typing.get_args(Innovation)
+NORMALISATIONS: tuple[Normalisation, ...] = typing.get_args(Normalisation)
+Q_SCALINGS: tuple[QScaling, ...] = typing.get_args(QScaling)
+IMPLEMENTATIONS: tuple[Implementation, ...] = typing.get_args(Implementation)
+Q_UNITS: tuple[QUnits, ...] = typing.get_args(QUnits)
 
 
 @dataclass(frozen=True)
@@ -27,7 +35,7 @@ class AdaptiveSettings:
     lam: float = 1.0
     gamma0: float = 0.0
     gamma1: float = 1.0
-    innovation: str = "residual"
+    innovation: Innovation = "residual"
     baseline_n: int = 0
     fault_only: bool = False
     prediction_substeps: int = 5
@@ -45,7 +53,7 @@ def state_scales(model: NominalModel) -> np.ndarray:
     return np.array([a.stroke_m, a.phi_n / a.Ap, 1.0, 1.0])
 
 
-def q_in_si(q: tuple[float, ...], q_units: str, model: NominalModel) -> np.ndarray:
+def q_in_si(q: tuple[float, ...], q_units: QUnits, model: NominalModel) -> np.ndarray:
     """Diagonal of Q in SI state-rate units, (state unit / s)^2, from a tuning's ``q``.
 
     ``si``: ``q`` is already in (m/s)^2, (m/s^2)^2, (1/s)^2, (1/s)^2.
@@ -90,14 +98,14 @@ def run_augmented_filter(
     model: NominalModel,
     *,
     q: tuple[float, ...],
-    q_units: str = "si",
+    q_units: QUnits = "si",
     r_scale: float,
     p0: tuple[float, ...],
     substeps: int,
     epsilon: float,
     persistence_s: float,
     adaptive: AdaptiveSettings,
-    implementation: str = "compiled",
+    implementation: Implementation = "compiled",
     allow_divergence: bool = False,
 ) -> DetectorOutput:
     """Run the EKF / A-EKF on the augmented model of eq. (14) and apply the band decision.
@@ -119,7 +127,7 @@ def run_augmented_filter(
         np.ascontiguousarray(model.ch_const, dtype=float),
         model.vector,
         model.plant.actuator.M,
-        model.sample_period,
+        model.sample_period_s,
         int(substeps),
         q_in_si(q, q_units, model),
         r_scale * model.measurement_variance,
@@ -166,7 +174,7 @@ def run_augmented_filter(
             arr[k:] = arr[last] if np.all(np.isfinite(arr[last])) else 0.0
     x4 = X[:, 3]
     inside = np.abs(x4) <= epsilon
-    alarm = persistent(inside, persistence_samples(persistence_s, model.sample_period))
+    alarm = persistent(inside, persistence_samples(persistence_s, model.sample_period_s))
     traces = {"innovation": innov, "innovation_variance": S}
     if allow_divergence:
         traces["diverged"] = diverged

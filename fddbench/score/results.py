@@ -24,7 +24,7 @@ Status = Literal["ok", "error", "timeout", "crashed"]
 STATUSES: tuple[Status, ...] = typing.get_args(Status)
 
 #: Bump when columns are added, removed or change meaning.
-SCHEMA_VERSION = 3
+SCHEMA_VERSION = 4
 
 ID_COLUMNS = ("scenario", "contender", "detector", "tuning", "run", "seed", "status", "message")
 PARAMETER_COLUMNS = (

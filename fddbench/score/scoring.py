@@ -69,7 +69,7 @@ def score_run(
     )
     if n and c[_F["increasing"]] != 1.0:  # windows that are not index ranges: the definitions
         return score_run_reference(trial, out, seconds, epsilon, merge_gap_s, post_window_s)
-    Ts = trial.observations.sample_period
+    Ts = trial.observations.sample_period_s
     n_pre = int(c[_F["n_pre"]])
     n_post = n - n_pre  # the samples at or after the fault (of a faulty run)
     td = None if math.isnan(c[_F["detection_time"]]) else float(c[_F["detection_time"]])
@@ -124,7 +124,7 @@ def score_run_reference(
     t = trial.observations.t
     t_f = trial.fault_time
     n = len(t)
-    Ts = trial.observations.sample_period
+    Ts = trial.observations.sample_period_s
     row: dict[str, Any] = {
         "duration_s": n * Ts,
         "pre_fault_s": (n * Ts) if t_f is None else float(np.sum(t < t_f - 1e-9)) * Ts,

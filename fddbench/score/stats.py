@@ -76,8 +76,8 @@ def bootstrap_intervals(
 
     With one seed, every statistic's bootstrap draws the same resamples; drawing and indexing
     them once for all (a statistic with several outputs, which ``scipy.stats.bootstrap`` takes)
-    gives each interval bit for bit, at a fraction of the cost (the summary's three delay
-    statistics: ~35 instead of ~60 ms per contender at 400 runs).
+    gives each interval bit for bit, at the cost of about one bootstrap instead of one per
+    statistic.
     """
     v = np.asarray(values, dtype=float)
     v = v[~np.isnan(v)]

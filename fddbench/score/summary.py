@@ -39,14 +39,14 @@ SUMMARY_COLUMNS = (
     "isolation_rate_lo",
     "isolation_rate_hi",
     "delay_median_s",
-    "delay_median_lo_s",
-    "delay_median_hi_s",
+    "delay_median_s_lo",
+    "delay_median_s_hi",
     "delay_mean_s",
-    "delay_mean_lo_s",
-    "delay_mean_hi_s",
+    "delay_mean_s_lo",
+    "delay_mean_s_hi",
     "delay_p95_s",
-    "delay_p95_lo_s",
-    "delay_p95_hi_s",
+    "delay_p95_s_lo",
+    "delay_p95_s_hi",
     "rmse_pre_fault_mean",
     "rmse_post_fault_mean",
     "convergence_time_median_s",
@@ -123,7 +123,7 @@ def summarise_group(g: pd.DataFrame) -> dict[str, Any]:
         intervals = bootstrap_intervals(delays, [fn for _, fn in stats])
         for (name, fn), (lo, hi) in zip(stats, intervals, strict=True):
             row[f"delay_{name}_s"] = float(fn(delays))
-            row[f"delay_{name}_lo_s"], row[f"delay_{name}_hi_s"] = lo, hi
+            row[f"delay_{name}_s_lo"], row[f"delay_{name}_s_hi"] = lo, hi
     conv = pd.to_numeric(fault.get("convergence_time_s"), errors="coerce").dropna() if len(fault) else []
     row.update(
         rmse_pre_fault_mean=_mean(ok["rmse_pre_fault"]),

@@ -41,7 +41,7 @@ class Observations:
         return int(self.t.shape[0])
 
     @property
-    def sample_period(self) -> float:
+    def sample_period_s(self) -> float:
         """Sample period [s]."""
         return float(self.t[1] - self.t[0]) if self.n_samples > 1 else 0.0
 

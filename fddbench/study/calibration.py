@@ -44,9 +44,9 @@ def calibrate_threshold(indicators: list[np.ndarray], samples: int, far: float) 
     return float(peaks[min(allowed, len(peaks) - 1)])
 
 
-def persistence_samples(params: dict[str, Any], sample_period: float) -> int:
+def persistence_samples(params: dict[str, Any], sample_period_s: float) -> int:
     """Samples of persistence from a tuning's ``persistence_s`` (1 when it has none)."""
-    return detector_persistence(float(params.get("persistence_s", 0.0)), sample_period)
+    return detector_persistence(float(params.get("persistence_s", 0.0)), sample_period_s)
 
 
 def rescore(

@@ -74,7 +74,7 @@ def summary_table(summary: Any) -> str:
                 iv(r, "detection_rate", "detection_rate_lo", "detection_rate_hi"),
                 iv(r, "false_alarm_rate", "false_alarm_rate_lo", "false_alarm_rate_hi"),
                 iv(r, "false_alarms_per_hour", "false_alarms_per_hour_lo", "false_alarms_per_hour_hi", 1),
-                iv(r, "delay_median_s", "delay_median_lo_s", "delay_median_hi_s"),
+                iv(r, "delay_median_s", "delay_median_s_lo", "delay_median_s_hi"),
                 _fmt(r["delay_p95_s"]),
             ]
         )

@@ -138,6 +138,16 @@ def test_resume_refuses_a_seed_changed_in_manifest_and_command_line(tmp_path: Pa
         run_campaign(["ekf"], NOMINAL, runs=3, seed=9, jobs=1, out=out, resume=True)
 
 
+def test_resume_refuses_a_folder_of_another_schema_version(tmp_path: Path) -> None:
+    out = tmp_path / "v"
+    _campaign(out, runs=2)
+    manifest = json.loads((out / "manifest.json").read_text())
+    manifest["fddbench_schema_version"] = 3
+    (out / "manifest.json").write_text(json.dumps(manifest))
+    with pytest.raises(InputError, match="fddbench_schema_version"):
+        _campaign(out, runs=2, resume=True)
+
+
 @pytest.mark.parametrize(
     ("mangle", "fragment"),
     [

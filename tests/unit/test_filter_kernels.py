@@ -195,12 +195,12 @@ def test_linearisation_matches_analytic_jacobian() -> None:
     F = jacobian_reference(np.array([0.0, 0.0, x3, 1.0]), u0, plant.actuator.M, gain, ch, plant.vector())[
         :3, :3
     ]
-    Ad_ref = expm(F * model.sample_period)
+    Ad_ref = expm(F * model.sample_period_s)
     np.testing.assert_allclose(Ad, Ad_ref, rtol=1e-4, atol=1e-6)
     # The predictor is stable and its innovation variance exceeds R.
     assert np.all(np.abs(np.linalg.eigvals(Ad - np.outer(L, C))) < 1.0)
     assert S > model.measurement_variance
-    assert isinstance(control.ss(Ad, Bd[:, None], C[None, :], 0, model.sample_period), control.StateSpace)
+    assert isinstance(control.ss(Ad, Bd[:, None], C[None, :], 0, model.sample_period_s), control.StateSpace)
 
 
 @pytest.mark.parametrize("detector", ["ekf", "aekf"])
@@ -231,7 +231,7 @@ def test_prediction_restart_sums_the_last_window_of_one_running_prediction() -> 
 
     trial, model = _trial()
     obs = trial.observations
-    n_win, restart, ts = 30, 10, model.sample_period
+    n_win, restart, ts = 30, 10, model.sample_period_s
     assert make_detector("aekf").tuning.prediction_restart == restart  # the default under test
     out = make_detector("aekf").run(obs, model)
     X, I_raw = out.states, out.traces["innovation_integral"]

@@ -36,7 +36,7 @@ def test_step_and_transition_are_the_filters_prediction() -> None:
     xn, Phi = m.transition(x, u, k)
     ref_x, P, Phi_ref = x.copy(), np.zeros((4, 4)), np.zeros((4, 4))
     work = [np.zeros((4, 4)) for _ in range(5)]
-    predict_covariance_step(ref_x, P, m.sample_period / 10, u, m.gain[k], m.ch_const[k], m.vector,
+    predict_covariance_step(ref_x, P, m.sample_period_s / 10, u, m.gain[k], m.ch_const[k], m.vector,
                             m.plant.actuator.M, 10, Phi_ref, *work)  # fmt: skip
     np.testing.assert_array_equal(xn, ref_x)
     np.testing.assert_array_equal(Phi, Phi_ref)
@@ -52,7 +52,7 @@ def test_step_and_transition_are_the_filters_prediction() -> None:
 
 def test_process_noise_and_band_decision() -> None:
     _, m = _case()
-    Ts = m.sample_period
+    Ts = m.sample_period_s
     np.testing.assert_allclose(
         m.process_noise((1e-5, 1e-3, 1e-3, 100.0)), np.diag([1e-5, 1e-3, 1e-3, 100.0]) * Ts**2
     )

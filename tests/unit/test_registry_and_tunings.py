@@ -42,12 +42,29 @@ def test_overrides_are_coerced_and_reported_by_params() -> None:
         ({"innovation": "psychic"}, "residual, prediction"),
         ({"gamma0": "9", "gamma1": "8"}, "greater than gamma0"),
         ({"q_units": "imperial"}, "si, normalised"),
+        ({"q_scaling": 3}, "boizot, fault-only"),
     ],
 )
 def test_bad_overrides_are_one_line_errors(overrides, fragment) -> None:
     with pytest.raises(InputError) as info:
         make_detector("aekf", None, overrides)
     assert fragment in str(info.value) and "\n" not in str(info.value)
+
+
+def test_choices_are_literal_types_checked_also_when_built_in_python() -> None:
+    import typing
+
+    from fddbench.detectors.aekf import AEKFTuning
+
+    from fddbench.detect.tuning import literal_problem, tuning_fields
+
+    fields = tuning_fields(AEKFTuning)
+    assert typing.get_args(fields["innovation"]) == ("residual", "prediction")
+    assert literal_problem(AEKFTuning()) is None
+    assert literal_problem(AEKFTuning(normalisation="sometimes")) == (  # type: ignore[arg-type]
+        "normalisation",
+        "'sometimes' is not one of none, baseline",
+    )
 
 
 def test_unknown_detector_and_tuning_list_what_exists() -> None:

@@ -120,12 +120,12 @@ def test_a_skeleton_is_pickled_again_when_anything_in_it_changes(sent) -> None:
         dataclasses.replace(model, quantisation_step_m=0.0),
         dataclasses.replace(model, quantisation_step_m=0),  # equal, of another type
         dataclasses.replace(model, plant=dataclasses.replace(model.plant)),  # an equal copy
-        dataclasses.replace(model, sample_period=0.02),
+        dataclasses.replace(model, sample_period_s=0.02),
         model,
     ]
     for m in variants:
         got = _read_trial(memoryview(_through_channel(b"s", trial_payload(obs, m).parts)))[1]
-        for f in ("position_noise_m", "quantisation_step_m", "sample_period", "plant", "flight"):
+        for f in ("position_noise_m", "quantisation_step_m", "sample_period_s", "plant", "flight"):
             assert getattr(got, f) == getattr(m, f) and type(getattr(got, f)) is type(getattr(m, f))
 
 

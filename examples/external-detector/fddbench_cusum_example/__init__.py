@@ -53,7 +53,7 @@ class RodObserverCusum(Detector):
         """Observer, residual and CUSUM over the trial (causal)."""
         t = self.tuning
         a = model.plant.actuator
-        Ts = model.sample_period
+        Ts = model.sample_period_s
         v_max = a.phi_n / a.Ap
         w = 2 * np.pi * t.observer_hz
         l1, l2 = 2 * w * Ts, w * w * Ts  # discrete gains of a double pole at -w (Euler form)

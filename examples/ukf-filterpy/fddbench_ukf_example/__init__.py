@@ -83,7 +83,7 @@ class UkfFilterpy(StreamingDetector):
         self.model_ = model
         points = MerweScaledSigmaPoints(4, alpha=t.alpha, beta=t.beta, kappa=t.kappa)
         ukf = UnscentedKalmanFilter(
-            dim_x=4, dim_z=1, dt=model.sample_period, hx=_rod_position, fx=self._fx, points=points
+            dim_x=4, dim_z=1, dt=model.sample_period_s, hx=_rod_position, fx=self._fx, points=points
         )
         ukf.Q = model.process_noise(t.q, t.q_units)
         ukf.R = np.array([[model.measurement_variance]])

@@ -197,7 +197,7 @@ def _row(s: _Scoring, c: Contender, box: Any, outcome: Any) -> dict[str, Any]:
         if s.task.keep_indicator:
             # Not a CSV column: threshold calibration re-scores runs from the raw indicator.
             row["_indicator"] = outcome.output.indicator.astype(float)
-            row["_sample_period_s"] = trial.observations.sample_period
+            row["_sample_period_s"] = trial.observations.sample_period_s
     return row
 
 

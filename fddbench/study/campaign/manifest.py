@@ -75,6 +75,7 @@ def _identity(manifest: dict[str, Any]) -> dict[str, Any]:
         "code": [(c["label"], c.get("code", {}).get("sha256")) for c in manifest["contenders"]],
         "scoring": manifest.get("scoring"),
         "first_run": manifest.get("first_run", 0),
+        "schema": manifest.get("fddbench_schema_version"),
     }
 
 
@@ -117,9 +118,12 @@ def prepare_out(
                 str(mpath), "", f"corrupt manifest, cannot resume ({type(exc).__name__})"
             ) from None
         b = _identity(manifest)
-        for key in ("seed", "first_run", "scenarios", "contenders", "code", "scoring"):
+        for key in ("schema", "seed", "first_run", "scenarios", "contenders", "code", "scoring"):
             if a[key] != b[key]:
-                what = "contender code (a plugin file or package changed)" if key == "code" else key
+                what = {
+                    "code": "contender code (a plugin file or package changed)",
+                    "schema": "fddbench_schema_version (rows of another column set)",
+                }.get(key, key)
                 raise InputError(
                     str(mpath),
                     key,

@@ -107,8 +107,8 @@ def compute(
                     for suffix in ("", "_lo", "_hi"):
                         agg[f"{k}_at_budget{suffix}"] = at_b.get(f"{k}{suffix}")
                 agg["delay_median_at_budget_s"] = at_b.get("delay_median_s")
-                agg["delay_median_at_budget_lo_s"] = at_b.get("delay_median_lo_s")
-                agg["delay_median_at_budget_hi_s"] = at_b.get("delay_median_hi_s")
+                agg["delay_median_at_budget_s_lo"] = at_b.get("delay_median_s_lo")
+                agg["delay_median_at_budget_s_hi"] = at_b.get("delay_median_s_hi")
                 agg["threshold_at_budget"] = thresholds[c.name].get(f"{suite.false_alarm_budget:g}")
             for tb in suite.tradeoff_budgets:
                 t_rows = at(tb, scope, c.name)

@@ -60,8 +60,8 @@ def _table(suite: Suite, rows: list[dict[str, str]], fault: bool) -> list[str]:
                 _interval(
                     r,
                     "delay_median_at_budget_s",
-                    "delay_median_at_budget_lo_s",
-                    "delay_median_at_budget_hi_s",
+                    "delay_median_at_budget_s_lo",
+                    "delay_median_at_budget_s_hi",
                 ),
             ]
             cells += [
@@ -70,7 +70,7 @@ def _table(suite: Suite, rows: list[dict[str, str]], fault: bool) -> list[str]:
             ]
             cells += [
                 _interval(r, "detection_rate", "detection_rate_lo", "detection_rate_hi"),
-                _interval(r, "delay_median_s", "delay_median_lo_s", "delay_median_hi_s"),
+                _interval(r, "delay_median_s", "delay_median_s_lo", "delay_median_s_hi"),
             ]
         cells += [
             _interval(r, "false_alarm_rate", "false_alarm_rate_lo", "false_alarm_rate_hi"),
@@ -117,8 +117,8 @@ def render_readme(suite: Suite, rows: list[dict[str, str]], digest: str, changed
         "- Intervals are 95 %: Wilson for rates; for false-alarm episodes per flight hour the union "
         "of a quasi-Poisson interval and a cluster bootstrap over whole runs (episodes cluster "
         "within runs); bootstrap for delays. Zero "
-        "false alarms in N runs is an interval up to ~3/N, not a perfect score. Definitions: the "
-        'main README, "Results".',
+        "false alarms in N runs is an interval up to ~3/N, not a perfect score. Definitions: "
+        "`docs/results.md`.",
         "- Scores are computed by CI from the code; contributors submit detectors, not numbers. "
         "`results.csv` holds every figure (plain CSV); `results.json` says how it was made.",
         "",
