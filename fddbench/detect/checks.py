@@ -20,7 +20,7 @@ from ..score.stats import wilson_interval
 from ..sim.scenario import load_scenario
 from ..sim.simulate import simulate
 from ..sim.trial import Observations
-from .outputs import output_problem
+from .outputs import divergence, output_problem
 from .sandbox import DetectorRef, SandboxedDetector, SandboxedFactory
 
 #: A false-alarm-run rate above this is reported as a warning (a tuning matter, not a broken contract).
@@ -110,6 +110,10 @@ def check_shapes_and_finite(factory: Callable[[], Detector]) -> str:
     problem = output_problem(out, n)
     if problem:
         raise AssertionError(problem)
+    diverged = divergence(out, n)
+    if diverged:
+        k, what = diverged
+        raise AssertionError(f"{what} at sample {k} (a campaign's run would be 'diverged')")
     alarm = np.asarray(out.alarm)
     if alarm.dtype != bool:
         raise AssertionError(f"alarm has dtype {alarm.dtype}, expected bool")

@@ -1,7 +1,10 @@
 """Checks of a detector's output: one rule for the contract checks and the campaign's scorer.
 
 Both reject the same outputs with the same words, so a plugin that passes ``check-detector``
-does not fail later as an ``error`` row for a reason the check did not name.
+does not fail later as an ``error`` row for a reason the check did not name. An output of the
+right shapes whose values turn non-finite, or whose variances turn negative or pass
+:data:`VARIANCE_BOUND`, has *diverged* from that sample on (:func:`divergence`): a campaign
+scores the samples before it, so an alarm raised before the blow-up still counts.
 """
 
 from __future__ import annotations
@@ -40,10 +43,52 @@ def output_problem(out: object, n: int) -> str | None:
             a = np.asarray(arr)
             if a.ndim == 0 or a.shape[0] != n:
                 return f"{name} has shape {a.shape}, expected ({n}, ...)"
-            if a.dtype != bool and not _all_finite(a):
+            if name == "alarm" and a.dtype != bool and not _all_finite(a):
                 first = int(np.argmax(~np.isfinite(a).reshape(n, -1).all(axis=1)))
                 return f"{name} contains NaN or inf (first at sample {first})"
     return None
+
+
+#: Largest variance (of ``variance`` or any ``state_variances`` column, in its state's units
+#: squared) a filter that has not diverged reports: 1e10 is ~1e10 times the built-ins' initial
+#: x4 variance and far beyond any physical state's range; a covariance past it is a blow-up.
+VARIANCE_BOUND = 1e10
+
+
+def divergence(out: DetectorOutput, n: int) -> tuple[int, str] | None:
+    """The first sample from which ``out`` has diverged, and what went wrong there.
+
+    Parameters
+    ----------
+    out : DetectorOutput
+        An output that passed :func:`output_problem`.
+    n : int
+        The trial's number of samples.
+
+    Returns
+    -------
+    (int, str) or None
+        ``(k, what)``: every float array is finite, and every variance in ``[0, VARIANCE_BOUND]``,
+        on samples ``0 .. k-1`` but not at ``k``; None when that holds on all ``n`` samples.
+    """
+    first, what = n, ""
+    with np.errstate(over="ignore", invalid="ignore"):
+        for name, arr in out.arrays().items():
+            a = np.asarray(arr)
+            if a.dtype == bool or a.dtype.kind not in "fiu":
+                continue
+            rows = a.reshape(n, -1)
+            bad = ~np.isfinite(rows).all(axis=1) if not _all_finite(a) else None
+            if name in ("variance", "state_variances"):
+                out_of_range = ((rows < 0) | (rows > VARIANCE_BOUND)).any(axis=1)
+                bad = out_of_range if bad is None else bad | out_of_range
+            if bad is not None and bad.any():
+                k = int(np.argmax(bad))
+                if k < first:
+                    finite = bool(np.isfinite(rows[k]).all())
+                    first = k
+                    what = f"{name} {'left [0, 1e10]' if finite else 'non-finite'}"
+    return None if first == n else (first, what)
 
 
 def _all_finite(a: np.ndarray) -> bool:
@@ -53,3 +98,22 @@ def _all_finite(a: np.ndarray) -> bool:
     if a.dtype.kind == "f" and math.isfinite(np.add.reduce(a, axis=None)):
         return True
     return bool(np.isfinite(a).all())
+
+
+def head_of(out: DetectorOutput, k: int) -> DetectorOutput:
+    """``out`` restricted to its first ``k`` samples (what a diverged run is scored on)."""
+    import dataclasses
+
+    def cut(a: np.ndarray | None) -> np.ndarray | None:
+        return None if a is None else np.asarray(a)[:k]
+
+    return dataclasses.replace(
+        out,
+        alarm=np.asarray(out.alarm)[:k],
+        indicator=np.asarray(out.indicator)[:k],
+        estimate=cut(out.estimate),
+        variance=cut(out.variance),
+        states=cut(out.states),
+        state_variances=cut(out.state_variances),
+        traces={name: np.asarray(v)[:k] for name, v in out.traces.items()},
+    )

@@ -17,14 +17,15 @@ from typing import TYPE_CHECKING, Any, Literal
 if TYPE_CHECKING:
     import pandas as pd
 
-#: What became of one (scenario, contender, run): the detector's run succeeded (``ok``), raised
-#: or returned an unusable output (``error``), passed the time limit (``timeout``), or its
-#: process died (``crashed``).
-Status = Literal["ok", "error", "timeout", "crashed"]
+#: What became of one (scenario, contender, run): the detector's run succeeded (``ok``), its
+#: output turned non-finite or its variances left their bounds (``diverged``: scored on the
+#: samples before), it raised or returned an unusable output (``error``), passed the time limit
+#: (``timeout``: the harness killed it), or its process died (``crashed``).
+Status = Literal["ok", "diverged", "error", "timeout", "crashed"]
 STATUSES: tuple[Status, ...] = typing.get_args(Status)
 
 #: Bump when columns are added, removed or change meaning.
-SCHEMA_VERSION = 4
+SCHEMA_VERSION = 5
 
 ID_COLUMNS = ("scenario", "contender", "detector", "tuning", "run", "seed", "status", "message")
 PARAMETER_COLUMNS = (
@@ -49,6 +50,7 @@ PARAMETER_COLUMNS = (
     "turbulence_sigma_rad",
 )
 METRIC_COLUMNS = (
+    "diverged_at_s",
     "duration_s",
     "pre_fault_s",
     "detected",
@@ -66,6 +68,7 @@ METRIC_COLUMNS = (
     "within_3sigma_pre_fault",
     "within_3sigma_post_fault",
     "nees_x4_post_fault",
+    "estimate_at_bound_share",
     "detector_s_per_sample",
 )
 RUN_COLUMNS = ID_COLUMNS + PARAMETER_COLUMNS + METRIC_COLUMNS

@@ -19,6 +19,8 @@ SUMMARY_COLUMNS = (
     "runs",
     "ok_runs",
     "failed_runs",
+    "failed_rate",
+    "diverged_runs",
     "fault_runs",
     "detected_runs",
     "detection_rate",
@@ -57,58 +59,121 @@ SUMMARY_COLUMNS = (
 )
 
 
+def _named(rows: pd.DataFrame) -> pd.Series:
+    """Rows whose detector named a fault kind (an empty cell names none)."""
+    if "isolated_kind" not in rows:
+        return pd.Series(False, index=rows.index)
+    kind = rows["isolated_kind"]
+    return kind.notna() & (kind.astype(str).str.strip() != "")
+
+
 def _mean(s: pd.Series) -> float:
     v = pd.to_numeric(s, errors="coerce").dropna()
     return float(v.mean()) if len(v) else math.nan
 
 
+def _true(s: pd.Series) -> pd.Series:
+    return s.astype(str).str.lower() == "true"
+
+
+def _col(g: pd.DataFrame, name: str) -> pd.Series:
+    """Column ``name`` of ``g``, or an empty one (rows built by hand may lack a metric)."""
+    return g[name] if name in g else pd.Series(math.nan, index=g.index, dtype=object)
+
+
+def _num(g: pd.DataFrame, name: str) -> pd.Series:
+    return pd.to_numeric(_col(g, name), errors="coerce")
+
+
+def failure_counts(g: pd.DataFrame) -> pd.DataFrame:
+    """Per run of ``g``: whether it counts as detected and as a false-alarm run, failures included.
+
+    No contender can rise by failing: a fault run is detected only when an alarm came at or
+    after the onset on the samples scored (all of an ``ok`` run, the prefix of a ``diverged``
+    one); an ``error``, ``timeout`` or ``crashed`` run is a miss. A run is a false-alarm run
+    when its scored samples hold a false-alarm episode, when it failed without scored samples,
+    or when it diverged before its fault (or in a fault-free run). Such failures add one
+    false-alarm episode each to the per-hour rate.
+
+    Returns
+    -------
+    DataFrame
+        Columns ``fault`` (a fault run), ``detected``, ``fa_run`` and ``episodes`` (false-alarm
+        episodes, a counted failure as one), on ``g``'s index.
+    """
+    status = g["status"].astype(str)
+    fault_t = _num(g, "fault_time_s")
+    scored = (status == "ok") | ((status == "diverged") & _col(g, "duration_s").notna())
+    episodes = _num(g, "false_alarm_episodes").fillna(0).where(scored, 0)
+    diverged_at = _num(g, "diverged_at_s")
+    early_divergence = (status == "diverged") & (fault_t.isna() | (diverged_at < fault_t - 1e-9))
+    failed_unscored = ~status.isin(["ok"]) & ~scored
+    counted_failure = (failed_unscored | early_divergence) & (episodes == 0)
+    return pd.DataFrame(
+        {
+            "fault": fault_t.notna(),
+            "detected": fault_t.notna() & scored & _true(_col(g, "detected")),
+            "fa_run": (episodes > 0) | counted_failure,
+            "episodes": episodes + counted_failure.astype(int),
+            "hours": _num(g, "pre_fault_s").fillna(0).where(scored, 0) / 3600.0,
+        },
+        index=g.index,
+    )
+
+
 def summarise_group(g: pd.DataFrame) -> dict[str, Any]:
     """Aggregates of one (scenario, contender) group of run rows.
 
-    Rates use Wilson 95 % intervals over ok runs (zero in N is an upper bound ~3/N, not zero);
-    false-alarm episodes per pre-fault flight hour use an interval that resamples whole runs
-    (episodes cluster within runs; see :func:`clustered_rate_interval`); delay statistics use
-    seeded percentile-bootstrap intervals over the detected runs.
+    Every run counts (:func:`failure_counts`): detection over all fault runs, false alarms over
+    all runs, a failure as a miss and as a false-alarm run. Rates use Wilson 95 % intervals
+    (zero in N is an upper bound ~3/N, not zero); false-alarm episodes per pre-fault flight
+    hour use an interval that resamples whole runs (episodes cluster within runs; see
+    :func:`clustered_rate_interval`); delay statistics use seeded bootstrap intervals over the
+    detected runs. The estimation metrics are means over the runs that have them.
     """
     first = g.iloc[0]
-    ok = g[g["status"] == "ok"]
-    fault = ok[ok["fault_time_s"].notna()]
-    detected = fault[fault["detected"].astype(str).str.lower() == "true"]
-    delays = pd.to_numeric(detected["detection_delay_s"], errors="coerce").dropna().to_numpy()
-    episodes = pd.to_numeric(ok["false_alarm_episodes"], errors="coerce").fillna(0).to_numpy()
-    run_hours = pd.to_numeric(ok["pre_fault_s"], errors="coerce").fillna(0).to_numpy() / 3600.0
-    fa_runs = int((episodes > 0).sum())
+    ok = g[g["status"].isin(["ok", "diverged"])]
+    flags = failure_counts(g)
+    fault = g[flags["fault"]]
+    scored_fault = ok[flags.loc[ok.index, "fault"]]
+    detected = g[flags["detected"]]
+    delays = _num(detected, "detection_delay_s").dropna().to_numpy()
+    episodes = flags["episodes"].to_numpy(dtype=float)
+    run_hours = flags["hours"].to_numpy(dtype=float)
+    fa_runs = int(flags["fa_run"].sum())
     fa_total = int(episodes.sum())
     hours = float(run_hours.sum())
+    failed = int((g["status"].astype(str) != "ok").sum())
     row: dict[str, Any] = {
         "scenario": first["scenario"],
         "contender": first["contender"],
         "detector": first["detector"],
         "tuning": first["tuning"],
         "runs": len(g),
-        "ok_runs": len(ok),
-        "failed_runs": len(g) - len(ok),
+        "ok_runs": len(g) - failed,
+        "failed_runs": failed,
+        "failed_rate": failed / len(g),
+        "diverged_runs": int((g["status"].astype(str) == "diverged").sum()),
         "fault_runs": len(fault),
         "detected_runs": len(detected),
         "false_alarm_runs": fa_runs,
         "false_alarm_episodes": fa_total,
         "alarm_onsets_pre_fault": int(
-            pd.to_numeric(ok["alarm_onsets_pre_fault"], errors="coerce").fillna(0).sum()
+            _num(ok, "alarm_onsets_pre_fault").fillna(0).sum()
         ),
         "pre_fault_hours": hours,
     }
     if len(fault):
         lo, hi = wilson_interval(len(detected), len(fault))
         row.update(detection_rate=len(detected) / len(fault), detection_rate_lo=lo, detection_rate_hi=hi)
-    if len(ok):
-        lo, hi = wilson_interval(fa_runs, len(ok))
-        row.update(false_alarm_rate=fa_runs / len(ok), false_alarm_rate_lo=lo, false_alarm_rate_hi=hi)
+    lo, hi = wilson_interval(fa_runs, len(g))
+    row.update(false_alarm_rate=fa_runs / len(g), false_alarm_rate_lo=lo, false_alarm_rate_hi=hi)
     if hours > 0:
         lo, hi = clustered_rate_interval(episodes, run_hours)
         row.update(
             false_alarms_per_hour=fa_total / hours, false_alarms_per_hour_lo=lo, false_alarms_per_hour_hi=hi
         )
-    named = detected[detected["isolated_kind"].notna()] if "isolated_kind" in detected else detected.iloc[0:0]
+    named = detected[_named(detected)]
     if len(named):
         right = int((named["isolated_correctly"].astype(str).str.lower() == "true").sum())
         lo, hi = wilson_interval(right, len(named))
@@ -124,15 +189,16 @@ def summarise_group(g: pd.DataFrame) -> dict[str, Any]:
         for (name, fn), (lo, hi) in zip(stats, intervals, strict=True):
             row[f"delay_{name}_s"] = float(fn(delays))
             row[f"delay_{name}_s_lo"], row[f"delay_{name}_s_hi"] = lo, hi
-    conv = pd.to_numeric(fault.get("convergence_time_s"), errors="coerce").dropna() if len(fault) else []
+    fault = scored_fault
+    conv = _num(fault, "convergence_time_s").dropna() if len(fault) else []
     row.update(
-        rmse_pre_fault_mean=_mean(ok["rmse_pre_fault"]),
-        rmse_post_fault_mean=_mean(ok["rmse_post_fault"]),
+        rmse_pre_fault_mean=_mean(_col(ok, "rmse_pre_fault")),
+        rmse_post_fault_mean=_mean(_col(ok, "rmse_post_fault")),
         convergence_time_median_s=float(np.median(conv)) if len(conv) else math.nan,
-        within_3sigma_pre_fault_mean=_mean(ok["within_3sigma_pre_fault"]),
-        within_3sigma_post_fault_mean=_mean(fault["within_3sigma_post_fault"]) if len(fault) else math.nan,
-        nees_x4_post_fault_mean=_mean(fault["nees_x4_post_fault"]) if len(fault) else math.nan,
-        detector_s_per_sample_mean=_mean(ok["detector_s_per_sample"]),
+        within_3sigma_pre_fault_mean=_mean(_col(ok, "within_3sigma_pre_fault")),
+        within_3sigma_post_fault_mean=_mean(_col(fault, "within_3sigma_post_fault")) if len(fault) else math.nan,
+        nees_x4_post_fault_mean=_mean(_col(fault, "nees_x4_post_fault")) if len(fault) else math.nan,
+        detector_s_per_sample_mean=_mean(_col(ok, "detector_s_per_sample")),
     )
     return row
 
@@ -173,7 +239,7 @@ def confusion_matrix(runs: pd.DataFrame) -> pd.DataFrame:
     cols = ["contender", "true_kind", "isolated_kind", "runs"]
     if "isolated_kind" not in runs:
         return pd.DataFrame(columns=cols)
-    ok = runs[(runs["status"] == "ok") & runs["isolated_kind"].notna() & (runs["isolated_kind"] != "")]
+    ok = runs[(runs["status"] == "ok") & _named(runs)]
     if ok.empty:
         return pd.DataFrame(columns=cols)
     g = ok.groupby(["contender", "fault_kind", "isolated_kind"], sort=False).size().reset_index(name="runs")

@@ -117,3 +117,19 @@ class Trial:
     truth: Truth
     fault_time: float | None
     parameters: dict[str, float | None] = field(default_factory=dict)
+
+    def head(self, n: int) -> Trial:
+        """The first ``n`` samples of the trial (a diverged run is scored on them)."""
+        import dataclasses
+
+        tr = self.truth
+
+        def cut(a: np.ndarray | None) -> np.ndarray | None:
+            return None if a is None else a[:n]
+
+        truth = dataclasses.replace(
+            tr, x=tr.x[:n], fault=tr.fault[:n], alpha=tr.alpha[:n], aero_force=tr.aero_force[:n],
+            p=cut(tr.p), u_valve=cut(tr.u_valve),
+        )  # fmt: skip
+        obs = Observations(**{k: v[:n] for k, v in vars(self.observations).items()})
+        return dataclasses.replace(self, observations=obs, truth=truth)

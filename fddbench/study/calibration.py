@@ -32,14 +32,19 @@ def persistent_max(indicator: np.ndarray, samples: int) -> float:
     return float(np.max(win.min(axis=1)))
 
 
-def calibrate_threshold(indicators: list[np.ndarray], samples: int, far: float) -> float:
+def calibrate_threshold(
+    indicators: list[np.ndarray], samples: int, far: float, failures: int = 0
+) -> float:
     """Threshold such that at most ``floor(far N)`` of the N fault-free runs raise an alarm.
 
     A run alarms when its indicator stays strictly above the threshold for ``samples`` samples.
+    ``failures`` more runs (failed or diverged: counted as false-alarm runs whatever the
+    threshold) are part of the N and use up the budget first; with more failures than the
+    budget allows, the threshold is +inf (no alarm at all meets it).
     """
-    if not indicators:
+    if not indicators and not failures:
         raise ValueError("no calibration runs")
-    peaks = np.sort([persistent_max(x, samples) for x in indicators])[::-1]
+    peaks = np.sort([persistent_max(x, samples) for x in indicators] + [math.inf] * failures)[::-1]
     allowed = math.floor(far * len(peaks) + 1e-9)
     return float(peaks[min(allowed, len(peaks) - 1)])
 
@@ -57,7 +62,14 @@ def rescore(
     samples: int,
     merge_gap_s: float = m.DEFAULT_MERGE_GAP_S,
 ) -> dict[str, Any]:
-    """A copy of ``row`` whose detection metrics use ``indicator > threshold`` (with persistence)."""
+    """A copy of ``row`` whose detection metrics use ``indicator > threshold`` (with persistence).
+
+    A failed row without an indicator (``error``, ``timeout``, ``crashed``) is returned as it
+    is: the summary counts it as a miss and a false-alarm run at any threshold. A diverged row
+    is re-scored on its prefix (the indicator it kept).
+    """
+    if row.get("status", "ok") not in ("ok", "diverged") or len(indicator) < 2:
+        return dict(row)
     t = np.arange(len(indicator)) * Ts
     raw = row.get("fault_time_s")
     t_f = None if raw is None or is_missing(raw) else float(raw)
@@ -137,7 +149,8 @@ def calibrate_contenders(
     Returns
     -------
     rows : list of dict
-        The evaluation's ok rows re-scored at the calibrated thresholds, under the new labels.
+        Every evaluation row re-scored at the calibrated thresholds (failed ones unchanged:
+        the summary counts them against the contender), under the new labels.
     record : dict
         Per contender: threshold, persistence samples, new label, number of calibration runs.
 
@@ -151,23 +164,35 @@ def calibrate_contenders(
     rows: list[dict[str, Any]] = []
     record: dict[str, dict[str, Any]] = {}
     for c in contenders:
-        own = [(x, ts) for (_, name, _), (x, ts) in calibration.indicators.items() if name == c.name]
+        cal = calibration.runs
+        ok_keys = {
+            (r["scenario"], int(r["run"]))
+            for r in cal[(cal["contender"] == c.name) & (cal["status"] == "ok")].to_dict("records")
+        }
+        own = [
+            (x, ts)
+            for (sid, name, run), (x, ts) in calibration.indicators.items()
+            if name == c.name and (sid, run) in ok_keys
+        ]
+        failures = int(((cal["contender"] == c.name) & (cal["status"] != "ok")).sum())
         if not own:
             raise CalibrationError(
                 f"{c.name}: no successful fault-free calibration run to set a threshold from"
             )
         samples = persistence_samples(c.describe()["params"], own[0][1])
-        thr = calibrate_threshold([x for x, _ in own], samples, far)
+        thr = calibrate_threshold([x for x, _ in own], samples, far, failures)
         label = c.name + suffix
         runs = evaluation.runs
-        for r in runs[(runs["contender"] == c.name) & (runs["status"] == "ok")].to_dict("records"):
-            x, ts = evaluation.indicators[(r["scenario"], r["contender"], int(r["run"]))]
+        empty = np.zeros(0)
+        for r in runs[runs["contender"] == c.name].to_dict("records"):
+            x, ts = evaluation.indicators.get((r["scenario"], r["contender"], int(r["run"])), (empty, 0.0))
             gap = gaps.get(r["scenario"], m.DEFAULT_MERGE_GAP_S)
             rows.append({**rescore(r, x, ts, thr, samples, gap), "contender": label})
         record[c.name] = {
             "threshold": thr,
             "persistence_samples": samples,
             "calibrated_label": label,
-            "calibration_runs": len(own),
+            "calibration_runs": len(own) + failures,
+            "calibration_failures": failures,
         }
     return rows, record

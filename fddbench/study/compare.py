@@ -31,12 +31,10 @@ COMPARE_COLUMNS = (
     "ci_hi",
     "p_value",
     "pairs",
+    "contender_failed",
+    "baseline_failed",
     "verdict",
 )
-
-
-def _bool(s: pd.Series) -> np.ndarray:
-    return s.astype(str).str.lower().eq("true").to_numpy()
 
 
 def _verdict_rate(b: int, c: int, p: float, higher_is_better: bool) -> str:
@@ -51,22 +49,34 @@ def paired_differences(
 ) -> list[dict[str, Any]]:
     """Detection, false-alarm and delay differences of ``contender`` vs ``baseline`` on one scenario.
 
-    Pairs are the runs (same index, same seed) where both have ``status == ok``. Detection and
+    Pairs are the runs (same index, same seed) both have a row for, whatever their status: a
+    failure counts as a miss and as a false-alarm run (:func:`fddbench.score.summary.failure_counts`),
+    and each row says how many of the pairs each side failed. Detection and
     false-alarm-run differences use the exact McNemar test on the discordant pairs; the delay
     difference is the mean of per-run differences over runs detected by both, with a seeded
     bootstrap 95 % interval. When the false-alarm rates differ, detection and delay verdicts
     say so ("trade-off"), since the two then work at different thresholds.
     """
+    from ..score.summary import failure_counts
+
     sel = runs[runs["scenario"] == scenario]
-    a = sel[(sel["contender"] == contender) & (sel["status"] == "ok")].set_index("run")
-    b = sel[(sel["contender"] == baseline) & (sel["status"] == "ok")].set_index("run")
+    a = sel[sel["contender"] == contender].set_index("run")
+    b = sel[sel["contender"] == baseline].set_index("run")
     idx = a.index.intersection(b.index)
     a, b = a.loc[idx], b.loc[idx]
-    base = {"scenario": scenario, "contender": contender, "baseline": baseline, "pairs": len(idx)}
+    flags_a, flags_b = failure_counts(a), failure_counts(b)
+    base = {
+        "scenario": scenario,
+        "contender": contender,
+        "baseline": baseline,
+        "pairs": len(idx),
+        "contender_failed": int((a["status"].astype(str) != "ok").sum()),
+        "baseline_failed": int((b["status"].astype(str) != "ok").sum()),
+    }
     out = []
-    fault = a["fault_time_s"].notna().to_numpy()
+    fault = flags_a["fault"].to_numpy(bool)
     if fault.any():
-        da, db = _bool(a["detected"])[fault], _bool(b["detected"])[fault]
+        da, db = flags_a["detected"].to_numpy(bool)[fault], flags_b["detected"].to_numpy(bool)[fault]
         n_b, n_c = int(np.sum(da & ~db)), int(np.sum(~da & db))
         p = mcnemar_exact(n_b, n_c)
         out.append(
@@ -107,8 +117,8 @@ def paired_differences(
                 "verdict": verdict,
             }
         )
-    fa = a["false_alarm_episodes"].to_numpy(float) > 0
-    fb = b["false_alarm_episodes"].to_numpy(float) > 0
+    fa = flags_a["fa_run"].to_numpy(bool)
+    fb = flags_b["fa_run"].to_numpy(bool)
     n_b, n_c = int(np.sum(fa & ~fb)), int(np.sum(~fa & fb))
     p = mcnemar_exact(n_b, n_c)
     out.append(
@@ -266,10 +276,17 @@ def format_compare(cmp: pd.DataFrame) -> str:
         else:
             ci = f"p = {r['p_value']:.3g}"
             diff = f"{r['difference']:+.3f}" if not pd.isna(r["difference"]) else "-"
-        rows.append([str(r["scenario"]), str(r["contender"]), str(r["metric"]), diff, ci, str(r["verdict"])])
+        failed = f"{_int(r.get('contender_failed'))} / {_int(r.get('baseline_failed'))}"
+        rows.append([str(r["scenario"]), str(r["contender"]), str(r["metric"]), diff, ci,
+                     str(_int(r["pairs"])), failed, str(r["verdict"])])  # fmt: skip
     caption = (
         f"baseline: {', '.join(dict.fromkeys(cmp['baseline']))}; differences are contender - baseline "
-        "on the same runs"
+        "on the same runs; pairs: the runs compared; failed: of the runs both have, how many the "
+        "contender / the baseline failed (a failure counts as a miss and a false-alarm run)"
     )
-    columns = ["scenario", "contender", "metric", "difference", "95 % CI / p", "verdict"]
-    return render_table(columns, rows, caption, right=(3, 4))
+    columns = ["scenario", "contender", "metric", "difference", "95 % CI / p", "pairs", "failed", "verdict"]
+    return render_table(columns, rows, caption, right=(3, 4, 5, 6))
+
+
+def _int(v: Any) -> int:
+    return 0 if v is None or pd.isna(v) else int(v)

@@ -39,7 +39,7 @@ def test_rows_do_not_depend_on_jobs_and_match_the_files(tmp_path: Path) -> None:
     assert (
         manifest["complete"]
         and manifest["seed"] == 3
-        and manifest["fddbench_schema_version"] == SCHEMA_VERSION == 4
+        and manifest["fddbench_schema_version"] == SCHEMA_VERSION == 5
     )
     assert {c["label"] for c in manifest["contenders"]} == {"ekf", "aekf"}
     assert set(manifest["kernels"]) == {"_aot_filters", "_aot_plant"}
@@ -148,7 +148,9 @@ def test_failing_detectors_are_rows_and_the_campaign_goes_on() -> None:
     res = run_campaign(contenders, scenarios=["addsafe-disconnection"], runs=2, jobs=1, time_limit_s=0.5)
     by = {c: g for c, g in res.runs.groupby("contender")}
     assert set(by["raises"]["status"]) == {"error"} and by["raises"]["message"].str.contains("boom").all()
-    assert set(by["nan"]["status"]) == {"error"} and by["nan"]["message"].str.contains("NaN").all()
+    nan = by["nan"]
+    assert set(nan["status"]) == {"diverged"} and nan["message"].str.contains("indicator non-finite").all()
+    assert nan["message"].str.contains("diverged at sample 0").all() and nan["duration_s"].isna().all()
     assert set(by["sleeps"]["status"]) == {"timeout"}
     assert set(by["ekf"]["status"]) == {"ok"}
     assert res.failed == 6

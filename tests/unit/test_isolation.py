@@ -6,7 +6,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from fddbench.detect.outputs import output_problem
+from fddbench.detect.outputs import VARIANCE_BOUND, divergence, output_problem
 from fddbench.detector import DetectorOutput
 from fddbench.score.metrics import isolation
 from fddbench.score.results import RUN_COLUMNS
@@ -63,28 +63,34 @@ def test_summary_isolation_rate_with_interval_and_confusion_counts() -> None:
     ]
     assert confusion_matrix(_rows([None, None])).empty
     assert "isolation_rate" not in summarise_group(_rows([None]))
+    # An empty cell (a typed frame's, or a CSV's) names no kind either.
+    blank = _rows([None, None]).assign(isolated_kind="")
+    assert "isolated_runs" not in summarise_group(blank) and confusion_matrix(blank).empty
 
 
-@pytest.mark.parametrize(
-    ("bad", "message"),
-    [
-        (None, None),
-        (np.nan, "contains NaN or inf (first at sample 2)"),
-        (np.inf, "contains NaN or inf (first at sample 2)"),
-        (-np.inf, "contains NaN or inf (first at sample 2)"),
-    ],
-)
-def test_non_finite_values_are_found_wherever_they_are(bad, message) -> None:
+@pytest.mark.parametrize("bad", [None, np.nan, np.inf, -np.inf])
+def test_non_finite_values_are_a_divergence_wherever_they_are(bad) -> None:
     est = np.array([1.0, 2.0, 3.0, 4.0])
     states = np.ones((4, 3))
     if bad is not None:
         states[2, 1] = bad
     out = DetectorOutput(alarm=np.zeros(4, bool), indicator=np.zeros(4), estimate=est, states=states)
-    got = output_problem(out, 4)
-    assert got == (None if message is None else f"states {message}")
+    assert output_problem(out, 4) is None  # the shapes are right: a divergence, not an error
+    assert divergence(out, 4) == (None if bad is None else (2, "states non-finite"))
+
+
+def test_variances_out_of_their_bounds_are_a_divergence_at_their_first_sample() -> None:
+    var = np.array([1.0, 2.0, 3.0, 4.0])
+    sv = np.ones((4, 4))
+    sv[3, 2] = 2 * VARIANCE_BOUND
+    out = DetectorOutput(alarm=np.zeros(4, bool), indicator=np.zeros(4), estimate=var, variance=var,
+                         state_variances=sv)  # fmt: skip
+    assert divergence(out, 4) == (3, "state_variances left [0, 1e10]")
+    var[1] = -1e-3
+    assert divergence(out, 4) == (1, "variance left [0, 1e10]")
 
 
 def test_finite_values_whose_sum_overflows_are_accepted() -> None:
     big = np.full(4, 1e308)  # the sum is inf; every value is finite
     out = DetectorOutput(alarm=np.zeros(4, bool), indicator=big, estimate=np.float32([3e38] * 4))
-    assert output_problem(out, 4) is None
+    assert output_problem(out, 4) is None and divergence(out, 4) is None

@@ -26,6 +26,7 @@ from ...score.results import Status
 from .. import slots as shared_slots
 from ..channel import Channel
 from ..identity import plugin_file_hash
+from ..outputs import divergence, head_of
 from . import wire, zygote
 
 #: Send buffer asked for a sandbox's socket [bytes] (the system caps it: ``net.core.wmem_max``).
@@ -55,17 +56,19 @@ class SandboxError(InputError):
 
 
 def _past_limit(time_limit_s: float) -> str:
-    return f"detector ran past the {time_limit_s:g} s time limit"
+    return f"stopped by the harness: the detector ran past the {time_limit_s:g} s time limit"
 
 
 def _describe_exit(code: int | None) -> str:
+    """How a detector's process ended on its own (the harness had not stopped it)."""
     if code is None:
-        return "died (exit status unknown)"
+        return "died (exit status unknown; not stopped by the harness)"
     if code < 0:
         try:
-            return f"killed by signal {signal.Signals(-code).name}"
+            name = signal.Signals(-code).name
         except ValueError:
-            return f"killed by signal {-code}"
+            name = str(-code)
+        return f"killed by signal {name} (not sent by the harness)"
     return f"exited with code {code}"
 
 
@@ -296,6 +299,11 @@ class Sandbox:
             # A reply that was already waiting when this process looked, late (a loaded machine
             # or a queued trial): the run itself took too long, whenever its reply was read.
             return Outcome("timeout", None, _past_limit(time_limit_s), seconds)
+        diverged = divergence(out, n_samples)
+        if diverged is not None:
+            k, what = diverged
+            message = f"diverged at sample {k}: {what}; scored on the {k} samples before"
+            return Outcome("diverged", head_of(out, k), message, seconds, cpu, child_cpu)
         return Outcome("ok", out, "", seconds, cpu, child_cpu)
 
     def run(self, payload: wire.TrialPayload, n_samples: int, time_limit_s: float = 0.0) -> Outcome:

@@ -15,6 +15,8 @@ from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from ...defaults import DEFAULT_TIME_LIMIT_S
 from ...detect.sandbox import Outcome, TrialPayload, sandbox_for, trial_payload
 from ...detector import NominalModel
@@ -191,9 +193,18 @@ def _row(s: _Scoring, c: Contender, box: Any, outcome: Any) -> dict[str, Any]:
     trial = s.trial
     row = {**s.base, **trial.parameters, **_ids(c)}
     row["status"], row["message"] = outcome.status, outcome.message
-    if outcome.status == "ok" and outcome.output is not None:
+    out = outcome.output
+    if outcome.status in ("ok", "diverged") and out is not None:
         epsilon = float((box.info or {}).get("params", {}).get("epsilon", 0.02))
-        row.update(score_run(trial, outcome.output, outcome.seconds, epsilon, s.merge_gap, s.window))
+        n = len(out.alarm)
+        scored = trial if n == trial.observations.n_samples else trial.head(n)
+        if outcome.status == "diverged":
+            row["diverged_at_s"] = n * trial.observations.sample_period_s
+        if n >= 2:  # a sample period needs two samples
+            row.update(score_run(scored, out, outcome.seconds, epsilon, s.merge_gap, s.window))
+        bound = out.traces.get("estimate_at_bound")
+        if bound is not None and n >= 2:
+            row["estimate_at_bound_share"] = float(np.count_nonzero(bound)) / n
         if s.task.keep_indicator:
             # Not a CSV column: threshold calibration re-scores runs from the raw indicator.
             row["_indicator"] = outcome.output.indicator.astype(float)

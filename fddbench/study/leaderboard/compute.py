@@ -102,7 +102,7 @@ def compute(
             scope = None if sid == "overall" else sid
             cal_rows = at(suite.false_alarm_budget, scope, c.name)
             if len(cal_rows):
-                at_b = summarise_group(cal_rows.assign(status="ok"))
+                at_b = summarise_group(cal_rows)
                 for k in ("detection_rate", "false_alarm_rate"):
                     for suffix in ("", "_lo", "_hi"):
                         agg[f"{k}_at_budget{suffix}"] = at_b.get(f"{k}{suffix}")
@@ -113,7 +113,7 @@ def compute(
             for tb in suite.tradeoff_budgets:
                 t_rows = at(tb, scope, c.name)
                 if len(t_rows):
-                    t_agg = summarise_group(t_rows.assign(status="ok"))
+                    t_agg = summarise_group(t_rows)
                     for suffix in ("", "_lo", "_hi"):
                         agg[budget_column(tb) + suffix] = t_agg.get("detection_rate" + suffix)
             block.append({name: _fmt(agg.get(name), spec) for name, spec in cols if name != "rank"})
