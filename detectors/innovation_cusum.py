@@ -115,5 +115,6 @@ class InnovationCusum(Detector):
         return DetectorOutput(
             alarm=alarm,
             indicator=stat,
+            threshold=t.threshold,
             traces={"normalised_innovation": z, "cusum_up": up, "cusum_down": down, "statistic": stat},
         )

@@ -128,4 +128,6 @@ class LinearResidual(Detector):
         Ts = model.sample_period_s
         stat = windowed_mean(e * e / S, max(1, round(t.window_s / Ts)))
         alarm = persistent(stat > t.threshold, persistence_samples(t.persistence_s, Ts))
-        return DetectorOutput(alarm=alarm, indicator=stat, traces={"residual": e, "statistic": stat})
+        return DetectorOutput(
+            alarm=alarm, indicator=stat, threshold=t.threshold, traces={"residual": e, "statistic": stat}
+        )

@@ -38,6 +38,7 @@ __all__ = [
     "Observations",
     "StreamingDetector",
     "band_alarm",
+    "band_indicator",
     "initial_state",
     "persistence_samples",
     "persistent",
@@ -203,6 +204,11 @@ class DetectorOutput:
     fault_class : str, optional
         The fault kind the detector names at its alarm (isolation), e.g. ``"runaway"``; one of
         ``fddbench list faults``. None: the detector only detects.
+    threshold : float, optional
+        The detector's native threshold on ``indicator``: its ``alarm`` is ``indicator >
+        threshold`` held for its tuning's ``persistence_s`` (:func:`persistence_samples`).
+        ``fddbench check-detector`` checks that this reproduces ``alarm``, so that a threshold
+        calibrated on ``indicator`` moves the detector's own decision and nothing else.
     """
 
     alarm: np.ndarray
@@ -213,6 +219,7 @@ class DetectorOutput:
     state_variances: np.ndarray | None = None
     traces: dict[str, np.ndarray] = field(default_factory=dict)
     fault_class: str | None = None
+    threshold: float | None = None
 
     def arrays(self) -> dict[str, np.ndarray]:
         """Every per-sample array by name (traces prefixed ``trace.``)."""
@@ -327,6 +334,7 @@ class StreamingDetector(Detector):
     measurement and :class:`FlightSample`, and nothing later. ``step`` returns
     ``(alarm, indicator)`` or ``(alarm, indicator, estimate, variance)``; with the last two the
     output carries ``estimate`` and ``variance`` and the plugin appears in the x4 figures.
+    :meth:`native_threshold` gives the output's ``threshold``.
     """
 
     def __init_subclass__(cls, **kwargs: Any) -> None:
@@ -363,6 +371,14 @@ class StreamingDetector(Detector):
             ``(alarm, indicator)`` or ``(alarm, indicator, estimate, variance)``.
         """
 
+    def native_threshold(self) -> float | None:
+        """The threshold on the indicator that ``step``'s alarm uses (``DetectorOutput.threshold``).
+
+        By default the tuning's ``threshold`` field, when it has one; override it otherwise.
+        """
+        value = getattr(self.tuning, "threshold", None)
+        return None if value is None else float(value)
+
     def run(self, observations: Observations, model: NominalModel) -> DetectorOutput:
         """Call :meth:`reset` then :meth:`step` for every sample."""
         self.reset(model)
@@ -379,7 +395,13 @@ class StreamingDetector(Detector):
                 if estimate is None or variance is None:
                     estimate, variance = np.zeros(n), np.zeros(n)
                 estimate[k], variance[k] = float(out[2]), float(out[3])
-        return DetectorOutput(alarm=alarm, indicator=indicator, estimate=estimate, variance=variance)
+        return DetectorOutput(
+            alarm=alarm,
+            indicator=indicator,
+            estimate=estimate,
+            variance=variance,
+            threshold=self.native_threshold(),
+        )
 
 
 # --------------------------------------------------------------------------------------------
@@ -398,9 +420,25 @@ def initial_state(first: Observations | float, model: NominalModel) -> np.ndarra
     return np.array([y0, 0.0, -f0 / a.stall_force_n, 1.0])
 
 
+def band_indicator(estimate: np.ndarray) -> np.ndarray:
+    """The two-sided indicator of the paper's band decision: ``-|estimate|``.
+
+    Larger is more faulty (an estimate nearer 0, the disconnection); above the native
+    threshold ``-epsilon`` exactly while the estimate is inside ``(-epsilon, epsilon)``. An
+    estimate far below 0 (a filter resting on a bound after another fault) is far from an
+    alarm, whatever threshold a calibration sets.
+    """
+    return -np.abs(np.asarray(estimate, dtype=float))
+
+
 def band_alarm(
     estimate: np.ndarray, epsilon: float, persistence_s: float, sample_period_s: float
 ) -> np.ndarray:
-    """The paper's decision: alarm while ``|estimate| <= epsilon`` for ``persistence_s`` seconds."""
-    inside = np.abs(np.asarray(estimate, dtype=float)) <= epsilon
+    """The paper's decision: alarm while ``|estimate| < epsilon`` for ``persistence_s`` seconds.
+
+    The same as ``band_indicator(estimate) > -epsilon`` with that persistence: declare
+    ``threshold=-epsilon`` with ``indicator=band_indicator(estimate)`` and the decision agrees
+    with its indicator (``fddbench check-detector`` checks it).
+    """
+    inside = band_indicator(estimate) > -epsilon
     return persistent(inside, persistence_samples(persistence_s, sample_period_s))

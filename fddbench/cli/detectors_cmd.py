@@ -63,7 +63,7 @@ def check_detector(
         progress.close()
     for r in results:
         mark = "FAIL" if not r.passed else ("WARN" if r.warning else "PASS")
-        typer.echo(f"{mark}  {r.name:<18} {r.message}")
+        typer.echo(f"{mark}  {r.name:<24} {r.message}")
     failed = [r.name for r in results if not r.passed]
     if failed:
         typer.echo(f"{len(failed)} of {len(results)} checks failed: {', '.join(failed)}")

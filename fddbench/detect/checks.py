@@ -14,7 +14,7 @@ import numpy as np
 
 #: Fault-free runs of the false-alarm check (``check-detector --runs``).
 from ..defaults import DEFAULT_FAULT_FREE_RUNS
-from ..detector import Detector, DetectorOutput, NominalModel
+from ..detector import Detector, DetectorOutput, NominalModel, persistence_samples, persistent
 from ..score.metrics import false_alarm_episodes
 from ..score.stats import wilson_interval
 from ..sim.scenario import load_scenario
@@ -203,9 +203,40 @@ def check_fault_free_alarms(
     return msg
 
 
+def check_indicator_matches_alarm(factory: Callable[[], Detector]) -> str:
+    """``indicator > threshold`` held for the tuning's ``persistence_s`` is the ``alarm``.
+
+    The harness calibrates a threshold on ``indicator`` to compare detectors at one false-alarm
+    budget; that is the detector's own decision at another threshold only when its native
+    threshold reproduces its alarm. Checked on a disconnection and on a fault-free trial.
+    """
+    det = factory()
+    persistence_s = float(det.params().get("persistence_s", 0.0))
+    for scenario in ("addsafe-disconnection", FAULT_FREE_SCENARIO):
+        obs, model = _trial(scenario, 0)
+        out = det.run(obs, model)
+        if out.threshold is None:
+            raise AssertionError(
+                "the output declares no threshold: set DetectorOutput.threshold to the native "
+                "threshold on indicator (alarm = indicator > threshold, held for persistence_s)"
+            )
+        samples = persistence_samples(persistence_s, model.sample_period_s)
+        again = persistent(np.asarray(out.indicator, dtype=float) > out.threshold, samples)
+        alarm = np.asarray(out.alarm, dtype=bool)
+        if not np.array_equal(again, alarm):
+            k = int(np.argmax(again != alarm))
+            raise AssertionError(
+                f"indicator > {out.threshold:g} held for {samples} samples differs from alarm at "
+                f"sample {k} of {scenario} run 0 (alarm {bool(alarm[k])}, indicator "
+                f"{float(out.indicator[k]):.6g}): make alarm that rule, or indicator its measure"
+            )
+    return f"alarm = indicator > {out.threshold:g} held for {samples} samples, on both trials"
+
+
 CHECKS: dict[str, Callable[[Callable[[], Detector]], str]] = {
     "constructs": check_constructs,
     "shapes-and-finite": check_shapes_and_finite,
+    "indicator-matches-alarm": check_indicator_matches_alarm,
     "deterministic": check_deterministic,
     "causal": check_causal,
     "picklable": check_picklable,

@@ -38,6 +38,9 @@ def output_problem(out: object, n: int) -> str | None:
         isinstance(out.fault_class, str) and 0 < len(out.fault_class) <= 64
     ):
         return f"fault_class must be a short string naming a fault kind, got {out.fault_class!r}"
+    t = out.threshold
+    if t is not None and (isinstance(t, bool) or not isinstance(t, int | float) or math.isnan(t)):
+        return f"threshold must be a number (the native threshold on indicator), got {t!r}"
     with np.errstate(over="ignore"):  # a sum of finite values may overflow (_all_finite)
         for name, arr in out.arrays().items():
             a = np.asarray(arr)

@@ -74,6 +74,7 @@ class {cls}({base}):
         return DetectorOutput(
             alarm=statistic > self.tuning.threshold,
             indicator=statistic,
+            threshold=self.tuning.threshold,
             traces={{"residual": residual}},
         )
 '''

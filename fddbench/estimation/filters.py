@@ -8,7 +8,15 @@ from typing import Literal
 
 import numpy as np
 
-from ..detector import DetectorOutput, NominalModel, initial_state, persistence_samples, persistent
+from ..detector import (
+    DetectorOutput,
+    NominalModel,
+    band_indicator,
+    initial_state,
+    persistence_samples,
+    persistent,
+)
+from .bounds import X4_MAX, X4_MIN
 from ..sim.trial import Observations
 
 #: The choices of the filters' tunings; a tuning field of one of these types accepts only its values.
@@ -114,10 +122,15 @@ def run_augmented_filter(
     entries are variances of state-rate noise held over one sample, in (state unit / s)^2 of
     the SI states or of the normalised ones (``q_units``, see :func:`q_in_si`).
     ``R = r_scale * (sigma_y^2 + LSB^2 / 12)`` from the nominal sensor.
-    Decision: alarm while ``|x4_hat| <= epsilon`` for ``persistence_s``; indicator ``1 - x4_hat``.
-    A non-finite estimate raises ``FloatingPointError`` unless ``allow_divergence``: then every
-    output from the first non-finite sample on holds its last finite value, and the trace
-    ``diverged`` (1.0 from that sample) says where (for detectors that treat a blow-up as a fault).
+    Decision: alarm while x4_hat is inside the band, ``|x4_hat| < epsilon``, for
+    ``persistence_s``: the two-sided indicator ``-|x4_hat|`` above the native threshold
+    ``-epsilon`` (:func:`fddbench.detector.band_indicator`), so that calibrating a threshold on
+    the indicator moves the band's width and nothing else; an estimate resting on a bound of
+    the projection is no detection (the trace ``estimate_at_bound`` marks those samples).
+    From the first non-finite sample on every output is NaN (the harness scores the run as
+    ``diverged`` on the samples before) unless ``allow_divergence``: then every output holds its
+    last finite value, and the trace ``diverged`` (1.0 from that sample) says where (for
+    detectors that treat a blow-up as a fault).
     """
     a = adaptive
     args = (
@@ -159,30 +172,35 @@ def run_augmented_filter(
     try:
         X, Pd, innov, S, theta, I_raw, I_cmp = fn(*args)
     except ArithmeticError:  # the reference's Python floats raise; the kernel gives inf / nan
-        if not allow_divergence:
-            raise FloatingPointError("filter diverged: arithmetic error in the filter") from None
         X, Pd, innov, S, theta, I_raw, I_cmp = _longest_finite_prefix(fn, args)
     bad = ~(np.isfinite(X).all(axis=1) & np.isfinite(Pd).all(axis=1) & np.isfinite(innov) & np.isfinite(S))
     diverged = np.zeros(X.shape[0])
     if bad.any():
-        if not allow_divergence:
-            raise FloatingPointError("filter diverged: non-finite state estimate")
         k = int(np.argmax(bad))
         diverged[k:] = 1.0
-        last = max(k - 1, 0)
-        for arr in (X, Pd, innov, S, theta, I_raw, I_cmp):
-            arr[k:] = arr[last] if np.all(np.isfinite(arr[last])) else 0.0
+        if allow_divergence:
+            last = max(k - 1, 0)
+            for arr in (X, Pd, innov, S, theta, I_raw, I_cmp):
+                arr[k:] = arr[last] if np.all(np.isfinite(arr[last])) else 0.0
+        else:  # the harness sees the first non-finite sample: a diverged run, scored before it
+            for arr in (X, Pd, innov, S, theta, I_raw, I_cmp):
+                arr[k:] = np.nan
     x4 = X[:, 3]
-    inside = np.abs(x4) <= epsilon
-    alarm = persistent(inside, persistence_samples(persistence_s, model.sample_period_s))
-    traces = {"innovation": innov, "innovation_variance": S}
+    indicator = band_indicator(x4)
+    alarm = persistent(indicator > -epsilon, persistence_samples(persistence_s, model.sample_period_s))
+    traces = {
+        "innovation": innov,
+        "innovation_variance": S,
+        "estimate_at_bound": ((x4 <= X4_MIN) | (x4 >= X4_MAX)).astype(float),
+    }
     if allow_divergence:
         traces["diverged"] = diverged
     if a.enabled:
         traces.update({"theta": theta, "innovation_integral": I_raw, "innovation_statistic": I_cmp})
     return DetectorOutput(
         alarm=alarm,
-        indicator=1.0 - x4,
+        indicator=indicator,
+        threshold=-epsilon,
         estimate=x4.copy(),
         variance=Pd[:, 3].copy(),
         states=X,

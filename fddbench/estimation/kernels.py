@@ -143,10 +143,55 @@ def _project(x, x1_max, x2_max):
     Inactive in a healthy run; after a fault the model cannot explain (a jammed rod, a runaway,
     a frozen sensor) it keeps the filter finite instead of letting x3 run to 1e8.
     """
-    x[0] = min(x1_max, max(-x1_max, x[0]))
-    x[1] = min(x2_max, max(-x2_max, x[1]))
-    x[2] = min(X3_MAX, max(-X3_MAX, x[2]))
-    x[3] = min(X4_MAX, max(X4_MIN, x[3]))
+    # Written as comparisons, like np.clip: a NaN stays NaN (a diverged filter must show).
+    _clip_to(x, 0, -x1_max, x1_max)
+    _clip_to(x, 1, -x2_max, x2_max)
+    _clip_to(x, 2, -X3_MAX, X3_MAX)
+    _clip_to(x, 3, X4_MIN, X4_MAX)
+
+
+@njit(cache=True, inline="always")
+def _clip_to(x, i, lo, hi):
+    if x[i] > hi:
+        x[i] = hi
+    elif x[i] < lo:
+        x[i] = lo
+
+
+@njit(cache=True, inline="always")
+def _bound_covariance(P, x1_max, x2_max):
+    """Keep P a covariance of the bounded domain: each variance in ``[floor, range^2]``.
+
+    A variance above its state's range squared (the whole domain of :func:`_project`, e.g.
+    ``(X4_MAX - X4_MIN)^2`` for x4) says nothing more than "anywhere", and past it rounding
+    destroys the matrix (a runaway drives P22, P33 to 1e149 and S negative). Row and column
+    i are scaled by ``sqrt(range^2 / P_ii)``: ``D P D`` with D diagonal and positive stays
+    symmetric positive semi-definite, with the same correlations. A variance below
+    ``1e-16 range^2`` (rounding's, or negative) is reset to that floor, uncorrelated. A NaN
+    is left as it is: a diverged filter must show. Inactive in a healthy run: its values are
+    then unchanged, bit for bit.
+    """
+    for i in range(4):
+        if i == 0:
+            top = 4.0 * x1_max * x1_max
+        elif i == 1:
+            top = 4.0 * x2_max * x2_max
+        elif i == 2:
+            top = 4.0 * X3_MAX * X3_MAX
+        else:
+            top = (X4_MAX - X4_MIN) * (X4_MAX - X4_MIN)
+        v = P[i, i]
+        floor = 1e-16 * top
+        if v > top:
+            s = math.sqrt(top / v)
+            for m in range(4):
+                P[i, m] *= s
+                P[m, i] *= s
+        elif v < floor:
+            for m in range(4):
+                P[i, m] = 0.0
+                P[m, i] = 0.0
+            P[i, i] = floor
 
 
 @njit(cache=True, inline="always")
@@ -250,6 +295,7 @@ def run_filter(
             P[1, 1] += s1 * q[1] * ts2
             P[2, 2] += s1 * q[2] * ts2
             P[3, 3] += theta * theta * theta * q[3] * ts2
+            _bound_covariance(P, x1_max, x2_max)
         e = y[k] - x[0]
         S = P[0, 0] + R
         for i in range(4):
@@ -267,6 +313,7 @@ def run_filter(
         for i in range(4):
             for m in range(4):
                 P[i, m] = 0.5 * (Ps[i, m] + Ps[m, i])
+        _bound_covariance(P, x1_max, x2_max)
         for i in range(4):
             X[k, i] = x[i]
             Pd[k, i] = P[i, i]

@@ -73,6 +73,25 @@ def _rk4_model(x, h, u, mass, gain, ch, p):
     return x + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
 
 
+def _bound_covariance(P: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """Each variance in ``[1e-16 range^2, range^2]`` (see ``kernels._bound_covariance``): a
+    variance above its state's range squared scales its row and column down to it, one below
+    the floor is reset to the floor with no correlation; a NaN stays."""
+    x1_max, x2_max = p[P_R] * np.sin(DEFLECTION_LIMIT_RAD), 2.0 * p[P_PHIN] / p[P_AP]
+    top = np.array([2 * x1_max, 2 * x2_max, 2 * X3_MAX, X4_MAX - X4_MIN]) ** 2
+    P = P.copy()
+    for i in range(4):
+        if P[i, i] > top[i]:
+            s = np.sqrt(top[i] / P[i, i])
+            P[i, :] *= s
+            P[:, i] *= s
+        elif P[i, i] < 1e-16 * top[i]:
+            P[i, :] = 0.0
+            P[:, i] = 0.0
+            P[i, i] = 1e-16 * top[i]
+    return P
+
+
 def filter_reference(
     y, u, gain, ch, p, mass, Ts, n_sub, q, R, x0, P0, adaptive, window_n, rise_s, theta1, lam, gamma0, gamma1,
     innovation_kind, baseline_n=0, fault_only=False, pred_sub=10, pred_restart=1,
@@ -103,7 +122,7 @@ def filter_reference(
             if fault_only:
                 # The paper's reading of eq. (16): only the fault state's covariance adapts.
                 Qd[:3, :3] = np.diag(q[:3]) * Ts**2
-            P = Phi @ P @ Phi.T + Qd
+            P = _bound_covariance(Phi @ P @ Phi.T + Qd, p)
         e = y[k] - H @ x
         S = H @ P @ H + R
         K = P @ H / S
@@ -112,7 +131,7 @@ def filter_reference(
         x1_max, x2_max = p[P_R] * np.sin(DEFLECTION_LIMIT_RAD), 2.0 * p[P_PHIN] / p[P_AP]
         x = np.clip(x, [-x1_max, -x2_max, -X3_MAX, X4_MIN], [x1_max, x2_max, X3_MAX, X4_MAX])
         IKH = np.eye(4) - np.outer(K, H)
-        P = IKH @ P @ IKH.T + np.outer(K, K) * R
+        P = _bound_covariance(IKH @ P @ IKH.T + np.outer(K, K) * R, p)
         X[k], Pd[k], innov[k], S_out[k] = x, np.diag(P), e, S
         if adaptive:
             if innovation_kind == 0:

@@ -20,7 +20,7 @@ def test_list_detectors_and_tunings() -> None:
 def test_check_detector_passes_for_builtin() -> None:
     res = fddbench("check-detector", "aekf")
     assert res.returncode == 0, res.stdout + res.stderr
-    assert "all 6 checks passed" in res.stdout
+    assert "all 7 checks passed" in res.stdout
     for name in (
         "constructs",
         "deterministic",
@@ -59,6 +59,29 @@ def test_check_detector_warns_on_a_noisy_plugin_and_fails_a_stuck_alarm(tmp_path
     res = fddbench("check-detector", f"{path}:Stuck", "--runs", "3", "--quiet")
     assert res.returncode == 1
     assert "FAIL  fault-free-alarms" in res.stdout and "never turns off" in res.stdout
+
+
+def test_check_detector_fails_an_indicator_that_disagrees_with_its_alarm(tmp_path) -> None:
+    # Its alarm is the one-sided "x4_hat below 0.5" while its indicator is two-sided: a
+    # threshold calibrated on that indicator would not be this detector's decision.
+    path = tmp_path / "disagrees.py"
+    path.write_text(
+        "import numpy as np\n"
+        "from dataclasses import dataclass\n"
+        "from fddbench.detector import Detector, DetectorOutput\n"
+        "@dataclass(frozen=True)\nclass T:\n    k: float = 1.0\n"
+        "class Disagrees(Detector):\n    id='disagrees'\n    summary='one-sided alarm'\n    Tuning=T\n"
+        "    def run(self, obs, model):\n"
+        "        x = np.linspace(1.0, -1.0, obs.n_samples)\n"
+        "        return DetectorOutput(alarm=x < 0.5, indicator=-np.abs(x), threshold=-0.5)\n"
+    )
+    res = fddbench("check-detector", f"{path}:Disagrees", "--runs", "2", "--quiet")
+    assert res.returncode == 1
+    line = next(ln for ln in res.stdout.splitlines() if "indicator-matches-alarm" in ln)
+    assert line.startswith("FAIL") and "differs from alarm at sample" in line
+    path.write_text(path.read_text().replace("threshold=-0.5", "threshold=None"))
+    res = fddbench("check-detector", f"{path}:Disagrees", "--runs", "2", "--quiet")
+    assert "declares no threshold" in res.stdout and res.returncode == 1
 
 
 def test_check_detector_bad_set_is_exit_2_one_line() -> None:

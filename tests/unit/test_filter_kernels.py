@@ -12,6 +12,7 @@ from scipy.linalg import expm
 from fddbench import load_scenario, simulate
 from fddbench.detect.registry import make_detector
 from fddbench.detector import NominalModel
+from fddbench.detect.outputs import divergence
 from fddbench.estimation.filters import AdaptiveSettings, _longest_finite_prefix, run_augmented_filter
 from fddbench.estimation.kernels import _jacobian
 from fddbench.estimation.linear import linear_predictor, linear_predictor_reference
@@ -66,9 +67,9 @@ def test_jacobian_returns_the_right_hand_side_where_the_valve_argument_is_clippe
 @pytest.mark.parametrize("implementation", ["compiled", "reference"])
 def test_a_diverging_filter_is_reported_or_held_with_its_trace(implementation: str) -> None:
     # A zero innovation variance (P0[0, 0] = -R) divides by zero at the first update. Neither
-    # implementation raises there (the kernel runs with numba's numpy error model): the run
-    # must still end as a FloatingPointError, or as a held, finite output with a `diverged`
-    # trace from the first bad sample on.
+    # implementation raises there (the kernel runs with numba's numpy error model): the output
+    # must be NaN from the first bad sample on (a campaign scores the run as diverged there),
+    # or, held, finite with a `diverged` trace from that sample on.
     trial, model = _trial()
     obs = trial.observations.head(50)
     model = model.head(50)
@@ -77,9 +78,9 @@ def test_a_diverging_filter_is_reported_or_held_with_its_trace(implementation: s
               epsilon=0.02, persistence_s=0.1, adaptive=AdaptiveSettings(),
               implementation=implementation)  # fmt: skip
     with np.errstate(all="ignore"):
-        with pytest.raises(FloatingPointError, match="filter diverged"):
-            run_augmented_filter(obs, model, **kw)
+        raw = run_augmented_filter(obs, model, **kw)
         out = run_augmented_filter(obs, model, allow_divergence=True, **kw)
+    assert divergence(raw, 50) == (0, "indicator non-finite") and not raw.alarm.any()
     assert (out.traces["diverged"] == 1.0).all()
     assert np.isfinite(out.estimate).all()
 

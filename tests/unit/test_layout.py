@@ -22,6 +22,7 @@ PLUGIN_NAMES = [
     "Observations",
     "StreamingDetector",
     "band_alarm",
+    "band_indicator",
     "initial_state",
     "persistence_samples",
     "persistent",

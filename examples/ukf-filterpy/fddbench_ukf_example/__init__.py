@@ -35,7 +35,7 @@ class UkfTuning:
     substeps : int
         RK4 substeps of the prediction.
     epsilon : float
-        Fault band: alarm while ``|x4_hat| <= epsilon``.
+        Fault band: alarm while ``|x4_hat| < epsilon``.
     """
 
     q: tuple[float, float, float, float] = (1e-5, 1e-3, 1e-3, 100.0)
@@ -104,4 +104,9 @@ class UkfFilterpy(StreamingDetector):
         ukf.update(np.array([y]))
         self.last_u_ = u
         x4, p44 = float(ukf.x[3]), float(ukf.P[3, 3])
-        return abs(x4) <= self.tuning.epsilon, 1.0 - x4, x4, p44
+        # The band decision as the built-ins make it: indicator -|x4| above -epsilon.
+        return -abs(x4) > -self.tuning.epsilon, -abs(x4), x4, p44
+
+    def native_threshold(self) -> float:
+        """The band's edge on the indicator ``-|x4_hat|``."""
+        return -self.tuning.epsilon

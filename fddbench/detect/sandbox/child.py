@@ -17,6 +17,8 @@ import threading
 import time
 from typing import Any
 
+import numpy as np
+
 from ...errors import InputError
 from .. import slots as shared_slots
 from ..identity import code_identity
@@ -160,7 +162,11 @@ def serve(conn: Any, ref: wire.DetectorRef, slots_fd: int | None = None) -> None
                 if changed:
                     raise RuntimeError("the detector modified its observations or model in place")
                 fault_class = getattr(out, "fault_class", None)
-                head = {"status": "ok", "seconds": seconds, "cpu_seconds": cpu, "fault_class": fault_class}
+                threshold = getattr(out, "threshold", None)
+                if isinstance(threshold, np.floating | np.integer):  # JSON has no numpy types
+                    threshold = float(threshold)
+                head = {"status": "ok", "seconds": seconds, "cpu_seconds": cpu, "fault_class": fault_class,
+                        "threshold": threshold}  # fmt: skip
                 arrays = wire.output_arrays(out, kind in wire.SCORING_KINDS)
                 now = time.process_time()  # everything but the send: it is counted next time
                 head["child_cpu_seconds"], replied = now - replied, now

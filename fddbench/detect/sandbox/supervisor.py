@@ -289,7 +289,9 @@ class Sandbox:
         if header.get("status") != "ok":
             return Outcome("error", None, str(header.get("message", "unknown error")), elapsed)
         try:
-            out = wire.output_from_arrays(arrays, n_samples, header.get("fault_class"))
+            out = wire.output_from_arrays(
+                arrays, n_samples, header.get("fault_class"), header.get("threshold")
+            )
             seconds = float(header.get("seconds", elapsed))
             cpu = float(header.get("cpu_seconds", math.nan))
             child_cpu = float(header.get("child_cpu_seconds", math.nan))

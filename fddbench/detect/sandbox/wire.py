@@ -129,10 +129,15 @@ def output_arrays(out: Any, scoring_only: bool) -> dict[str, np.ndarray]:
     for name in names:
         if getattr(out, name) is not None:
             arrays[name] = np.asarray(getattr(out, name), dtype=float)
-    if not scoring_only:
-        for k, v in out.traces.items():
+    for k, v in out.traces.items():
+        if not scoring_only or k in SCORED_TRACES:
             arrays[f"trace.{k}"] = np.asarray(v, dtype=float)
     return arrays
+
+
+#: The traces a campaign's scorer reads (``estimate_at_bound_share``); the others travel only
+#: when the whole output is asked for (plots, checks).
+SCORED_TRACES = ("estimate_at_bound",)
 
 
 def digest(obs: Observations, model: NominalModel, block: np.ndarray | None = None) -> list[bytes]:
@@ -149,7 +154,9 @@ def digest(obs: Observations, model: NominalModel, block: np.ndarray | None = No
     return [a.tobytes() for a in arrays if not (isinstance(a, np.ndarray) and a.base is flat)]
 
 
-def output_from_arrays(arrays: dict[str, np.ndarray], n: int, fault_class: Any = None) -> DetectorOutput:
+def output_from_arrays(
+    arrays: dict[str, np.ndarray], n: int, fault_class: Any = None, threshold: Any = None
+) -> DetectorOutput:
     if "alarm" not in arrays or "indicator" not in arrays:
         raise ValueError("output lacks alarm or indicator")
     traces = {k[len("trace.") :]: v for k, v in arrays.items() if k.startswith("trace.")}
@@ -162,6 +169,7 @@ def output_from_arrays(arrays: dict[str, np.ndarray], n: int, fault_class: Any =
         state_variances=arrays.get("state_variances"),
         traces=traces,
         fault_class=fault_class,
+        threshold=threshold,
     )
     problem = output_problem(out, n)
     if problem:
