@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -143,7 +144,10 @@ def clustered_rate_interval(
     hi = float(_scipy_stats().chi2.ppf(1 - a / 2, 2 * total_c / phi + 2)) / 2
     lo, hi = lo * phi / total_e, hi * phi / total_e
     if c.size >= 2 and np.count_nonzero(c) >= 2:
-        with np.errstate(all="ignore"):
+        # Every run with the same count and exposure (e.g. all failed) has no spread to
+        # resample: scipy warns and returns NaN, and the Poisson interval stands alone.
+        with np.errstate(all="ignore"), warnings.catch_warnings():
+            warnings.simplefilter("ignore", _scipy_stats().DegenerateDataWarning)
             res = _scipy_stats().bootstrap(
                 (c, e),
                 _ratio_of_sums,

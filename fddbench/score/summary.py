@@ -92,8 +92,9 @@ def failure_counts(g: pd.DataFrame) -> pd.DataFrame:
     after the onset on the samples scored (all of an ``ok`` run, the prefix of a ``diverged``
     one); an ``error``, ``timeout`` or ``crashed`` run is a miss. A run is a false-alarm run
     when its scored samples hold a false-alarm episode, when it failed without scored samples,
-    or when it diverged before its fault (or in a fault-free run). Such failures add one
-    false-alarm episode each to the per-hour rate.
+    or when it diverged before its fault (or in a fault-free run). Such a failure adds one
+    false-alarm episode to the per-hour rate, over the run's pre-fault flight time (a failed
+    run's, or a diverged run's scored part).
 
     Returns
     -------
@@ -115,7 +116,7 @@ def failure_counts(g: pd.DataFrame) -> pd.DataFrame:
             "detected": fault_t.notna() & scored & _true(_col(g, "detected")),
             "fa_run": (episodes > 0) | counted_failure,
             "episodes": episodes + counted_failure.astype(int),
-            "hours": _num(g, "pre_fault_s").fillna(0).where(scored, 0) / 3600.0,
+            "hours": _num(g, "pre_fault_s").fillna(0) / 3600.0,
         },
         index=g.index,
     )

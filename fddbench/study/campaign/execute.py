@@ -194,6 +194,11 @@ def _row(s: _Scoring, c: Contender, box: Any, outcome: Any) -> dict[str, Any]:
     row = {**s.base, **trial.parameters, **_ids(c)}
     row["status"], row["message"] = outcome.status, outcome.message
     out = outcome.output
+    if out is None or len(out.alarm) < 2:
+        # Unscored: its pre-fault flight time is still the exposure of the false alarm it
+        # counts as (fddbench.score.summary.failure_counts).
+        obs = trial.observations
+        row["pre_fault_s"] = obs.n_samples * obs.sample_period_s if trial.fault_time is None else trial.fault_time
     if outcome.status in ("ok", "diverged") and out is not None:
         epsilon = float((box.info or {}).get("params", {}).get("epsilon", 0.02))
         n = len(out.alarm)
