@@ -16,8 +16,8 @@ from ..detector import (
     persistence_samples,
     persistent,
 )
-from .bounds import X4_MAX, X4_MIN
 from ..sim.trial import Observations
+from .bounds import X4_MAX, X4_MIN
 
 #: The choices of the filters' tunings; a tuning field of one of these types accepts only its values.
 Innovation = Literal["residual", "prediction"]

@@ -41,7 +41,8 @@ def _typed(frame: pd.DataFrame, int_columns: tuple[str, ...]) -> pd.DataFrame:
 
 _RUN_INTS = ("run", "seed", "false_alarm_episodes", "alarm_onsets_pre_fault")
 _SUMMARY_INTS = ("runs", "ok_runs", "failed_runs", "fault_runs", "detected_runs", "false_alarm_runs",
-                 "false_alarm_episodes", "alarm_onsets_pre_fault", "isolated_runs", "diverged_runs")  # fmt: skip
+                 "false_alarm_episodes", "alarm_onsets_pre_fault", "isolated_runs",
+                 "diverged_runs")  # fmt: skip
 
 
 def typed_runs(frame: pd.DataFrame) -> pd.DataFrame:

@@ -159,9 +159,7 @@ def summarise_group(g: pd.DataFrame) -> dict[str, Any]:
         "detected_runs": len(detected),
         "false_alarm_runs": fa_runs,
         "false_alarm_episodes": fa_total,
-        "alarm_onsets_pre_fault": int(
-            _num(ok, "alarm_onsets_pre_fault").fillna(0).sum()
-        ),
+        "alarm_onsets_pre_fault": int(_num(ok, "alarm_onsets_pre_fault").fillna(0).sum()),
         "pre_fault_hours": hours,
     }
     if len(fault):
@@ -197,7 +195,9 @@ def summarise_group(g: pd.DataFrame) -> dict[str, Any]:
         rmse_post_fault_mean=_mean(_col(ok, "rmse_post_fault")),
         convergence_time_median_s=float(np.median(conv)) if len(conv) else math.nan,
         within_3sigma_pre_fault_mean=_mean(_col(ok, "within_3sigma_pre_fault")),
-        within_3sigma_post_fault_mean=_mean(_col(fault, "within_3sigma_post_fault")) if len(fault) else math.nan,
+        within_3sigma_post_fault_mean=_mean(_col(fault, "within_3sigma_post_fault"))
+        if len(fault)
+        else math.nan,
         nees_x4_post_fault_mean=_mean(_col(fault, "nees_x4_post_fault")) if len(fault) else math.nan,
         detector_s_per_sample_mean=_mean(_col(ok, "detector_s_per_sample")),
     )

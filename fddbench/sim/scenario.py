@@ -255,7 +255,8 @@ def load_scenario(id_or_path: str | Path) -> Scenario:
     Parameters
     ----------
     id_or_path : str or Path
-        ``addsafe-disconnection`` etc. (see ``fddbench list scenarios``) or a file path.
+        ``addsafe-disconnection`` etc. (see ``fddbench list scenarios``) or a file path;
+        either followed by ``:fault-free`` names its fault-free twin (:mod:`fddbench.sim.twins`).
 
     Returns
     -------
@@ -266,6 +267,10 @@ def load_scenario(id_or_path: str | Path) -> Scenario:
     ScenarioError
         One-line message naming file, key and allowed values.
     """
+    from .twins import base_of, fault_free_twin, is_twin
+
+    if is_twin(str(id_or_path)):  # ID:fault-free, the scenario without its fault
+        return fault_free_twin(load_scenario(base_of(str(id_or_path))))
     path = resolve_scenario(id_or_path)
     text, data = read_toml_file(path, "scenario file", ScenarioError)
     return parse_scenario(data, str(path), path.parent, text, default_id=path.stem)

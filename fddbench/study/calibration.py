@@ -32,9 +32,7 @@ def persistent_max(indicator: np.ndarray, samples: int) -> float:
     return float(np.max(win.min(axis=1)))
 
 
-def calibrate_threshold(
-    indicators: list[np.ndarray], samples: int, far: float, failures: int = 0
-) -> float:
+def calibrate_threshold(indicators: list[np.ndarray], samples: int, far: float, failures: int = 0) -> float:
     """Threshold such that at most ``floor(far N)`` of the N fault-free runs raise an alarm.
 
     A run alarms when its indicator stays strictly above the threshold for ``samples`` samples.
@@ -131,6 +129,7 @@ def calibrate_contenders(
     calibration: Any,
     far: float,
     suffix: str | None = None,
+    per_scenario: bool = False,
 ) -> tuple[list[dict[str, Any]], dict[str, dict[str, Any]]]:
     """Calibrate every contender's threshold to ``far`` and re-score its evaluation runs.
 
@@ -145,6 +144,9 @@ def calibrate_contenders(
         False-alarm budget: share of fault-free calibration runs allowed to raise an alarm.
     suffix : str, optional
         Appended to each contender's label in the re-scored rows (default ``@far=<far>``).
+    per_scenario : bool
+        Meet the budget on the calibration runs of each scenario, not only on their pool: the
+        threshold is the largest of the scenarios' own (recorded as ``binding_scenario``).
 
     Returns
     -------
@@ -165,22 +167,32 @@ def calibrate_contenders(
     record: dict[str, dict[str, Any]] = {}
     for c in contenders:
         cal = calibration.runs
-        ok_keys = {
-            (r["scenario"], int(r["run"]))
-            for r in cal[(cal["contender"] == c.name) & (cal["status"] == "ok")].to_dict("records")
-        }
-        own = [
-            (x, ts)
-            for (sid, name, run), (x, ts) in calibration.indicators.items()
-            if name == c.name and (sid, run) in ok_keys
-        ]
-        failures = int(((cal["contender"] == c.name) & (cal["status"] != "ok")).sum())
+        mine = cal[cal["contender"] == c.name]
+        ok_keys = {(r["scenario"], int(r["run"])) for r in mine[mine["status"] == "ok"].to_dict("records")}
+        own: dict[str, list[tuple[np.ndarray, float]]] = {}
+        for (sid, name, run), (x, ts) in calibration.indicators.items():
+            if name == c.name and (sid, run) in ok_keys:
+                own.setdefault(sid if per_scenario else "", []).append((x, ts))
+        failed = mine[mine["status"] != "ok"]
+        failures = len(failed)
         if not own:
             raise CalibrationError(
                 f"{c.name}: no successful fault-free calibration run to set a threshold from"
             )
-        samples = persistence_samples(c.describe()["params"], own[0][1])
-        thr = calibrate_threshold([x for x, _ in own], samples, far, failures)
+        samples = persistence_samples(c.describe()["params"], next(iter(own.values()))[0][1])
+        # Each scenario's own threshold meets the budget on its runs; the largest meets it on
+        # every one of them (and on the pool).
+        per = {
+            sid: calibrate_threshold(
+                [x for x, _ in group],
+                samples,
+                far,
+                int((failed["scenario"] == sid).sum()) if per_scenario else failures,
+            )
+            for sid, group in own.items()
+        }
+        binding = max(per, key=lambda k: per[k])
+        thr = per[binding]
         label = c.name + suffix
         runs = evaluation.runs
         empty = np.zeros(0)
@@ -192,7 +204,8 @@ def calibrate_contenders(
             "threshold": thr,
             "persistence_samples": samples,
             "calibrated_label": label,
-            "calibration_runs": len(own) + failures,
+            "calibration_runs": sum(len(g) for g in own.values()) + failures,
             "calibration_failures": failures,
+            **({"binding_scenario": binding} if per_scenario else {}),
         }
     return rows, record

@@ -32,7 +32,9 @@ def test_a_contender_that_fails_instead_of_alarming_early_gains_nothing() -> Non
     # compare pairs every run, failed ones included, and says how many each side failed.
     table = compare(res)
     fa = table[table["metric"] == "false_alarm_rate"].iloc[0]
-    assert fa["pairs"] == 30 and fa["contender_failed"] == gaming["failed_runs"] and fa["baseline_failed"] == 0
+    assert (
+        fa["pairs"] == 30 and fa["contender_failed"] == gaming["failed_runs"] and fa["baseline_failed"] == 0
+    )
     assert fa["contender_value"] >= fa["baseline_value"]
 
 

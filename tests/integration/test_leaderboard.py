@@ -17,7 +17,7 @@ description = "tiny suite for tests"
 scenarios = ["addsafe-disconnection", "addsafe-nominal"]
 runs = 3
 seed = 1
-calibration_runs = 4
+calibration_runs = 40
 false_alarm_budget = 0.25
 tradeoff_budgets = [0.25, 0.5]
 contenders = [
@@ -44,11 +44,18 @@ def test_generate_then_check_is_clean_and_edits_are_caught(suite_dir: Path) -> N
     assert {"rank", "contender", "aliases", "detection_rate_at_budget", "threshold_at_budget"} <= set(frame)
     assert (suite_dir / "results.json").exists()
     # ekf and ekf=paper-si resolve to the same parameters: one row per scenario, with its alias.
-    assert frame["contender"].tolist().count("ekf") == 3 and "ekf=paper-si" not in set(frame["contender"])
+    # Sections: the two scenarios, overall, the held-out runs pooled. The disconnection's
+    # fault-free twin flies addsafe-nominal's runs: one calibration condition, not two.
+    assert suite.twins() == ("addsafe-nominal",)
+    assert list(dict.fromkeys(frame["scenario"])) == [
+        "addsafe-disconnection", "addsafe-nominal", "overall", "held-out fault-free"
+    ]  # fmt: skip
+    assert frame["contender"].tolist().count("ekf") == 4 and "ekf=paper-si" not in set(frame["contender"])
     assert set(frame.loc[frame["contender"] == "ekf", "aliases"]) == {"ekf=paper-si"}
     assert "`ekf` (= `ekf=paper-si`)" in readme
     # Fault-free scenarios are not ranked.
     assert frame.loc[frame["scenario"] == "addsafe-nominal", "rank"].isna().all()
+    assert "## False alarms at the budget, held out" in readme and "| `nominal` |" in readme
     assert check(suite, suite_dir, jobs=2) == []
     lines = csv_text.splitlines()
     col = lines[0].split(",").index("detection_rate")
@@ -108,7 +115,7 @@ def test_fast_but_noisy_contender_does_not_rank_first_at_the_budget(tmp_path: Pa
     (tmp_path / "suite.toml").write_text(
         'description = "fast-but-noisy"\n'
         'scenarios = ["addsafe-disconnection"]\n'
-        "runs = 8\nseed = 3\ncalibration_runs = 10\nfalse_alarm_budget = 0.1\n"
+        "runs = 8\nseed = 3\ncalibration_runs = 100\nfalse_alarm_budget = 0.1\n"
         f'contenders = [{{ detector = "{noisy}", label = "noisy" }}, {{ detector = "aekf" }}]\n'
     )
     suite = load_suite(tmp_path / "suite.toml")
@@ -133,6 +140,16 @@ def test_fast_but_noisy_contender_does_not_rank_first_at_the_budget(tmp_path: Pa
         ('scenarios = ["addsafe-nominal"]\nruns = 0\nseed = 1\n', "runs"),
         ('scenarios = ["addsafe-nominal"]\nruns = 3\nseed = 1\ncolour = 2\n', "colour"),
         ('scenarios = ["addsafe-nominal"]\nruns = 3\nseed = 1\ncontenders = 5\n', "contenders"),
+        ('scenarios = ["addsafe-nominal"]\nruns = 3\nseed = 1\ncalibration_runs = 200\n', "calibration_runs"),
+        (
+            'scenarios = ["addsafe-nominal"]\nruns = 3\nseed = 1\ncalibration_scenario = "x"\n',
+            "calibration_scenario",
+        ),
+        (
+            'scenarios = ["addsafe-nominal"]\nruns = 3\nseed = 1\n'
+            'calibration_scenarios = ["addsafe-runaway"]\n',
+            "calibration_scenarios",
+        ),
     ],
 )
 def test_suite_validation(tmp_path: Path, text: str, key: str) -> None:
@@ -150,3 +167,44 @@ def test_builtin_suite_lists_every_builtin_tuning() -> None:
     from fddbench.sim.faults import FAULTS
 
     assert {f"addsafe-{k}" for k in FAULTS if k not in ("none", "disconnection")} <= set(suite.scenarios)
+
+
+def test_tied_contenders_share_a_rank() -> None:
+    import numpy as np
+
+    from fddbench.study.leaderboard.compute import rank_groups
+
+    idx = pd.MultiIndex.from_arrays([["s"] * 40, list(range(40))])
+    detections = {
+        "a": pd.Series(np.arange(40) < 36, index=idx),  # 36 of 40
+        "b": pd.Series(np.arange(40) < 35, index=idx),  # 35: one discordant pair, a tie
+        "c": pd.Series(np.arange(40) < 10, index=idx),  # 10: 26 discordant pairs, worse
+        "d": pd.Series(np.arange(40) < 9, index=idx),
+    }
+    assert rank_groups(["a", "b", "c", "d"], detections) == {"a": 1, "b": 1, "c": 3, "d": 3}
+    # Everyone at zero (addsafe-quiet) is one group, as is everyone at one.
+    zero = {k: pd.Series(False, index=idx) for k in "abc"}
+    assert set(rank_groups(["a", "b", "c"], zero).values()) == {1}
+
+
+@pytest.mark.slow  # ~1 100 runs of the EKF
+def test_pooled_calibration_holds_its_budget_on_a_held_out_envelope_twin() -> None:
+    # Calibrated on addsafe-nominal alone, the ekf false-alarmed in 5 of 100 runs of the envelope
+    # (all at low dynamic pressure): the nominal runs never saw those flight points.
+    from fddbench.score.stats import wilson_interval
+    from fddbench.study.calibration import calibrate_contenders
+    from fddbench.study.campaign import Contender, run_campaign
+    from fddbench.study.leaderboard.suite import load_suite
+
+    budget, runs = 0.01, 100
+    suite = load_suite(Path(__file__).resolve().parents[2] / "leaderboard" / "suite.toml")
+    twins = list(suite.twins())
+    assert "addsafe-envelope:fault-free" in twins and len(twins) == 3
+    ekf = Contender("ekf")
+    cal = run_campaign([ekf], twins, runs=334, first_run=runs, seed=20261213, jobs=2, keep_indicators=True)
+    held = run_campaign([ekf], ["addsafe-envelope:fault-free"], runs=runs, seed=20261213, jobs=2,
+                        keep_indicators=True)  # fmt: skip
+    rows, record = calibrate_contenders([ekf], held, cal, budget, suffix="", per_scenario=True)
+    alarmed = sum(r["false_alarm_episodes"] > 0 for r in rows)
+    lo, hi = wilson_interval(alarmed, runs)
+    assert lo <= budget <= hi, (alarmed, runs, record)

@@ -10,9 +10,9 @@ import pytest
 from scipy.linalg import expm
 
 from fddbench import load_scenario, simulate
+from fddbench.detect.outputs import divergence
 from fddbench.detect.registry import make_detector
 from fddbench.detector import NominalModel
-from fddbench.detect.outputs import divergence
 from fddbench.estimation.filters import AdaptiveSettings, _longest_finite_prefix, run_augmented_filter
 from fddbench.estimation.kernels import _jacobian
 from fddbench.estimation.linear import linear_predictor, linear_predictor_reference

@@ -72,4 +72,6 @@ class RodObserverCusum(Detector):
             u = observations.u[k]
             x1, x2 = x1 + Ts * x2 + l1 * e * sigma, v_max * u + l2 * e * sigma
         alarm = persistent(stat > t.threshold, persistence_samples(t.persistence_s, Ts))
-        return DetectorOutput(alarm=alarm, indicator=stat, threshold=t.threshold, traces={"residual": residual})
+        return DetectorOutput(
+            alarm=alarm, indicator=stat, threshold=t.threshold, traces={"residual": residual}
+        )

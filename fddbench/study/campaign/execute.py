@@ -44,7 +44,11 @@ class ScenarioRef:
         )
 
     def load(self) -> Scenario:
-        """The scenario (cached per process)."""
+        """The scenario (cached per process); a fault-free twin's derived from its base's text."""
+        from ...sim.twins import base_of, fault_free_twin, is_twin
+
+        if is_twin(self.id):
+            return fault_free_twin(_parse_cached(self.text, self.source, self.base_dir, base_of(self.id)))
         return _parse_cached(self.text, self.source, self.base_dir, self.id)
 
 
@@ -198,7 +202,9 @@ def _row(s: _Scoring, c: Contender, box: Any, outcome: Any) -> dict[str, Any]:
         # Unscored: its pre-fault flight time is still the exposure of the false alarm it
         # counts as (fddbench.score.summary.failure_counts).
         obs = trial.observations
-        row["pre_fault_s"] = obs.n_samples * obs.sample_period_s if trial.fault_time is None else trial.fault_time
+        row["pre_fault_s"] = (
+            obs.n_samples * obs.sample_period_s if trial.fault_time is None else trial.fault_time
+        )
     if outcome.status in ("ok", "diverged") and out is not None:
         epsilon = float((box.info or {}).get("params", {}).get("epsilon", 0.02))
         n = len(out.alarm)

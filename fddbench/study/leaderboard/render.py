@@ -4,8 +4,11 @@ from __future__ import annotations
 
 import csv
 import io
+import math
 import re
 from pathlib import Path
+
+import numpy as np
 
 from ..._version import __version__
 from ...sim.scenario import load_scenario
@@ -50,13 +53,15 @@ def _table(suite: Suite, rows: list[dict[str, str]], fault: bool) -> list[str]:
         runs = r["runs"] + (f" ({r['failed_runs']} failed)" if r["failed_runs"] not in ("", "0") else "")
         cells = [r["rank"], name, runs] if fault else [name, runs]
         if fault:
+            flag = f" ({r['flags']})" if r.get("flags") else ""
             cells += [
                 _interval(
                     r,
                     "detection_rate_at_budget",
                     "detection_rate_at_budget_lo",
                     "detection_rate_at_budget_hi",
-                ),
+                )
+                + flag,
                 _interval(
                     r,
                     "delay_median_at_budget_s",
@@ -89,9 +94,51 @@ def _table(suite: Suite, rows: list[dict[str, str]], fault: bool) -> list[str]:
     return out
 
 
+def _held_out(suite: Suite, rows: list[dict[str, str]]) -> list[str]:
+    """The false-alarm runs at the budget on the held-out fault-free runs, per scenario."""
+    from .compute import HELD_OUT
+
+    held = [r["scenario"] for r in rows if r["scenario"] == HELD_OUT][:1]
+    ids = list(dict.fromkeys(r["scenario"] for r in rows if r["scenario"].endswith(":fault-free")))
+    ids += [load_scenario(s).id for s in suite.scenarios if load_scenario(s).fault.kind == "none"]
+    b = f"{suite.false_alarm_budget:g}"
+    out = [
+        "## False alarms at the budget, held out",
+        "",
+        f"Runs at the evaluation's indices (0..{suite.runs - 1}) of every calibration scenario, never "
+        f"used to set a threshold: the share that alarms at the threshold set for budget {b}, with "
+        "its Wilson interval (pooled), and the false-alarm runs out of the runs of each scenario. A "
+        "budget that holds has its share inside the interval.",
+        "",
+    ]
+    head = ["contender", "threshold", f"FA runs @ FA {b}, pooled [95 %]"]
+    head += [f"`{i.removeprefix('addsafe-')}`" for i in ids]
+    out += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    by = {(r["scenario"], r["contender"]): r for r in rows}
+    for r in [r for r in rows if held and r["scenario"] == held[0]]:
+        cells = [f"`{r['contender']}`", r["threshold_at_budget"] or "-"]
+        cells.append(
+            _interval(
+                r,
+                "false_alarm_rate_at_budget",
+                "false_alarm_rate_at_budget_lo",
+                "false_alarm_rate_at_budget_hi",
+            )
+        )
+        for i in ids:
+            x = by.get((i, r["contender"]), {})
+            cells.append(f"{x.get('false_alarm_runs_at_budget') or '-'}/{x.get('runs') or '-'}")
+        out.append("| " + " | ".join(cells) + " |")
+    return out
+
+
 def render_readme(suite: Suite, rows: list[dict[str, str]], digest: str, changed: str) -> str:
     """``leaderboard/README.md`` text."""
     b = f"{suite.false_alarm_budget:g}"
+    twins = suite.twins()
+    per_twin = suite.calibration_runs_per_twin()
+    duration = float(np.mean([load_scenario(t).duration_s for t in twins]))
+    per_hour = -math.log1p(-suite.false_alarm_budget) / (duration / 3600.0)
     lines = [
         f"<!-- {GENERATED_BY}. CI fails when it is stale: `fddbench leaderboard --check`. -->",
         "# fddbench leaderboard",
@@ -103,16 +150,25 @@ def render_readme(suite: Suite, rows: list[dict[str, str]], digest: str, changed
         "whose resolved parameters are identical run once and are listed with their aliases.",
         f"- Inputs last changed: {changed} (inputs hash `{digest}`: suite, scenarios, tunings, "
         "detector code, version).",
-        f"- **False-alarm budget {b}**: for each contender the harness sets the threshold on its "
-        f"`indicator` so that at most a share {b} of {suite.calibration_runs} fault-free runs of "
-        f"`{suite.calibration_scenario}` (run indices {suite.runs}.."
-        f"{suite.runs + suite.calibration_runs - 1}, "
-        "disjoint from the evaluation's) raise an alarm, keeping its own persistence, and re-scores "
-        "its evaluation runs at that threshold (`@ FA` columns). `native` columns are the contender's "
-        "own decision. `detection @ FA x` at the other budgets shows the trade-off without one "
-        "threshold; it can fall at a larger budget, since a lower threshold starts more episodes "
-        "before the fault, and an episode that starts before the fault is a false alarm, not a "
-        "detection.",
+        f"- **False-alarm budget {b}, over the whole fault-free Monte Carlo**: for each contender "
+        f"the harness sets the threshold on its `indicator` so that at most a share {b} of the "
+        f"fault-free runs of each flight condition raise an alarm: {per_twin} runs (indices "
+        f"{suite.runs}..{suite.runs + per_twin - 1}) of each of the {len(twins)} distinct "
+        f"fault-free twins of the evaluated scenarios ({', '.join(f'`{t}`' for t in twins)}; a "
+        "twin is the scenario without its fault, and scenarios whose twins fly the same runs "
+        "share one), the threshold being the largest of the conditions' own; a failed or "
+        "diverged run counts as an alarm. It keeps the contender's own persistence and re-scores "
+        "its evaluation runs at that threshold (`@ FA` columns). For "
+        f"{duration:g} s runs the budget is {per_hour:.2g} false alarms per flight hour (the rate of "
+        f"a Poisson process that alarms in a share {b} of them). Whether it holds beyond the runs "
+        'it was set on is shown under "False alarms at the budget, held out". `native` columns '
+        'are the contender\'s own decision; "native decision detects nothing" flags a contender '
+        "whose calibrated figure is not a decision it makes. `detection @ FA x` at the other "
+        "budgets shows the trade-off without one threshold; it can fall at a larger budget, since "
+        "a lower threshold starts more episodes before the fault, and an episode that starts "
+        "before the fault is a false alarm, not a detection.",
+        "- Every run counts: a failed run (`error`, `timeout`, `crashed`) is a miss and a "
+        "false-alarm run; a `diverged` run is scored on its samples before the divergence.",
         f"- {RANK_RULE.capitalize()}.",
         "- Intervals are 95 %: Wilson for rates; for false-alarm episodes per flight hour the union "
         "of a quasi-Poisson interval and a cluster bootstrap over whole runs (episodes cluster "
@@ -127,6 +183,8 @@ def render_readme(suite: Suite, rows: list[dict[str, str]], digest: str, changed
         "All scenarios pooled: detection over the fault runs, false alarms over all runs.",
         "",
         *_table(suite, [r for r in rows if r["scenario"] == "overall"], fault=True),
+        "",
+        *_held_out(suite, rows),
     ]
     for s in suite.scenarios:
         sc = load_scenario(s)

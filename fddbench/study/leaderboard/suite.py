@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -25,6 +26,8 @@ BASE_COLUMNS = (
     ("tuning", "s"),
     ("runs", "d"),
     ("failed_runs", "d"),
+    ("failed_rate", ".3f"),
+    ("flags", "s"),
     ("threshold_at_budget", ".6g"),
     ("detection_rate_at_budget", ".3f"),
     ("detection_rate_at_budget_lo", ".3f"),
@@ -32,6 +35,7 @@ BASE_COLUMNS = (
     ("delay_median_at_budget_s", ".2f"),
     ("delay_median_at_budget_s_lo", ".2f"),
     ("delay_median_at_budget_s_hi", ".2f"),
+    ("false_alarm_runs_at_budget", "d"),
     ("false_alarm_rate_at_budget", ".3f"),
     ("false_alarm_rate_at_budget_lo", ".3f"),
     ("false_alarm_rate_at_budget_hi", ".3f"),
@@ -54,9 +58,14 @@ BASE_COLUMNS = (
 )
 RANK_RULE = (
     "ranked on the fault scenarios by detection rate at the false-alarm budget (higher first), "
-    "then median detection delay at the budget (shorter first), each at displayed precision; "
+    "then median detection delay at the budget (shorter first); contenders whose detections at "
+    "the budget do not differ significantly from the best of their group (exact McNemar test on "
+    "the same runs, Holm-corrected over the group's comparisons, 5 %) share its rank; "
     "fault-free scenarios are not ranked (a detector that never alarms would win them)"
 )
+#: Smallest ``calibration_runs x false_alarm_budget``: the threshold is then at least the 11th
+#: highest of the pooled fault-free peaks, not an extreme order statistic (1 000 runs at 1 %).
+MIN_ALLOWED_ALARMS = 10
 
 
 def budget_column(budget: float) -> str:
@@ -77,8 +86,8 @@ class Suite:
     contenders: tuple[Contender, ...]
     false_alarm_budget: float = 0.01
     tradeoff_budgets: tuple[float, ...] = (0.01, 0.05, 0.1)
-    calibration_scenario: str = "addsafe-nominal"
-    calibration_runs: int = 200
+    calibration_scenarios: tuple[str, ...] = ()
+    calibration_runs: int = 1000
     merge_gap_s: float | None = None
     post_window_s: float | None = None
 
@@ -88,14 +97,30 @@ class Suite:
             (budget_column(b) + suffix, ".3f") for b in self.tradeoff_budgets for suffix in ("", "_lo", "_hi")
         )
 
+    def twins(self) -> tuple[str, ...]:
+        """The fault-free scenarios thresholds are calibrated on: ``calibration_scenarios``, or
+        by default the fault-free twin of every evaluated scenario (a fault-free one itself),
+        one per distinct flight condition (:func:`fddbench.sim.twins.distinct_twins`)."""
+        from ...sim.twins import distinct_twins
+
+        if self.calibration_scenarios:
+            return self.calibration_scenarios
+        return tuple(distinct_twins(list(self.scenarios)))
+
+    def calibration_runs_per_twin(self) -> int:
+        """Runs of each twin in the pooled calibration: ``calibration_runs`` spread evenly."""
+        return -(-self.calibration_runs // len(self.twins()))
+
 
 def load_suite(path: Path) -> Suite:
     """Read ``suite.toml``.
 
     Keys: ``scenarios``, ``runs``, ``seed``, ``contenders``, ``false_alarm_budget`` (share of
     fault-free runs allowed to alarm, default 0.01), ``tradeoff_budgets`` (more budgets whose
-    detection rates are shown), ``calibration_scenario`` and ``calibration_runs`` (the fault-free
-    runs thresholds are calibrated on, indices past the evaluation's) and an optional
+    detection rates are shown), ``calibration_runs`` (fault-free runs, pooled, that thresholds are
+    calibrated on: spread over the fault-free twins of the evaluated scenarios, or over
+    ``calibration_scenarios``, at run indices past the evaluation's; at least
+    ``MIN_ALLOWED_ALARMS / false_alarm_budget``, default 1000) and an optional
     ``[scoring]`` table (``merge_gap_s``, ``post_window_s``) over every scenario's own.
     ``contenders = "builtin"`` (default) means every detector registered by the fddbench
     distribution itself, with each of its listed tunings; otherwise a list of
@@ -111,10 +136,17 @@ def load_suite(path: Path) -> Suite:
         "contenders",
         "false_alarm_budget",
         "tradeoff_budgets",
-        "calibration_scenario",
+        "calibration_scenarios",
         "calibration_runs",
         "scoring",
     }
+    if "calibration_scenario" in data:
+        raise InputError(
+            str(path),
+            "calibration_scenario",
+            "replaced by calibration_scenarios (a list; default: the fault-free twin of every "
+            "evaluated scenario, pooled)",
+        )
     for key in data:
         if key not in allowed:
             raise InputError(str(path), key, "unknown key", ", ".join(sorted(allowed)))
@@ -148,8 +180,26 @@ def load_suite(path: Path) -> Suite:
     tradeoff = tuple(table.numbers("tradeoff_budgets", [0.01, 0.05, 0.1]))
     if not tradeoff or any(not 0.0 <= b <= 1.0 for b in tradeoff):
         raise table.fail("tradeoff_budgets", f"{list(tradeoff)}", "a non-empty list of shares in [0, 1]")
-    cal_runs = table.integer("calibration_runs", 200, min=1)
-    cal_scenario = table.string("calibration_scenario", "addsafe-nominal")
+    floor = math.ceil(MIN_ALLOWED_ALARMS / budget - 1e-9) if budget > 0 else 1000
+    cal_runs = table.integer("calibration_runs", max(1000, floor), min=1)
+    if cal_runs < floor:
+        raise table.fail(
+            "calibration_runs",
+            f"{cal_runs} fault-free runs are too few for the budget {budget:g} (at least "
+            f"{MIN_ALLOWED_ALARMS} of them must be allowed to alarm)",
+            f">= {floor}",
+        )
+    cal_scenarios = data.get("calibration_scenarios", [])
+    if not isinstance(cal_scenarios, list) or not all(isinstance(x, str) for x in cal_scenarios):
+        raise InputError(str(path), "calibration_scenarios", "expected a list of fault-free scenario ids")
+    for ref in cal_scenarios:
+        if load_scenario(ref).fault.kind != "none":
+            raise InputError(
+                str(path),
+                "calibration_scenarios",
+                f"{ref} has a fault",
+                "fault-free scenarios (ID:fault-free)",
+            )
     scoring = table.table("scoring", {})
     merge_gap = scoring.number("merge_gap_s", min=0.0) if scoring.has("merge_gap_s") else None
     window = (
@@ -166,7 +216,7 @@ def load_suite(path: Path) -> Suite:
         tuple(contenders),
         budget,
         tradeoff,
-        cal_scenario,
+        tuple(cal_scenarios),
         cal_runs,
         merge_gap,
         window,
