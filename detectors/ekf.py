@@ -29,7 +29,7 @@ class EKFTuning:
     substeps : int
         RK4 / Taylor-4 substeps per sample for the prediction (stable for >= 4 at 100 Hz).
     epsilon : float
-        Fault band: alarm while |x4_hat| <= epsilon.
+        Fault band: alarm while |x4_hat| < epsilon.
     persistence_s : float
         Time x4_hat must stay in the band before the alarm is raised [s].
     implementation : {'compiled', 'reference'}

@@ -18,7 +18,7 @@ import numpy as np
 from fddbench import load_scenario, simulate
 from fddbench.detect.registry import make_detector
 from fddbench.detector import NominalModel
-from fddbench.score.metrics import consistency, detection_time, false_alarm_episodes
+from fddbench.score.metrics import consistency, detection_time, false_alarm_episodes, within_3_sigma
 from fddbench.score.stats import wilson_interval
 from fddbench.sim.trial import Trial
 
@@ -52,6 +52,14 @@ def paper_runs(scenario_id: str, detector: str, tuning: str | None = None, runs:
         pre = (t >= 2.0) & (t < (t_f if t_f is not None else np.inf))
         post = t >= (t_f if t_f is not None else np.inf)
         theta = out.traces.get("theta")
+        windows = {}
+        if t_f is not None:
+            # Fig. 4 on both sides of the transient: its first 0.5 s, and the 1.5 s after it.
+            for name, (a, b) in (("early", (0.0, 0.5)), ("late", (0.5, 2.0))):
+                w = (t >= t_f + a - 1e-9) & (t < t_f + b - 1e-9)
+                err, var = out.estimate[w] - trial.truth.x[w, 3], np.maximum(out.variance[w], 1e-300)
+                windows[f"within_3sigma_{name}"] = within_3_sigma(out.estimate[w], out.variance[w], trial.truth.x[w, 3])
+                windows[f"nees_{name}"] = float(np.mean(err**2 / var))
         rows.append(
             {
                 "t_f": t_f,
@@ -62,6 +70,7 @@ def paper_runs(scenario_id: str, detector: str, tuning: str | None = None, runs:
                 "theta_pre_max": float(np.max(theta[pre])) if theta is not None else None,
                 "theta_post_max": float(np.max(theta[post])) if theta is not None and post.any() else None,
                 "theta_end": float(theta[-1]) if theta is not None else None,
+                **windows,
             }
         )
     return rows
@@ -105,9 +114,20 @@ def _median(scenario: str, detector: str, tuning: str | None, key: str, fmt: str
 
 def _coverage(scenario: str, tuning: str | None) -> str:
     rows = paper_runs(scenario, "aekf", tuning)
-    post = np.mean([r["within_3sigma_post_fault"] for r in rows])
-    nees = np.median([r["nees_x4_post_fault"] for r in rows])
-    return f"{post:.2f} (NEES median {nees:.2g})"
+    cells = []
+    for w in ("early", "late"):
+        share = np.mean([r[f"within_3sigma_{w}"] for r in rows])
+        cells.append(f"{share:.2f} (NEES median {np.median([r[f'nees_{w}'] for r in rows]):.2g})")
+    return " / ".join(cells)
+
+
+def _late_convergence(scenario: str, tuning: str | None) -> str:
+    """Fig. 3 judged over the rest of the run: runs whose x4_hat enters the band at all."""
+    d = delays(paper_runs(scenario, "ekf", tuning))
+    within = int(np.sum(d <= 5.0))  # NaN (never) compares False
+    entered = ~np.isnan(d)
+    when = f", after {np.nanmin(d):.1f}-{np.nanmax(d):.1f} s" if entered.any() else ""
+    return f"{rate(int(entered.sum()), d.size)}{when} ({within} within 5 s)"
 
 
 def _theta(scenario: str, tuning: str | None) -> str:
@@ -142,10 +162,11 @@ def claims_table() -> str:
          "more constant for the A-EKF",
          [f"{_median(sc, 'aekf', a, 'pre_std')} / {_median(sc, 'ekf', e, 'pre_std')}"
           for _, sc, _, e, a, _ in SETTINGS]),
-        ("EKF with the A-EKF's Q does not converge to 0 (Fig. 3): detected within 5 s",
-         "does not converge to 0",
-         [detection_cell(sc, "ekf", q, within_s=5.0) for _, sc, _, _, _, q in SETTINGS]),
-        ("A-EKF error inside +-3 sqrt(P44) (Fig. 4): share of [t_f, t_f + 2 s]", "remains within the bounds",
+        ("EKF with the A-EKF's Q does not converge to 0 (Fig. 3): runs whose x4_hat enters the band "
+         "after the fault, over the rest of the run", "would not converge to zero anymore",
+         [_late_convergence(sc, q) for _, sc, _, _, _, q in SETTINGS]),
+        ("A-EKF error inside +-3 sqrt(P44) (Fig. 4): share of [t_f, t_f + 0.5 s] / of "
+         "[t_f + 0.5 s, t_f + 2 s]", "remains within the bounds",
          [_coverage(sc, a) for _, sc, _, _, a, _ in SETTINGS]),
         ("theta rises at the fault and returns to 1 (Fig. 5): pre-fault max -> peak -> at 20 s",
          "rises at the fault, returns to 1",

@@ -62,9 +62,12 @@ def test_paper_aekf_is_steadier_before_the_fault() -> None:
     assert s_aekf < s_ekf / 5, (s_aekf, s_ekf)
 
 
-def test_paper_ekf_with_aekf_q_does_not_converge_within_5s() -> None:
+def test_paper_ekf_with_aekf_q_converges_late_so_fig3_does_not_hold_over_the_run() -> None:
+    # The paper: with the A-EKF's Q the EKF "would not converge to zero anymore". Over the rest
+    # of the run it does, late: no run within 5 s, nearly every run by the end.
     d = delays(paper_runs(PAPER, "ekf", "aekf-q"))
     assert np.mean(d <= 5.0) <= 0.1, d  # NaN (never) compares False
+    assert np.mean(~np.isnan(d)) >= 0.9, d
 
 
 def test_paper_theta_stays_near_1_then_rises_at_the_fault() -> None:
@@ -82,14 +85,16 @@ def test_si_reading_of_q_is_why_the_printed_aekf_failed() -> None:
     assert np.median([r["theta_post_max"] for r in paper_runs(PAPER, "aekf", "paper-si")]) < 1.5
 
 
-def test_aekf_error_after_the_fault_is_outside_3_sigma_even_in_the_paper_setting() -> None:
-    # Fig. 4's claim, judged in [t_f, t_f + 2 s]: the A-EKF is overconfident during the
-    # transient (NEES >> 1) in both settings. If this fails, the filter now meets the claim:
-    # update detectors/README.md and this test.
+def test_aekf_error_leaves_3_sigma_in_the_transient_and_returns_in_the_paper_setting() -> None:
+    # Fig. 4's claim on both windows: in the first 0.5 s after the fault the A-EKF is
+    # overconfident (NEES >> 1) in both settings; on [t_f + 0.5, t_f + 2 s] the paper setting
+    # meets it. If this fails, update detectors/README.md and this test.
     for scenario, tuning in ((PAPER, "paper"), (DISC, None)):
         rows = paper_runs(scenario, "aekf", tuning)
         assert np.mean([r["within_3sigma_pre_fault"] for r in rows]) >= 0.99
-        assert np.mean([r["within_3sigma_post_fault"] for r in rows]) < 0.9, scenario
+        assert np.mean([r["within_3sigma_early"] for r in rows]) < 0.9, scenario
+    late = [r["within_3sigma_late"] for r in paper_runs(PAPER, "aekf", "paper")]
+    assert np.mean(late) >= 0.95, late
 
 
 # --- addsafe-disconnection: parametric uncertainty and turbulence ------------------------

@@ -169,7 +169,7 @@ def render_readme(suite: Suite, rows: list[dict[str, str]], digest: str, changed
         "before the fault is a false alarm, not a detection.",
         "- Every run counts: a failed run (`error`, `timeout`, `crashed`) is a miss and a "
         "false-alarm run; a `diverged` run is scored on its samples before the divergence.",
-        f"- {RANK_RULE.capitalize()}.",
+        f"- {RANK_RULE[0].upper()}{RANK_RULE[1:]}.",
         "- Intervals are 95 %: Wilson for rates; for false-alarm episodes per flight hour the union "
         "of a quasi-Poisson interval and a cluster bootstrap over whole runs (episodes cluster "
         "within runs); bootstrap for delays. Zero "
