@@ -57,8 +57,10 @@ def paper_runs(scenario_id: str, detector: str, tuning: str | None = None, runs:
             # Fig. 4 on both sides of the transient: its first 0.5 s, and the 1.5 s after it.
             for name, (a, b) in (("early", (0.0, 0.5)), ("late", (0.5, 2.0))):
                 w = (t >= t_f + a - 1e-9) & (t < t_f + b - 1e-9)
-                err, var = out.estimate[w] - trial.truth.x[w, 3], np.maximum(out.variance[w], 1e-300)
-                windows[f"within_3sigma_{name}"] = within_3_sigma(out.estimate[w], out.variance[w], trial.truth.x[w, 3])
+                est, var, x4 = out.estimate[w], out.variance[w], trial.truth.x[w, 3]
+                err = est - x4
+                windows[f"within_3sigma_{name}"] = within_3_sigma(est, var, x4)
+                var = np.maximum(var, 1e-300)
                 windows[f"nees_{name}"] = float(np.mean(err**2 / var))
         rows.append(
             {
