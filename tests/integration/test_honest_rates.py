@@ -78,3 +78,18 @@ def test_the_builtin_filters_do_not_fail_on_the_runaway() -> None:
     failed = res.runs[res.runs["status"] != "ok"]
     assert failed.empty, failed[["contender", "run", "status", "message"]].to_string()
     assert isinstance(res.runs, pd.DataFrame) and len(res.runs) == 30 * len(contenders)
+
+
+def test_isolation_fields_are_empty_for_a_detector_that_names_no_kind(tmp_path: Path) -> None:
+    from fddbench.score.load import load_results
+
+    res = run_campaign(["ekf"], ["addsafe-disconnection"], runs=3, seed=5, jobs=1, out=tmp_path / "o")
+    for summary in (res.summary, load_results(tmp_path / "o").summary):
+        row = summary.iloc[0]
+        assert row["detected_runs"] >= 1  # something to isolate, had it named a kind
+        assert pd.isna(row["isolated_runs"]) and pd.isna(row["isolation_rate"])
+    import csv
+
+    with open(tmp_path / "o" / "summary.csv", newline="") as f:
+        cells = next(csv.DictReader(f))
+    assert cells["isolated_runs"] == "" and cells["isolation_rate"] == ""
