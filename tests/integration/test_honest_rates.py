@@ -66,6 +66,7 @@ def test_a_diverging_filter_is_diverged_and_scored_on_its_prefix() -> None:
     assert _summary(res, "late", "addsafe-disconnection")["detection_rate"] == 0.0
 
 
+@pytest.mark.slow  # 330 runs: every built-in tuning on the runaway (~15 s)
 def test_the_builtin_filters_do_not_fail_on_the_runaway() -> None:
     # The +1 hard-over drove x2..x4 to their bounds and P22 / P33 to 1e149-1e248 before the
     # covariance was kept within the state domain (issue 29): 44 failed runs of 330.
