@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import os
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 
@@ -26,10 +26,17 @@ from .options import (
 
 @app.command("sweep")
 def sweep_command(
-    detector: str = typer.Option(..., "--detector", "-d", help="Detector id or path."),
-    tuning: str | None = typer.Option(None, "--tuning", help="Base tuning name or path."),
+    detector: list[str] = typer.Option(
+        ..., "--detector", "-d", help="Detector (with --grid: one) or contenders DETECTOR[=TUNING][,K=V]."
+    ),
+    tuning: str | None = typer.Option(None, "--tuning", help="Base tuning name or path (with --grid)."),
     grid: list[str] = typer.Option(
-        ..., "--grid", help="KEY=v1,v2 | KEY=linspace(a,b,n) | KEY=logspace(a,b,n)."
+        [], "--grid", help="Tuning grid: KEY=v1,v2 | KEY=linspace(a,b,n) | KEY=logspace(a,b,n)."
+    ),
+    scenario_grid: list[str] = typer.Option(
+        [],
+        "--scenario-grid",
+        help="Scenario-key grid (a robustness study), e.g. sensor.position_noise_m=2e-5,4e-5.",
     ),
     scenario: Scenarios = SCENARIOS_DEFAULT,
     runs: Annotated[int, runs_option("Runs per scenario and grid point.")] = 20,
@@ -37,19 +44,19 @@ def sweep_command(
     jobs: Jobs = 0,
     out: Out = None,
     force: Force = False,
-    plot: bool = typer.Option(False, "--plot", help="Write the Pareto-front figure."),
+    plot: bool = typer.Option(False, "--plot", help="Write the figure (Pareto front, or metrics vs key)."),
     quiet: Quiet = False,
     max_grid: int = typer.Option(1000, "--max-grid", min=1, help="Largest number of grid points allowed."),
 ) -> None:
-    """Run the Cartesian product of tuning values; mark the Pareto front of (delay p50, FA rate)."""
-    from ..study.sweep import run_sweep
+    """Sweep a grid: of tuning values (--grid: the Pareto front of delay and false alarms) or of
+    scenario keys (--scenario-grid: each contender's rates and delay at every point)."""
+    from ..errors import InputError
 
-    done = run_sweep(
-        detector,
-        grid,
-        scenario,
-        tuning=tuning,
-        out=out or default_out(["sweep", detector]),
+    if bool(grid) == bool(scenario_grid):
+        raise InputError(
+            "--grid", "", "give either --grid (tuning values) or --scenario-grid (scenario keys)"
+        )
+    common: dict[str, Any] = dict(
         runs=runs,
         seed=seed,
         jobs=jobs or os.cpu_count(),
@@ -59,6 +66,26 @@ def sweep_command(
         progress=Progress("sweep runs", quiet),
         command_line=command_line(),
     )
+    done: Any
+    if scenario_grid:
+        from ..study.robustness import run_scenario_grid
+
+        done = run_scenario_grid(
+            detector, scenario_grid, scenario, out=out or default_out(["robustness", *detector]), **common
+        )
+    else:
+        from ..study.sweep import run_sweep
+
+        if len(detector) != 1:
+            raise InputError("--detector", " ".join(detector), "--grid sweeps one detector's tuning")
+        done = run_sweep(
+            detector[0],
+            grid,
+            scenario,
+            tuning=tuning,
+            out=out or default_out(["sweep", detector[0]]),
+            **common,
+        )
     typer.echo(done.text)
     for p in done.figures:
         typer.echo(f"wrote {p}")

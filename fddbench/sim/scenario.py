@@ -256,7 +256,8 @@ def load_scenario(id_or_path: str | Path) -> Scenario:
     ----------
     id_or_path : str or Path
         ``addsafe-disconnection`` etc. (see ``fddbench list scenarios``) or a file path;
-        either followed by ``:fault-free`` names its fault-free twin (:mod:`fddbench.sim.twins`).
+        either followed by ``:fault-free`` names its fault-free twin (:mod:`fddbench.sim.twins`),
+        and ``[key=value,...]`` sets keys of its file (:mod:`fddbench.sim.overrides`).
 
     Returns
     -------
@@ -267,13 +268,16 @@ def load_scenario(id_or_path: str | Path) -> Scenario:
     ScenarioError
         One-line message naming file, key and allowed values.
     """
+    from .overrides import apply_overrides, format_ref, split_ref
     from .twins import base_of, fault_free_twin, is_twin
 
     if is_twin(str(id_or_path)):  # ID:fault-free, the scenario without its fault
         return fault_free_twin(load_scenario(base_of(str(id_or_path))))
-    path = resolve_scenario(id_or_path)
+    base, overrides = split_ref(str(id_or_path))  # ID[key=value,...]: keys set before validation
+    path = resolve_scenario(base if overrides else id_or_path)
     text, data = read_toml_file(path, "scenario file", ScenarioError)
-    return parse_scenario(data, str(path), path.parent, text, default_id=path.stem)
+    sc = parse_scenario(apply_overrides(data, overrides, str(path)), str(path), path.parent, text, path.stem)
+    return replace(sc, id=format_ref(sc.id, overrides)) if overrides else sc
 
 
 def parse_scenario(

@@ -20,30 +20,31 @@ from .campaign import Contender
 _FORM = re.compile(r"^(linspace|logspace)\(([^,]+),([^,]+),([^,]+)\)$")
 
 
-def parse_grid_item(item: str) -> tuple[str, list[str]]:
+def parse_grid_item(item: str, option: str = "--grid") -> tuple[str, list[str]]:
     """``key=v1,v2`` | ``key=linspace(a,b,n)`` | ``key=logspace(a,b,n)`` -> (key, values as text).
 
-    ``logspace(a, b, n)`` follows numpy: ``n`` values from ``10**a`` to ``10**b``.
+    ``logspace(a, b, n)`` follows numpy: ``n`` values from ``10**a`` to ``10**b``. ``option``
+    names the command-line option in error messages.
     """
     key, sep, spec = item.partition("=")
     key, spec = key.strip(), spec.replace(" ", "")
     if not sep or not key or not spec:
         raise InputError(
-            "--grid", item, "expected KEY=VALUES", "k=1,2,3 or k=linspace(a,b,n) or k=logspace(a,b,n)"
+            option, item, "expected KEY=VALUES", "k=1,2,3 or k=linspace(a,b,n) or k=logspace(a,b,n)"
         )
     m = _FORM.match(spec)
     if m:
         try:
             a, b, n = float(m.group(2)), float(m.group(3)), int(m.group(4))
         except ValueError:
-            raise InputError("--grid", item, "linspace/logspace need numbers a, b and an integer n") from None
+            raise InputError(option, item, "linspace/logspace need numbers a, b and an integer n") from None
         if n < 1:
-            raise InputError("--grid", item, "n must be >= 1")
+            raise InputError(option, item, "n must be >= 1")
         vals = np.linspace(a, b, n) if m.group(1) == "linspace" else np.logspace(a, b, n)
         return key, [repr(float(v)) for v in vals]
     values = [v for v in spec.split(",") if v]
     if not values:
-        raise InputError("--grid", item, "no values")
+        raise InputError(option, item, "no values")
     return key, values
 
 

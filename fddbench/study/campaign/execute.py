@@ -54,7 +54,16 @@ class ScenarioRef:
 
 @lru_cache(maxsize=32)
 def _parse_cached(text: str, source: str, base_dir: str, sid: str) -> Scenario:
-    return parse_scenario(tomllib.loads(text), source, Path(base_dir), text, default_id=sid)
+    from dataclasses import replace
+
+    from ...sim.overrides import apply_overrides, split_ref
+
+    _, overrides = split_ref(sid)  # ID[key=value,...]: the base file's text, keys set
+    data = apply_overrides(tomllib.loads(text), overrides, source)
+    sc = parse_scenario(
+        data, source, Path(base_dir), text, default_id=Path(source).stem if overrides else sid
+    )
+    return replace(sc, id=sid) if overrides else sc
 
 
 @dataclass(frozen=True)
