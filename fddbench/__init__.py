@@ -26,6 +26,7 @@ if TYPE_CHECKING:  # pragma: no cover - for type checkers and IDEs only
     from .study.campaign import CampaignResult, Contender, run_campaign
     from .study.compare import compare
     from .study.comparison import compare_contenders, compare_folders
+    from .study.robustness import run_scenario_grid
     from .study.sweep import run_sweep
 
 _EXPORTS: dict[str, str] = {
@@ -42,6 +43,7 @@ _EXPORTS: dict[str, str] = {
     "compare_contenders": "fddbench.study.comparison",
     "compare_folders": "fddbench.study.comparison",
     "run_sweep": "fddbench.study.sweep",
+    "run_scenario_grid": "fddbench.study.robustness",
     "CampaignResult": "fddbench.study.campaign",
     "Contender": "fddbench.study.campaign",
     "run_campaign": "fddbench.study.campaign",
@@ -71,6 +73,7 @@ __all__ = [
     "make_detector",
     "run_campaign",
     "run_checks",
+    "run_scenario_grid",
     "run_sweep",
     "simulate",
 ]
