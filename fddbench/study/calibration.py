@@ -87,16 +87,20 @@ def tradeoff_curve(
     """Detection delay and rates against the threshold (a DET-style curve) for one contender.
 
     Thresholds span the runs' persistent maxima; each point re-scores every run (with its
-    scenario's merge gap from ``merge_gaps``, default 1 s).
+    scenario's merge gap from ``merge_gaps``, default 1 s). A row without an indicator (a failed
+    run) counts at every threshold as a false-alarm run and, with a fault, as a miss.
     """
     gaps = merge_gaps or {}
-    keyed = [
-        (r, *indicators[(r["scenario"], r["contender"], int(r["run"]))])
-        for r in rows
-        if (r["scenario"], r["contender"], int(r["run"])) in indicators
-    ]
+    keyed, failed = [], []
+    for r in rows:
+        key = (r["scenario"], r["contender"], int(r["run"]))
+        if r.get("status", "ok") == "ok" and key in indicators:
+            keyed.append((r, *indicators[key]))
+        else:
+            failed.append(r)
     if not keyed:
         return []
+    failed_fault = sum(1 for r in failed if not is_missing(r.get("fault_time_s")))
     peaks = np.array([persistent_max(x, samples) for _, x, _ in keyed])
     finite = peaks[np.isfinite(peaks)]
     grid: Any = np.unique(np.quantile(finite, np.linspace(0.0, 1.0, levels))) if finite.size else []
@@ -106,13 +110,16 @@ def tradeoff_curve(
             rescore(r, x, Ts, float(thr), samples, gaps.get(r["scenario"], m.DEFAULT_MERGE_GAP_S))
             for r, x, Ts in keyed
         ]
-        fault = [s for s in scored if s["detected"] is not None]
-        delays = [s["detection_delay_s"] for s in fault if s["detection_delay_s"] is not None]
+        fault = [s["detected"] for s in scored if s["detected"] is not None] + [False] * failed_fault
+        delays = [
+            s["detection_delay_s"] for s in scored if s["detected"] and s["detection_delay_s"] is not None
+        ]
+        alarms = [s["false_alarm_episodes"] > 0 for s in scored] + [True] * len(failed)
         out.append(
             {
                 "threshold": float(thr),
-                "false_alarm_rate": float(np.mean([s["false_alarm_episodes"] > 0 for s in scored])),
-                "detection_rate": float(np.mean([s["detected"] for s in fault])) if fault else math.nan,
+                "false_alarm_rate": float(np.mean(alarms)),
+                "detection_rate": float(np.mean(fault)) if fault else math.nan,
                 "delay_median_s": float(np.median(delays)) if delays else math.nan,
             }
         )

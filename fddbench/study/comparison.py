@@ -188,7 +188,7 @@ def _calibrate(
     curves = []
     gaps = {sid: v["merge_gap_s"] for sid, v in res.manifest["scoring"].items()}
     for c in contenders:
-        rows = res.runs[(res.runs["contender"] == c.name) & (res.runs["status"] == "ok")]
+        rows = res.runs[res.runs["contender"] == c.name]  # failed runs count in the curve too
         samples = record[c.name]["persistence_samples"]
         for pt in tradeoff_curve(rows.to_dict("records"), res.indicators, samples, merge_gaps=gaps):
             curves.append({"contender": c.name, **pt})

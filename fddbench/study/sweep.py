@@ -221,6 +221,7 @@ def _sweep_text(frame: pd.DataFrame, keys: list[str]) -> str:
             for v, lo, hi in zip(frame[name], frame[f"{name}_lo"], frame[f"{name}_hi"], strict=True)
         ]
     shown["delay median s"] = [f"{v:.3g}" if pd.notna(v) else "-" for v in frame["delay_median_s"]]
+    shown["failed"] = [f"{int(f)}/{int(n)}" for f, n in zip(frame["failed_runs"], frame["runs"], strict=True)]
     count = (
         f"{int(frame['pareto'].sum())} Pareto-optimal of {len(frame)} points (delay median, false-alarm rate)"
     )

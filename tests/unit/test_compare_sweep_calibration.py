@@ -135,3 +135,19 @@ def test_rescore_uses_the_calibrated_threshold() -> None:
     row = {"scenario": "s", "contender": "x", "run": 0, "fault_time_s": 1.0, "detected": False}
     out = rescore(row, ind, 0.01, 0.5, 1)
     assert out["detected"] and np.isclose(out["detection_delay_s"], 0.5) and out["false_alarm_episodes"] == 0
+
+
+def test_a_failed_run_is_a_false_alarm_and_a_miss_at_every_point_of_the_tradeoff_curve() -> None:
+    from fddbench.study.calibration import tradeoff_curve
+
+    ind = np.zeros(200)
+    ind[150:] = 1.0
+    rows = [
+        {"scenario": "s", "contender": "x", "run": i, "status": "ok", "fault_time_s": 1.0} for i in (0, 1)
+    ]
+    rows.append({"scenario": "s", "contender": "x", "run": 2, "status": "error", "fault_time_s": 1.0})
+    indicators = {("s", "x", 0): (ind, 0.01), ("s", "x", 1): (ind / 2, 0.01)}
+    curve = tradeoff_curve(rows, indicators, samples=1, levels=3)
+    assert curve and all(p["false_alarm_rate"] == pytest.approx(1 / 3) for p in curve)
+    # At the lowest threshold run 0 is detected, run 1 sits at it; the failed run never is.
+    assert max(p["detection_rate"] for p in curve) == pytest.approx(1 / 3)
