@@ -107,14 +107,15 @@ def _held_out(suite: Suite, rows: list[dict[str, str]]) -> list[str]:
         "",
         f"Runs at the evaluation's indices (0..{suite.runs - 1}) of every calibration scenario, never "
         f"used to set a threshold: the share that alarms at the threshold set for budget {b}, with "
-        "its Wilson interval (pooled), and the false-alarm runs out of the runs of each scenario. A "
-        "budget that holds has its share inside the interval.",
+        "its Wilson interval, pooled and per scenario (false-alarm runs out of its runs, the rate's "
+        "interval). A budget that holds has its share inside the interval.",
         "",
     ]
     head = ["contender", "threshold", f"FA runs @ FA {b}, pooled [95 %]"]
     head += [f"`{i.removeprefix('addsafe-')}`" for i in ids]
     out += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     by = {(r["scenario"], r["contender"]): r for r in rows}
+    fa = "false_alarm_rate_at_budget"
     for r in [r for r in rows if held and r["scenario"] == held[0]]:
         cells = [f"`{r['contender']}`", r["threshold_at_budget"] or "-"]
         cells.append(
@@ -127,7 +128,9 @@ def _held_out(suite: Suite, rows: list[dict[str, str]]) -> list[str]:
         )
         for i in ids:
             x = by.get((i, r["contender"]), {})
-            cells.append(f"{x.get('false_alarm_runs_at_budget') or '-'}/{x.get('runs') or '-'}")
+            k, n = x.get("false_alarm_runs_at_budget") or "-", x.get("runs") or "-"
+            lo, hi = x.get(fa + "_lo"), x.get(fa + "_hi")
+            cells.append(f"{k}/{n}" + (f" [{lo}, {hi}]" if lo and hi else ""))
         out.append("| " + " | ".join(cells) + " |")
     return out
 
