@@ -11,10 +11,9 @@ import numpy as np
 from ..detector import (
     DetectorOutput,
     NominalModel,
+    band_alarm,
     band_indicator,
     initial_state,
-    persistence_samples,
-    persistent,
 )
 from ..sim.trial import Observations
 from .bounds import X4_MAX, X4_MIN
@@ -187,7 +186,7 @@ def run_augmented_filter(
                 arr[k:] = np.nan
     x4 = X[:, 3]
     indicator = band_indicator(x4)
-    alarm = persistent(indicator > -epsilon, persistence_samples(persistence_s, model.sample_period_s))
+    alarm = band_alarm(x4, epsilon, persistence_s, model.sample_period_s)
     traces = {
         "innovation": innov,
         "innovation_variance": S,

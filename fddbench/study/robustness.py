@@ -10,7 +10,6 @@ hold when the truth moves away from what its model assumes.
 from __future__ import annotations
 
 import itertools
-import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -22,7 +21,7 @@ from ..errors import InputError
 from ..sim.overrides import format_ref, split_ref
 from ..sim.scenario import load_scenario
 from .campaign import Contender, run_campaign
-from .sweep import MAX_GRID_POINTS, parse_grid_item
+from .sweep import MAX_GRID_POINTS, parse_grid
 
 #: The pooled aggregates a robustness table shows, each with its interval.
 METRICS = (
@@ -69,15 +68,8 @@ def grid_scenarios(
         For a malformed item, a key given twice, too many points, or a key or value the scenario
         files refuse (one line naming it, before anything runs).
     """
-    items = [parse_grid_item(g, option="--scenario-grid") for g in grid]
+    items = parse_grid(grid, "--scenario-grid", max_points)
     keys = [k for k, _ in items]
-    if len(set(keys)) != len(keys):
-        raise InputError("--scenario-grid", ",".join(keys), "a key is given twice")
-    size = math.prod(len(v) for _, v in items)
-    if size > max_points:
-        raise InputError(
-            "--scenario-grid", str(size), "too many grid points", f"<= {max_points} (--max-grid)"
-        )
     points = [tuple(zip(keys, combo, strict=True)) for combo in itertools.product(*[v for _, v in items])]
     refs: dict[tuple, list[str]] = {}
     for point in points:

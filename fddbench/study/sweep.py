@@ -52,6 +52,30 @@ def parse_grid_item(item: str, option: str = "--grid") -> tuple[str, list[str]]:
 MAX_GRID_POINTS = 1000
 
 
+def parse_grid(grid: list[str], option: str, max_points: int) -> list[tuple[str, list[str]]]:
+    """The items of a grid option, each :func:`parse_grid_item`, checked as a whole.
+
+    Raises
+    ------
+    InputError
+        For a bad item, a key given twice, or more than ``max_points`` points (counted before
+        any is built).
+    """
+    items = [parse_grid_item(g, option) for g in grid]
+    keys = [k for k, _ in items]
+    if len(set(keys)) != len(keys):
+        raise InputError(option, ",".join(keys), "a key is given twice")
+    size = math.prod(len(v) for _, v in items)
+    if size > max_points:
+        raise InputError(
+            option,
+            " x ".join(str(len(v)) for _, v in items),
+            f"{size} grid points",
+            f"<= {max_points} (--max-grid)",
+        )
+    return items
+
+
 def grid_contenders(
     detector: str, tuning: str | None, grid: list[str], max_points: int = MAX_GRID_POINTS
 ) -> tuple[list[Contender], list[str]]:
@@ -62,18 +86,8 @@ def grid_contenders(
     InputError
         For a bad key or value, or more than ``max_points`` points (counted before any is built).
     """
-    items = [parse_grid_item(g) for g in grid]
+    items = parse_grid(grid, "--grid", max_points)
     keys = [k for k, _ in items]
-    if len(set(keys)) != len(keys):
-        raise InputError("--grid", ",".join(keys), "a key is given twice")
-    size = math.prod(len(v) for _, v in items)
-    if size > max_points:
-        raise InputError(
-            "--grid",
-            " x ".join(str(len(v)) for _, v in items),
-            f"{size} grid points",
-            f"<= {max_points} (--max-grid)",
-        )
     # Each value alone, against the tuning, in the detector's sandbox: one line for a bad one.
     for key, values in items:
         for v in values:

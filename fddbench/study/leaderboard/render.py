@@ -98,9 +98,8 @@ def _held_out(suite: Suite, rows: list[dict[str, str]]) -> list[str]:
     """The false-alarm runs at the budget on the held-out fault-free runs, per scenario."""
     from .compute import HELD_OUT
 
-    held = [r["scenario"] for r in rows if r["scenario"] == HELD_OUT][:1]
     ids = list(dict.fromkeys(r["scenario"] for r in rows if r["scenario"].endswith(":fault-free")))
-    ids += [load_scenario(s).id for s in suite.scenarios if load_scenario(s).fault.kind == "none"]
+    ids += [sc.id for sc in map(load_scenario, suite.scenarios) if sc.fault.kind == "none"]
     b = f"{suite.false_alarm_budget:g}"
     out = [
         "## False alarms at the budget, held out",
@@ -116,7 +115,7 @@ def _held_out(suite: Suite, rows: list[dict[str, str]]) -> list[str]:
     out += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     by = {(r["scenario"], r["contender"]): r for r in rows}
     fa = "false_alarm_rate_at_budget"
-    for r in [r for r in rows if held and r["scenario"] == held[0]]:
+    for r in [r for r in rows if r["scenario"] == HELD_OUT]:
         cells = [f"`{r['contender']}`", r["threshold_at_budget"] or "-"]
         cells.append(
             _interval(
