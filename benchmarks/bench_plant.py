@@ -1,7 +1,8 @@
 """Throughput of the truth simulation: compiled kernel vs readable numpy reference.
 
 Run: ``python benchmarks/bench_plant.py``. Prints samples/s at 10 RK4 substeps per sample
-(the figure the simulation issue sets its target on) and at the default 100 substeps.
+(the figure the simulation issue sets its target on) and at the default 100 substeps, then the
+cost per trial of the realistic truth against the matched one.
 """
 
 from __future__ import annotations
@@ -55,6 +56,54 @@ def bench(n_sub: int, n_compiled: int = 200_000, n_reference: int = 300) -> None
         print(f"{label:<10} substeps={n_sub:<4} {rate:12.4g} samples/s  {rate * n_sub:12.4g} RK4 steps/s")
 
 
+def bench_truths(rounds: int = 5, trials: int = 6) -> None:
+    """Print the plant kernel's CPU time per trial of the benchmark case on the matched and on
+    the realistic truth (the same runs), and their ratio (the issue's budget: <= 1.5x).
+
+    The matched truth is timed alone and in the side-by-side pair kernel campaigns use; the
+    realistic one has its own kernel (eight states)."""
+    from fddbench import load_scenario
+    from fddbench.sim.simulate import _prepare, simulate_closed_loop_pair, simulate_realistic
+    from fddbench.sim.simulate import simulate_closed_loop as closed_loop
+
+    setups = {}
+    for sid in ("addsafe-disconnection-matched", "addsafe-disconnection"):
+        sc = load_scenario(sid)
+        setups[sid] = [_prepare(sc, r, 0, None) for r in range(trials)]
+    matched, realistic = setups["addsafe-disconnection-matched"], setups["addsafe-disconnection"]
+    shared = (1, 2, 5)
+
+    def pair_args(a, b):
+        out = []
+        for i, (va, vb) in enumerate(zip(a.kernel_args, b.kernel_args, strict=True)):
+            dtype = None if isinstance(va, np.ndarray) else float
+            out.append(va if i in shared else np.array([va, vb], dtype=dtype))
+        return out
+
+    pairs = [pair_args(matched[i], matched[i + 1]) for i in range(0, trials - 1, 2)]
+    cases = {
+        "matched, one trial": lambda: [closed_loop(*s.kernel_args) for s in matched],
+        "matched, in pairs": lambda: [simulate_closed_loop_pair(*p) for p in pairs],
+        "realistic, one trial": lambda: [simulate_realistic(*s.kernel_args) for s in realistic],
+    }
+    best: dict[str, float] = {}
+    for label, fn in cases.items():
+        fn()  # compile / load
+        best[label] = min(_cpu(fn) for _ in range(rounds)) / (2 * len(pairs) if "pairs" in label else trials)
+    for label, t in best.items():
+        print(f"{label:<22} {1e3 * t:7.2f} ms CPU per trial (2000 samples x 100 RK4 steps)")
+    r = best["realistic, one trial"]
+    print(f"realistic / matched: {r / best['matched, one trial']:.2f}x one trial, "
+          f"{r / best['matched, in pairs']:.2f}x the campaigns' pairs")  # fmt: skip
+
+
+def _cpu(fn) -> float:
+    t0 = time.process_time()
+    fn()
+    return time.process_time() - t0
+
+
 if __name__ == "__main__":
     bench(10)
     bench(100, n_compiled=50_000, n_reference=30)
+    bench_truths()

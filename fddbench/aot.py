@@ -38,6 +38,7 @@ _PACKAGE = Path(__file__).resolve().parent
 #: The sources compiled into the extensions (the kernels and the constants they inline).
 SOURCES = (
     "plant/kernels.py",
+    "plant/realistic.py",
     "plant/params.py",
     "sim/kernels.py",
     "estimation/kernels.py",
@@ -86,6 +87,7 @@ class Export:
 _FILTER_ARGS = "a1 a1 a1 a1 a1 f f i a1 f a1 a2 b i f f f f f i i b i i"
 _PLANT_ARGS = "a1 i f a1 a1 f f a1 a1 a1 a1 a1 m1 a1 a1 a1 a1 a1 m1"
 _PLANT_PAIR_ARGS = "a2 i f a2 a2 f a1 a2 a2 a2 a2 a2 m2 a2 a2 a2 a2 a2 m2"
+_REALISTIC_ARGS = _PLANT_ARGS + " a1"
 
 #: Extension name -> (numba error model, kernels). The filters run with numpy's error model (a
 #: division by zero gives inf / nan, caught by the filters' finite check), the plant with
@@ -110,6 +112,12 @@ EXTENSIONS: dict[str, tuple[str, tuple[Export, ...]]] = {
                 "fddbench.plant.kernels:simulate_closed_loop",
                 tuple(_PLANT_ARGS.split()),
                 "Tuple((f8[:,::1], f8[::1], f8[::1], f8[::1]))",
+            ),
+            Export(
+                "simulate_realistic",
+                "fddbench.plant.realistic:simulate_realistic",
+                tuple(_REALISTIC_ARGS.split()),
+                "Tuple((f8[:,::1], f8[::1], f8[::1], f8[::1], f8[:,::1]))",
             ),
             Export(
                 "simulate_closed_loop_pair",
@@ -220,7 +228,7 @@ def kernel(name: str) -> Callable[..., Any]:
     Parameters
     ----------
     name : str
-        ``run_filter``, ``simulate_closed_loop``, ``simulate_closed_loop_pair``,
+        ``run_filter``, ``simulate_closed_loop``, ``simulate_closed_loop_pair``, ``simulate_realistic``,
         ``first_order_recursion``, ``spawned_seed_words`` or ``score_counts``.
 
     Returns

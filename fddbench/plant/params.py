@@ -124,3 +124,137 @@ PLANT_PARAMETER_NAMES = sorted(_ACT_NAMES | _AERO_NAMES)
 
 # Indices into PlantParams.vector(); the kernels take a flat vector so numba sees one array type.
 P_PS, P_AP, P_R, P_VM, P_E, P_PHIN, P_L, P_B, P_CHD = range(9)
+
+
+# Truth-only dynamics: effects of a real actuator that the paper's eq. (14), and so every
+# detector's NominalModel, leaves out. Each is off unless a scenario's table switches it on; the
+# values below are the defaults a table starts from. They are engineering estimates for an
+# A320-class aileron actuator, not manufacturer data; each comment names where the order of
+# magnitude comes from.
+
+
+@dataclass(frozen=True)
+class ServoValveParams:
+    """Second-order spool dynamics between the computer's command and the valve opening."""
+
+    enabled: bool = False
+    # Flight-control electrohydraulic servovalves of this flow class (~26 l/min) have their
+    # -90 deg phase point between ~50 and ~150 Hz (Merritt, Hydraulic Control Systems, 1967,
+    # ch. 5, models the valve as a second-order lag there; aerospace two-stage valve catalogues).
+    bandwidth_hz: float = 60.0
+    damping: float = 0.7  # [-] typical fit of a two-stage valve's response (Merritt, ch. 5)
+    spool_limit: float = 1.0  # [-] spool stops at the rated opening: the flow never exceeds phi_n
+
+
+@dataclass(frozen=True)
+class FrictionParams:
+    """Seal friction beyond the nominal model's viscous B: Coulomb, optional stiction, viscous.
+
+    ``F = (Fc + (Fs - Fc) exp(-(v/v_s)^2)) v / sqrt(v^2 + v_eps^2) + b_v v`` opposes the rod's
+    velocity: the smooth sign keeps the right-hand side continuous so that RK4 stays accurate.
+    """
+
+    enabled: bool = False
+    # Seal breakout of hydraulic flight-control actuators is of the order of 0.5-2 % of the
+    # stall force (Maré, Aerospace Actuators 1, 2016, ch. on hydraulic actuator losses); 400 N
+    # is 0.44 % of Ap*Ps, at the low end for a low-friction aileron actuator.
+    coulomb_n: float = 400.0
+    stiction_n: float = 400.0  # [N] breakaway force; equal to coulomb_n: no stiction peak
+    stribeck_velocity_m_s: float = 1e-3  # [m/s] how fast stiction fades into Coulomb friction
+    # [m/s] width of the smooth sign; with the rod's 8 kg after a disconnection and the 0.1 ms
+    # step, a narrower one makes the friction's slope an RK4-stiff mode (checked on load).
+    smoothing_velocity_m_s: float = 5e-3
+    viscous_n_s_m: float = 0.0  # [N s/m] added to the nominal B (which already holds seal damping)
+
+
+@dataclass(frozen=True)
+class LvdtParams:
+    """Errors of the rod-position sensor (an LVDT and its demodulator) on top of noise/LSB.
+
+    The reading is ``offset + (1 + gain_error) (z + nonlinearity S (z/S)^3)`` with ``z`` the
+    rod position through a first-order lag ``lag_s`` and ``S`` the half stroke.
+    """
+
+    enabled: bool = False
+    # Typical LVDT position-transducer data: linearity +-0.25 % of full range, gain (sensitivity)
+    # tolerance of tenths of a percent after calibration; demodulator low-pass of ~150 Hz.
+    gain_error: float = 0.003  # [-] relative scale error
+    offset_m: float = 30e-6  # [m] null offset after rigging
+    lag_s: float = 1e-3  # [s] demodulator filter time constant (~160 Hz)
+    nonlinearity: float = 0.002  # [-] cubic deviation at full stroke, as a fraction of S
+
+
+@dataclass(frozen=True)
+class AttachmentParams:
+    """Finite stiffness and damping between rod and surface: the surface is a second mass.
+
+    The rod then carries only its own mass ``m_rod``; the surface (``M - m_rod``, reflected to
+    the rod) is held by the spring and loaded by the hinge moment at its own deflection. A
+    disconnection cuts the spring: the surface is free and the rod unloaded.
+    """
+
+    enabled: bool = False
+    # 1e7 N/m with the 413 kg reflected surface inertia puts the surface's rotation mode on its
+    # actuator at ~25 Hz, within the 15-40 Hz range of transport-aircraft control-surface
+    # rotation modes (e.g. Wright & Cooper, Introduction to Aircraft Aeroelasticity and Loads).
+    stiffness_n_m: float = 1.0e7
+    damping_n_s_m: float = 6.4e3  # [N s/m] ~5 % of critical: structural damping of the fitting
+
+
+TRUTH_EFFECTS: dict[str, type] = {
+    "servo_valve": ServoValveParams,
+    "friction": FrictionParams,
+    "lvdt": LvdtParams,
+    "attachment": AttachmentParams,
+}
+
+
+@dataclass(frozen=True)
+class TruthDynamics:
+    """One run's truth-only dynamics (every effect off: the paper's model, the matched truth)."""
+
+    servo_valve: ServoValveParams = ServoValveParams()
+    friction: FrictionParams = FrictionParams()
+    lvdt: LvdtParams = LvdtParams()
+    attachment: AttachmentParams = AttachmentParams()
+
+    @property
+    def realistic(self) -> bool:
+        """Whether any effect is on (the truth is then richer than the nominal model)."""
+        return any(getattr(self, name).enabled for name in TRUTH_EFFECTS)
+
+    def vector(self, actuator: ActuatorParams) -> np.ndarray:
+        """Pack into the float64 vector of the realistic plant kernel (see ``T_*`` indices).
+
+        An effect that is off is packed as its neutral value (no valve dynamics, no friction,
+        a perfect sensor, a rigid attachment), which the kernel tests for.
+        """
+        sv, fr, lv, at = self.servo_valve, self.friction, self.lvdt, self.attachment
+        w = 2.0 * math.pi * sv.bandwidth_hz if sv.enabled else 0.0
+        return np.array(
+            [
+                w,
+                sv.damping,
+                sv.spool_limit,
+                fr.coulomb_n if fr.enabled else 0.0,
+                (fr.stiction_n - fr.coulomb_n) if fr.enabled else 0.0,
+                fr.stribeck_velocity_m_s,
+                fr.smoothing_velocity_m_s,
+                fr.viscous_n_s_m if fr.enabled else 0.0,
+                at.stiffness_n_m if at.enabled else 0.0,
+                at.damping_n_s_m if at.enabled else 0.0,
+                actuator.m_rod,
+                actuator.M - actuator.m_rod,
+                lv.lag_s if lv.enabled else 0.0,
+                lv.gain_error if lv.enabled else 0.0,
+                lv.offset_m if lv.enabled else 0.0,
+                lv.nonlinearity if lv.enabled else 0.0,
+                actuator.stroke_m,
+            ],
+            dtype=float,
+        )
+
+
+# Indices into TruthDynamics.vector().
+(T_WV, T_ZV, T_SPOOL, T_FC, T_DFS, T_VST, T_VEPS, T_BV, T_KATT, T_CATT, T_MROD, T_MSURF, T_TAU,
+ T_GAIN, T_OFFSET, T_NL, T_STROKE) = range(17)  # fmt: skip

@@ -8,7 +8,6 @@ allowed values.
 from __future__ import annotations
 
 import hashlib
-import math
 from dataclasses import dataclass, field, replace
 from importlib import resources
 from pathlib import Path
@@ -20,14 +19,28 @@ from ..plant.params import (
     AeroParams,
     FlightPoint,
     PlantParams,
+    TruthDynamics,
     calibrate_ch0,
 )
 from .distributions import Distribution, parse_distribution
 from .envelope import FlightEnvelope, parse_flight
 from .faults import Fault, FaultDraw, parse_fault
 from .profiles import CommandProfile, parse_profile
+from .specs import (
+    AirDataSpec,
+    FccSpec,
+    RollSpec,
+    SensorSpec,
+    TurbulenceSpec,
+    parse_air_data,
+    parse_fcc,
+    parse_roll,
+    parse_sensor,
+    parse_turbulence,
+)
 from .streams import run_streams
 from .toml_tables import Table, read_toml_file
+from .truth_tables import TruthModel, fastest_truth_mode, parse_truth_tables
 
 #: Parameters a scenario may make uncertain; each draw is a multiplicative factor on the nominal.
 UNCERTAIN_PARAMETERS = (
@@ -47,65 +60,12 @@ UNCERTAIN_PARAMETERS = (
     "position_noise",
     "turbulence_sigma",
 )
-TURBULENCE_KINDS = ("none", "gauss-markov")
 #: Resource guards: a scenario that would run for hours or exhaust memory is refused up front.
 MIN_INTEGRATOR_DT_S = 1e-6
 MAX_SAMPLES_PER_RUN = 1_000_000
 MAX_INTEGRATOR_STEPS = 20_000_000
 # RK4's stability region reaches |lambda h| ~ 2.8 on the real and imaginary axes; keep a margin.
 RK4_STABLE_LAMBDA_H = 2.5
-
-
-@dataclass(frozen=True)
-class SensorSpec:
-    """Rod-position sensor and flight-data measurement noise."""
-
-    position_noise_m: float = 20e-6
-    quantisation_bits: int = 12
-    qbar_noise_pa: float = 50.0
-    alpha_noise_rad: float = math.radians(0.05)
-    p_noise_rad_s: float = math.radians(0.05)
-    v_noise_mps: float = 0.5
-
-
-@dataclass(frozen=True)
-class TurbulenceSpec:
-    """Turbulence on the true angle of attack: first-order Gauss-Markov process."""
-
-    kind: str = "none"
-    sigma_alpha_rad: float = 0.0
-    tau_s: float = 1.0
-
-
-@dataclass(frozen=True)
-class AirDataSpec:
-    """The air-data system the detector reads alpha from: a first-order lag of the aircraft's
-    angle of attack (plus the ``[sensor]`` noise), which never sees the local gust at the aileron."""
-
-    alpha_lag_s: float = 0.1
-
-
-@dataclass(frozen=True)
-class RollSpec:
-    """Roll rate of the aircraft: ``constant`` (``[flight] p_deg_s``) or ``first-order``,
-    ``tau_s dp/dt = -p + gain_per_s * delta_cmd`` driven by this aileron's commanded deflection
-    (the other surfaces follow the same roll law, so the roll demand, not the failed surface,
-    sets p)."""
-
-    kind: str = "constant"
-    tau_s: float = 0.5
-    gain_per_s: float = 0.6
-
-
-ROLL_KINDS = ("constant", "first-order")
-
-
-@dataclass(frozen=True)
-class FccSpec:
-    """Flight-control-computer behaviour beyond the position loop."""
-
-    compensation_offset_m: float = 0.0
-    compensation_delay_s: float = 0.5
 
 
 @dataclass(frozen=True)
@@ -147,6 +107,8 @@ class Scenario:
     envelope: FlightEnvelope | None = None
     air_data: AirDataSpec = field(default_factory=AirDataSpec)
     roll: RollSpec = field(default_factory=RollSpec)
+    #: Truth-only dynamics (``[servo_valve]``, ``[friction]``, ``[lvdt]``, ``[attachment]``).
+    truth_model: TruthModel = field(default_factory=TruthModel)
 
     @property
     def sample_period_s(self) -> float:
@@ -190,6 +152,8 @@ class RunSpec:
     factors: dict[str, float]
     #: Seed sequences of the run's generators (:func:`fddbench.sim.streams.run_streams`).
     streams: tuple[np.random.bit_generator.ISeedSequence, ...]
+    #: The truth-only dynamics of this run (all off: the matched truth).
+    truth: TruthDynamics = field(default_factory=TruthDynamics)
 
     @property
     def fault_time_s(self) -> float | None:
@@ -226,7 +190,7 @@ class RunSpec:
 
 
 # Appending a stream leaves the others unchanged (children of a SeedSequence are by index).
-_STREAMS = ("parameters", "command", "sensor", "flight", "turbulence", "fault", "envelope")
+_STREAMS = ("parameters", "command", "sensor", "flight", "turbulence", "fault", "envelope", "truth")
 
 
 def builtin_scenarios() -> dict[str, Path]:
@@ -313,11 +277,12 @@ def parse_scenario(
 
     flight, envelope = parse_flight(top.table("flight", {}))
     plant = _parse_plant(top.table("plant", {}), flight)
-    lam = _fastest_mode(plant)
+    truth_model = parse_truth_tables(top)
+    lam = max(_fastest_mode(plant), fastest_truth_mode(truth_model, plant))
     if lam * dt > RK4_STABLE_LAMBDA_H:
         raise top.fail(
             "integrator_dt_s",
-            f"{dt:g} s is beyond RK4's stability limit for the fastest plant mode ({lam:.0f} rad/s)",
+            f"{dt:g} s is beyond RK4's stability limit for the fastest truth mode ({lam:.0f} rad/s)",
             f"<= {RK4_STABLE_LAMBDA_H / lam:.2e} s",
         )
 
@@ -328,9 +293,9 @@ def parse_scenario(
             f"command reaches {command.peak_m() * 1e3:.1f} mm, beyond the rod stroke",
             f"|x_cmd| <= {plant.actuator.stroke_m * 1e3:.1f} mm",
         )
-    fcc = _parse_fcc(top.table("fcc", {}))
-    sensor = _parse_sensor(top.table("sensor", {}))
-    turbulence = _parse_turbulence(top.table("turbulence", {}))
+    fcc = parse_fcc(top.table("fcc", {}))
+    sensor = parse_sensor(top.table("sensor", {}))
+    turbulence = parse_turbulence(top.table("turbulence", {}))
     fault = parse_fault(top.table("fault"))
     support = fault.time_support()
     if support is not None and not (support[0] >= 0.0 and support[1] < duration):
@@ -343,8 +308,8 @@ def parse_scenario(
     problem = fault.check(fs)
     if problem is not None:
         raise ScenarioError(source, f"fault.{problem[0]}", problem[1], problem[2])
-    air_data = _parse_air_data(top.table("air_data", {}))
-    roll = _parse_roll(top.table("roll", {}))
+    air_data = parse_air_data(top.table("air_data", {}))
+    roll = parse_roll(top.table("roll", {}))
     unc_t = top.table("uncertainty", {})
     uncertainty = {}
     for name in list(unc_t.data):
@@ -373,24 +338,8 @@ def parse_scenario(
         envelope=envelope,
         air_data=air_data,
         roll=roll,
+        truth_model=truth_model,
     )
-
-
-def _parse_air_data(t: Table) -> AirDataSpec:
-    spec = AirDataSpec(t.number("alpha_lag_s", AirDataSpec.alpha_lag_s, min=0.0))
-    t.check_unknown()
-    return spec
-
-
-def _parse_roll(t: Table) -> RollSpec:
-    d = RollSpec()
-    spec = RollSpec(
-        t.string("kind", d.kind, choices=ROLL_KINDS),
-        t.number("tau_s", d.tau_s, min=0.0, strict_min=True),
-        t.number("gain_per_s", d.gain_per_s),
-    )
-    t.check_unknown()
-    return spec
 
 
 def _parse_plant(t: Table, flight: FlightPoint) -> PlantParams:
@@ -409,49 +358,12 @@ def _parse_plant(t: Table, flight: FlightPoint) -> PlantParams:
     return plant
 
 
-def _parse_fcc(t: Table) -> FccSpec:
-    d = FccSpec()
-    spec = FccSpec(
-        t.number("compensation_offset_m", d.compensation_offset_m),
-        t.number("compensation_delay_s", d.compensation_delay_s, min=0.0),
-    )
-    t.check_unknown()
-    return spec
-
-
-def _parse_sensor(t: Table) -> SensorSpec:
-    d = SensorSpec()
-    spec = SensorSpec(
-        position_noise_m=t.number("position_noise_m", d.position_noise_m, min=0.0),
-        quantisation_bits=t.integer("quantisation_bits", d.quantisation_bits, min=0),
-        qbar_noise_pa=t.number("qbar_noise_pa", d.qbar_noise_pa, min=0.0),
-        alpha_noise_rad=math.radians(t.number("alpha_noise_deg", math.degrees(d.alpha_noise_rad), min=0.0)),
-        p_noise_rad_s=math.radians(t.number("p_noise_deg_s", math.degrees(d.p_noise_rad_s), min=0.0)),
-        v_noise_mps=t.number("v_noise_mps", d.v_noise_mps, min=0.0),
-    )
-    if spec.quantisation_bits > 32:
-        raise t.fail("quantisation_bits", f"{spec.quantisation_bits} bits", "0 (off) to 32")
-    t.check_unknown()
-    return spec
-
-
 def parse_scoring(t: Table, base: ScoringSpec | None = None) -> ScoringSpec:
     """A ``[scoring]`` table (of a scenario or a leaderboard suite) over ``base``'s values."""
     d = base or ScoringSpec()
     spec = ScoringSpec(
         merge_gap_s=t.number("merge_gap_s", d.merge_gap_s, min=0.0),
         post_window_s=t.number("post_window_s", d.post_window_s, min=0.0, strict_min=True),
-    )
-    t.check_unknown()
-    return spec
-
-
-def _parse_turbulence(t: Table) -> TurbulenceSpec:
-    kind = t.string("kind", "none", choices=TURBULENCE_KINDS)
-    spec = TurbulenceSpec(
-        kind,
-        math.radians(t.number("sigma_alpha_deg", 0.0, min=0.0)),
-        t.number("tau_s", 1.0, min=0.0, strict_min=True),
     )
     t.check_unknown()
     return spec
@@ -536,6 +448,9 @@ def draw(scenario: Scenario, run: int, seed: int) -> RunSpec:
     fault_rng = _generator(streams[_STREAMS.index("fault")])
     # Faults act from the first sample at or after the drawn time (zero-order hold grid).
     fault = scenario.fault.draw(fault_rng, scenario.sample_rate_hz, scenario.n_samples)
+    truth = TruthDynamics()
+    if scenario.truth_model.realistic:
+        truth = scenario.truth_model.draw(_generator(streams[_STREAMS.index("truth")]), actuator)
     return RunSpec(
         scenario_id=scenario.id,
         run=run,
@@ -547,4 +462,5 @@ def draw(scenario: Scenario, run: int, seed: int) -> RunSpec:
         fault=fault,
         factors=factors,
         streams=streams,
+        truth=truth,
     )

@@ -9,6 +9,7 @@ import numpy as np
 
 from ..aot import kernel
 from ..plant.aero import load_terms, rod_force
+from ..plant.realistic_reference import realistic_start
 from .faults import Effects
 from .scenario import RunSpec, Scenario, draw, load_scenario
 from .trial import Observations, Trial, Truth
@@ -76,7 +77,8 @@ def simulate(scenario: Scenario | str, run: int = 0, seed: int = 0, *, spec: Run
     if not isinstance(scenario, Scenario):
         scenario = load_scenario(scenario)
     setup = _prepare(scenario, run, seed, spec)
-    return _finish(setup, simulate_closed_loop(*setup.kernel_args))
+    kernel_fn = simulate_realistic if setup.realistic else simulate_closed_loop
+    return _finish(setup, kernel_fn(*setup.kernel_args))
 
 
 def simulate_pair(scenario: Scenario | str, runs: tuple[int, int], seed: int = 0) -> tuple[Trial, Trial]:
@@ -104,6 +106,9 @@ def simulate_pair(scenario: Scenario | str, runs: tuple[int, int], seed: int = 0
     if not isinstance(scenario, Scenario):
         scenario = load_scenario(scenario)
     a, b = (_prepare(scenario, r, seed, None) for r in runs)
+    if a.realistic or b.realistic:
+        # The realistic truth has no side-by-side kernel yet: two calls, the same numbers.
+        return _finish(a, simulate_realistic(*a.kernel_args)), _finish(b, simulate_realistic(*b.kernel_args))
     args = []
     for i, (va, vb) in enumerate(zip(a.kernel_args, b.kernel_args, strict=True)):
         if i in _SHARED_KERNEL_ARGS:
@@ -113,6 +118,11 @@ def simulate_pair(scenario: Scenario | str, runs: tuple[int, int], seed: int = 0
             args.append(np.array([va, vb]) if isinstance(va, np.ndarray) else np.array([va, vb], dtype=float))
     out = simulate_closed_loop_pair(*args)
     return _finish(a, tuple(o[0] for o in out)), _finish(b, tuple(o[1] for o in out))
+
+
+def simulate_realistic(*args: Any) -> tuple[np.ndarray, ...]:
+    """:func:`fddbench.plant.realistic.simulate_realistic`, compiled ahead of time if installed."""
+    return kernel("simulate_realistic")(*args)
 
 
 def simulate_closed_loop_pair(*args: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -144,6 +154,7 @@ class _Setup:
     gain: np.ndarray
     ch_const: np.ndarray
     kernel_args: tuple[Any, ...]
+    realistic: bool = False
 
 
 def _prepare(scenario: Scenario, run: int, seed: int, spec: RunSpec | None) -> _Setup:
@@ -189,7 +200,10 @@ def _prepare(scenario: Scenario, run: int, seed: int, spec: RunSpec | None) -> _
     x1_0 = float(x_cmd[0])
     f0 = effects.connection[0] * float(rod_force(x1_0, gain[0], ch_const[0], aero.C_Hdelta, act.r))
     x0 = np.array([x1_0, 0.0, -f0 / act.stall_force_n])
-    kernel_args = (
+    realistic = spec.truth.realistic
+    if realistic:
+        x0 = realistic_start(x1_0, f0, act.stall_force_n, spec.truth, bool(effects.connection[0] > 0.5))
+    kernel_args: tuple[Any, ...] = (
         x0,
         scenario.substeps,
         scenario.integrator_dt_s,
@@ -210,12 +224,15 @@ def _prepare(scenario: Scenario, run: int, seed: int, spec: RunSpec | None) -> _
         effects.supply,
         effects.y_hold,
     )
+    if realistic:
+        kernel_args = (*kernel_args, spec.truth.vector(act))
     series = (t, x_cmd, fault_on, alpha_aircraft, alpha_true, qbar_true, p_true, v_true, gain, ch_const)
-    return _Setup(scenario, run, seed, spec, *series, kernel_args)
+    return _Setup(scenario, run, seed, spec, *series, kernel_args, realistic)
 
 
 def _finish(setup: _Setup, out: tuple[np.ndarray, ...]) -> Trial:
-    X, y, u, u_valve = out
+    X, y, u, u_valve = out[:4]
+    hidden = out[4] if setup.realistic else None
     scenario, spec, run, seed = setup.scenario, setup.spec, setup.run, setup.seed
     n, Ts = scenario.n_samples, scenario.sample_period_s
     act, aero = spec.plant.actuator, spec.plant.aero
@@ -236,7 +253,9 @@ def _finish(setup: _Setup, out: tuple[np.ndarray, ...]) -> Trial:
         p=p_true + s.p_noise_rad_s * z_p,
         V=v_true + s.v_noise_mps * z_v,
     )
-    force = X[:, 3] * rod_force(X[:, 0], gain, ch_const, aero.C_Hdelta, act.r)
+    # With a compliant attachment the hinge moment acts at the surface's own deflection.
+    position = hidden[:, 2] if hidden is not None and spec.truth.attachment.enabled else X[:, 0]
+    force = X[:, 3] * rod_force(position, gain, ch_const, aero.C_Hdelta, act.r)
     truth = Truth(
         x=X,
         fault=fault_on,
@@ -246,6 +265,8 @@ def _finish(setup: _Setup, out: tuple[np.ndarray, ...]) -> Trial:
         u_valve=u_valve,
         fault_kind=scenario.fault.kind,
         fault_values=dict(spec.fault.values),
+        hidden=hidden,
+        dynamics=spec.truth,
     )
     return Trial(
         scenario_id=scenario.id,

@@ -6,6 +6,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..plant.params import TruthDynamics
+
 
 @dataclass(frozen=True)
 class Observations:
@@ -80,6 +82,11 @@ class Truth:
         The scenario's fault kind (``none`` for a fault-free scenario).
     fault_values : dict
         The fault's drawn values (magnitudes, direction) for this run.
+    hidden : ndarray, shape (n, 5), optional
+        With the realistic truth: spool position [-] and rate [1/s], surface position [m] and
+        velocity [m/s] in rod coordinates, the position sensor's demodulated position [m].
+    dynamics : TruthDynamics, optional
+        The truth-only dynamics of this run (every effect off: the matched truth).
     """
 
     x: np.ndarray
@@ -90,6 +97,8 @@ class Truth:
     u_valve: np.ndarray | None = None
     fault_kind: str = "none"
     fault_values: dict[str, float] = field(default_factory=dict)
+    hidden: np.ndarray | None = None
+    dynamics: TruthDynamics | None = None
 
 
 @dataclass(frozen=True)
@@ -129,7 +138,7 @@ class Trial:
 
         truth = dataclasses.replace(
             tr, x=tr.x[:n], fault=tr.fault[:n], alpha=tr.alpha[:n], aero_force=tr.aero_force[:n],
-            p=cut(tr.p), u_valve=cut(tr.u_valve),
+            p=cut(tr.p), u_valve=cut(tr.u_valve), hidden=cut(tr.hidden),
         )  # fmt: skip
         obs = Observations(**{k: v[:n] for k, v in vars(self.observations).items()})
         return dataclasses.replace(self, observations=obs, truth=truth)

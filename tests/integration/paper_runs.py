@@ -30,6 +30,8 @@ START, END = "<!-- paper-claims:start -->", "<!-- paper-claims:end -->"
 
 PAPER, PAPER_FF = "addsafe-paper", "addsafe-paper-nominal"
 DISC, DISC_FF, QUIET = "addsafe-disconnection", "addsafe-nominal", "addsafe-quiet"
+#: The benchmark case on the matched truth (the detectors' own model), and its fault-free twin.
+DISC_M, DISC_M_FF = "addsafe-disconnection-matched", "addsafe-disconnection-matched:fault-free"
 
 
 @cache
@@ -142,8 +144,9 @@ def _theta(scenario: str, tuning: str | None) -> str:
 #: (setting heading, fault scenario, its fault-free twin, ekf tuning, aekf tuning, ekf with the A-EKF's Q)
 SETTINGS = (
     (f"`{PAPER}`, `paper` tunings", PAPER, PAPER_FF, "paper", "paper", "aekf-q"),
-    (f"`{DISC}`, `paper` tunings", DISC, DISC_FF, "paper", "paper", "aekf-q"),
-    (f"`{DISC}`, defaults", DISC, DISC_FF, None, None, "aekf-q-si"),
+    (f"`{DISC_M}` (matched truth), `paper` tunings", DISC_M, DISC_M_FF, "paper", "paper", "aekf-q"),
+    (f"`{DISC_M}` (matched truth), defaults", DISC_M, DISC_M_FF, None, None, "aekf-q-si"),
+    (f"`{DISC}` (realistic truth), defaults", DISC, DISC_FF, None, None, "aekf-q-si"),
 )
 
 

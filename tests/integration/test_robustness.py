@@ -35,7 +35,7 @@ def test_an_overridden_key_changes_the_scenario_and_only_it() -> None:
 @pytest.mark.parametrize(
     ("ref", "fragment"),
     [
-        ("addsafe-disconnection[servo_valve.bandwidth_hz=40]", "servo_valve: unknown key"),
+        ("addsafe-disconnection[servo_valve.bandwidth=40]", "servo_valve.bandwidth: unknown key"),
         ("addsafe-disconnection[sensor.position_noise_m=-1]", "out of range"),
         ("addsafe-disconnection[sensor.position_noise_m]", "expected key=value"),
         ("addsafe-disconnection[duration_s.x=3]", "is a value, not a table"),
@@ -72,7 +72,7 @@ def test_scenario_grid_sweep_reports_every_point_and_contender(tmp_path: Path) -
 @pytest.mark.parametrize(
     ("args", "fragment"),
     [
-        (["--scenario-grid", "servo_valve.bandwidth_hz=20,40"], "servo_valve: unknown key"),
+        (["--scenario-grid", "valve.bandwidth_hz=20,40"], "valve: unknown key"),
         (["--scenario-grid", "sensor.position_noise_m"], "expected KEY=VALUES"),
         (["--grid", "gamma0=4", "--scenario-grid", "sensor.position_noise_m=1e-5"], "either --grid"),
         ([], "either --grid"),

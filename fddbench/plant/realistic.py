@@ -1,0 +1,226 @@
+"""Compiled (numba) kernel of the realistic truth: eq. (14) plus the truth-only dynamics.
+
+The state adds to the paper's (x1, x2, x3) the spool position and velocity of a second-order
+servo-valve, the surface's position and velocity (rod coordinates) behind a compliant
+attachment, and the position sensor's demodulator state; friction acts on the rod and the
+sensor reading carries gain, offset and cubic errors (:class:`~fddbench.plant.params.TruthDynamics`).
+An effect that is off takes no part (a branch per trial, not per sample), so with everything off
+the numbers are those of the matched kernel's arithmetic on the same terms.
+:mod:`fddbench.plant.realistic_reference` is the readable oracle this kernel is tested against.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from .kernels import _SIN_LIMIT, _accumulate, _constants_l, _end_stops, deflection
+from .params import (
+    P_R,
+    T_BV,
+    T_CATT,
+    T_DFS,
+    T_FC,
+    T_GAIN,
+    T_KATT,
+    T_MROD,
+    T_MSURF,
+    T_NL,
+    T_OFFSET,
+    T_SPOOL,
+    T_STROKE,
+    T_TAU,
+    T_VEPS,
+    T_VST,
+    T_WV,
+    T_ZV,
+)
+
+
+@njit(cache=True, inline="always")
+def truth_constants(tv):
+    """Per-trial constants of the truth-only terms, from :meth:`TruthDynamics.vector`."""
+    w = tv[T_WV]
+    k = tv[T_KATT]
+    tau = tv[T_TAU]
+    stroke = tv[T_STROKE]
+    vst = tv[T_VST]
+    return (
+        w * w,
+        2.0 * tv[T_ZV] * w,
+        w > 0.0,
+        tv[T_SPOOL],
+        tv[T_FC],
+        tv[T_DFS],
+        1.0 / (vst * vst) if vst > 0.0 else 0.0,
+        tv[T_VEPS] * tv[T_VEPS],
+        tv[T_BV],
+        k,
+        tv[T_CATT],
+        k > 0.0,
+        1.0 / tv[T_MROD],
+        1.0 / tv[T_MSURF] if tv[T_MSURF] > 0.0 else 0.0,
+        1.0 / tau if tau > 0.0 else 0.0,
+        tau > 0.0,
+        1.0 + tv[T_GAIN],
+        tv[T_OFFSET],
+        tv[T_NL] / (stroke * stroke),
+    )
+
+
+@njit(cache=True, inline="always")
+def rhs_realistic(x1, x2, x3, sp, sv, q1, q2, z, x4, u, gain, ch_const, jammed, c, supply, r):
+    """Derivative of the realistic truth's eight states (see the module docstring)."""
+    stall, inv_m, b, v_max, comp_num, vm2, ap2, leak, inv_r, chd = c
+    w2, two_zw, valve_on, _, fc, dfs, inv_vst2, veps2, bv, k, cd, compliant, inv_mrod, inv_msurf = r[:14]
+    inv_tau, lag_on = r[14], r[15]
+    if jammed:
+        x2 = 0.0
+    if valve_on:
+        opening = sp
+        dsp = sv
+        dsv = w2 * (u - sp) - two_zw * sv
+    else:
+        opening = u
+        dsp = 0.0
+        dsv = 0.0
+    fric = bv * x2
+    if fc != 0.0 or dfs != 0.0:
+        level = fc
+        if dfs != 0.0:
+            level += dfs * math.exp(-x2 * x2 * inv_vst2)
+        fric += level * x2 / math.sqrt(x2 * x2 + veps2)
+    if compliant:
+        link = x4 * (k * (q1 - x1) + cd * (q2 - x2))
+        _, delta, cosd = deflection(q1, inv_r)
+        aero = gain * (ch_const + chd * delta) / cosd
+        accel = (stall * x3 - b * x2 - fric + link) * inv_mrod
+        dq1 = q2
+        dq2 = (aero - link) * inv_msurf
+    else:
+        _, delta, cosd = deflection(x1, inv_r)
+        accel = (stall * x3 - b * x2 - fric + x4 * gain * (ch_const + chd * delta) / cosd) * inv_m
+        dq1 = 0.0
+        dq2 = 0.0
+    sgn = 1.0 if opening > 0.0 else (-1.0 if opening < 0.0 else 0.0)
+    arg = supply - sgn * x3
+    if arg < 0.0:
+        arg = 0.0
+    flow = v_max * math.sqrt(arg) * opening
+    dx3 = comp_num / (vm2 - ap2 * x1 * x1) * (flow - leak * x3 - x2)
+    dz = (x1 - z) * inv_tau if lag_on else 0.0
+    if jammed:
+        return 0.0, 0.0, dx3, dsp, dsv, dq1, dq2, dz
+    return x2, accel, dx3, dsp, dsv, dq1, dq2, dz
+
+
+@njit(cache=True, inline="always")
+def _limit(x, v, stop):
+    # An inelastic stop: position held at the limit, no velocity into it.
+    if x > stop:
+        x = stop
+        if v > 0.0:
+            v = 0.0
+    elif x < -stop:
+        x = -stop
+        if v < 0.0:
+            v = 0.0
+    return x, v
+
+
+@njit(cache=True, inline="always")
+def rk4_steps_realistic(s, x4, n, h, u, mass, gain, ch_const, p, jammed, leak_factor, supply, r):
+    """``n`` RK4 steps of size ``h`` of the eight-state truth; ``s`` and the result are tuples."""
+    c = _constants_l(p, mass, leak_factor)
+    x1, x2, x3, sp, sv, q1, q2, z = s
+    hh = 0.5 * h
+    h6 = h / 6.0
+    stop = p[P_R] * _SIN_LIMIT
+    spool_lim = r[3]
+    valve_on = r[2]
+    compliant = r[11]
+    lag_on = r[15]
+    for _ in range(n):
+        k1 = k2 = k3 = k4 = k5 = k6 = k7 = k8 = 0.0
+        a1 = a2 = a3 = a4 = a5 = a6 = a7 = a8 = 0.0
+        for stage in range(4):
+            st = 0.0 if stage == 0 else (h if stage == 3 else hh)
+            k1, k2, k3, k4, k5, k6, k7, k8 = rhs_realistic(
+                x1 + st * k1, x2 + st * k2, x3 + st * k3, sp + st * k4, sv + st * k5, q1 + st * k6,
+                q2 + st * k7, z + st * k8, x4, u, gain, ch_const, jammed, c, supply, r,
+            )  # fmt: skip
+            a1, a2, a3 = _accumulate(stage, a1, a2, a3, k1, k2, k3)
+            a4, a5, a6 = _accumulate(stage, a4, a5, a6, k4, k5, k6)
+            a7, a8, _ = _accumulate(stage, a7, a8, 0.0, k7, k8, 0.0)
+        x1, x2 = _end_stops(x1 + h6 * a1, x2 + h6 * a2, stop, jammed)
+        x3 = x3 + h6 * a3
+        if valve_on:
+            sp, sv = _limit(sp + h6 * a4, sv + h6 * a5, spool_lim)
+        if compliant:
+            q1, q2 = _limit(q1 + h6 * a6, q2 + h6 * a7, stop)
+        else:
+            q1, q2 = x1, x2
+        z = z + h6 * a8 if lag_on else x1
+    return x1, x2, x3, sp, sv, q1, q2, z
+
+
+@njit(cache=True)
+def simulate_realistic(
+    x0, n_sub, h, x_cmd, noise, quant_step, K, connection, mass, u_offset, u_override, y_bias, jammed, gain,
+    ch_const, p, leak_factor, supply, y_hold, tv,
+):  # fmt: skip
+    """Closed-loop truth with the truth-only dynamics of ``tv`` (:meth:`TruthDynamics.vector`).
+
+    The arguments are :func:`fddbench.plant.kernels.simulate_closed_loop`'s, with ``x0`` the
+    eight-state start ``(x1, x2, x3, spool, spool rate, surface position, surface velocity,
+    sensor state)`` and ``tv`` the truth vector. Returns ``(X, y, u, u_valve, H)``: ``X`` (n, 4)
+    as the matched kernel's, ``H`` (n, 5) the hidden states (spool, spool rate, surface
+    position, surface velocity, sensor state) at the sample times.
+    """
+    n = x_cmd.shape[0]
+    X = np.empty((n, 4))
+    H = np.empty((n, 5))
+    y = np.empty(n)
+    u = np.empty(n)
+    ua = np.empty(n)
+    r0 = truth_constants(tv)
+    g1, offset, nl = r0[16], r0[17], r0[18]
+    lag_on = r0[15]
+    s = (x0[0], x0[1], x0[2], x0[3], x0[4], x0[5], x0[6], x0[7])
+    for k in range(n):
+        x1, x2, x3, sp, sv, q1, q2, z = s
+        x4 = connection[k]
+        X[k, 0] = x1
+        X[k, 1] = x2
+        X[k, 2] = x3
+        X[k, 3] = x4
+        H[k, 0] = sp
+        H[k, 1] = sv
+        H[k, 2] = q1
+        H[k, 3] = q2
+        H[k, 4] = z
+        if y_hold[k] and k > 0:
+            v = y[k - 1]  # the sensor is stuck: it repeats its last reading
+        else:
+            pos = z if lag_on else x1
+            v = offset + g1 * (pos + nl * pos * pos * pos) + noise[k] + y_bias[k]
+            if quant_step > 0.0:
+                v = quant_step * math.floor(v / quant_step + 0.5)
+        y[k] = v
+        uc = K * (x_cmd[k] - v)
+        u[k] = min(1.0, max(-1.0, uc))
+        if math.isnan(u_override[k]):
+            uk = uc + u_offset[k]
+        else:
+            uk = u_override[k]
+        if uk > 1.0:
+            uk = 1.0
+        elif uk < -1.0:
+            uk = -1.0
+        ua[k] = uk
+        s = rk4_steps_realistic(
+            s, x4, n_sub, h, uk, mass[k], gain[k], ch_const[k], p, jammed[k], leak_factor[k], supply[k], r0
+        )
+    return X, y, u, ua, H
