@@ -60,8 +60,8 @@ def bench_truths(rounds: int = 5, trials: int = 6) -> None:
     """Print the plant kernel's CPU time per trial of the benchmark case on the matched and on
     the realistic truth (the same runs), and their ratio (the issue's budget: <= 1.5x).
 
-    The matched truth is timed alone and in the side-by-side pair kernel campaigns use; the
-    realistic one has its own kernel (eight states)."""
+    The matched truth is timed alone and in the side-by-side pair kernel campaigns use for it;
+    campaigns run the realistic truth one trial at a time (an interleaved pair was slower)."""
     from fddbench import load_scenario
     from fddbench.sim.simulate import _prepare, simulate_closed_loop_pair, simulate_realistic
     from fddbench.sim.simulate import simulate_closed_loop as closed_loop
@@ -92,9 +92,9 @@ def bench_truths(rounds: int = 5, trials: int = 6) -> None:
         best[label] = min(_cpu(fn) for _ in range(rounds)) / (2 * len(pairs) if "pairs" in label else trials)
     for label, t in best.items():
         print(f"{label:<22} {1e3 * t:7.2f} ms CPU per trial (2000 samples x 100 RK4 steps)")
-    r = best["realistic, one trial"]
-    print(f"realistic / matched: {r / best['matched, one trial']:.2f}x one trial, "
-          f"{r / best['matched, in pairs']:.2f}x the campaigns' pairs")  # fmt: skip
+    one = best["realistic, one trial"] / best["matched, one trial"]
+    pair = best["realistic, one trial"] / best["matched, in pairs"]
+    print(f"realistic / matched: {one:.2f}x one trial at a time; {pair:.2f}x the matched pairs campaigns run")
 
 
 def _cpu(fn) -> float:

@@ -138,10 +138,6 @@ def rk4_steps_realistic(s, x4, n, h, u, mass, gain, ch_const, p, jammed, leak_fa
     hh = 0.5 * h
     h6 = h / 6.0
     stop = p[P_R] * _SIN_LIMIT
-    spool_lim = r[3]
-    valve_on = r[2]
-    compliant = r[11]
-    lag_on = r[15]
     for _ in range(n):
         k1 = k2 = k3 = k4 = k5 = k6 = k7 = k8 = 0.0
         a1 = a2 = a3 = a4 = a5 = a6 = a7 = a8 = 0.0
@@ -154,16 +150,60 @@ def rk4_steps_realistic(s, x4, n, h, u, mass, gain, ch_const, p, jammed, leak_fa
             a1, a2, a3 = _accumulate(stage, a1, a2, a3, k1, k2, k3)
             a4, a5, a6 = _accumulate(stage, a4, a5, a6, k4, k5, k6)
             a7, a8, _ = _accumulate(stage, a7, a8, 0.0, k7, k8, 0.0)
-        x1, x2 = _end_stops(x1 + h6 * a1, x2 + h6 * a2, stop, jammed)
-        x3 = x3 + h6 * a3
-        if valve_on:
-            sp, sv = _limit(sp + h6 * a4, sv + h6 * a5, spool_lim)
-        if compliant:
-            q1, q2 = _limit(q1 + h6 * a6, q2 + h6 * a7, stop)
-        else:
-            q1, q2 = x1, x2
-        z = z + h6 * a8 if lag_on else x1
+        x1, x2, x3, sp, sv, q1, q2, z = _advance(
+            x1, x2, x3, sp, sv, q1, q2, z, a1, a2, a3, a4, a5, a6, a7, a8, h6, stop, jammed, r
+        )
     return x1, x2, x3, sp, sv, q1, q2, z
+
+
+@njit(cache=True, inline="always")
+def _advance(x1, x2, x3, sp, sv, q1, q2, z, a1, a2, a3, a4, a5, a6, a7, a8, h6, stop, jammed, r):
+    # The RK4 update of one step, with the rod's, the spool's and the surface's stops.
+    x1, x2 = _end_stops(x1 + h6 * a1, x2 + h6 * a2, stop, jammed)
+    x3 = x3 + h6 * a3
+    if r[2]:
+        sp, sv = _limit(sp + h6 * a4, sv + h6 * a5, r[3])
+    if r[11]:
+        q1, q2 = _limit(q1 + h6 * a6, q2 + h6 * a7, stop)
+    else:
+        q1, q2 = x1, x2
+    z = z + h6 * a8 if r[15] else x1
+    return x1, x2, x3, sp, sv, q1, q2, z
+
+
+@njit(cache=True, inline="always")
+def _sample_r(k, s, x4, X, H, y, u, ua, x_cmd, noise, quant_step, K, u_offset, u_override, y_bias, y_hold, r):
+    """Record sample ``k`` (states, the sensor's reading, the commands); return the valve's input."""
+    x1, x2, x3, sp, sv, q1, q2, z = s
+    X[k, 0] = x1
+    X[k, 1] = x2
+    X[k, 2] = x3
+    X[k, 3] = x4
+    H[k, 0] = sp
+    H[k, 1] = sv
+    H[k, 2] = q1
+    H[k, 3] = q2
+    H[k, 4] = z
+    if y_hold[k] and k > 0:
+        v = y[k - 1]  # the sensor is stuck: it repeats its last reading
+    else:
+        pos = z if r[15] else x1
+        v = r[17] + r[16] * (pos + r[18] * pos * pos * pos) + noise[k] + y_bias[k]
+        if quant_step > 0.0:
+            v = quant_step * math.floor(v / quant_step + 0.5)
+    y[k] = v
+    uc = K * (x_cmd[k] - v)
+    u[k] = min(1.0, max(-1.0, uc))
+    if math.isnan(u_override[k]):
+        uk = uc + u_offset[k]
+    else:
+        uk = u_override[k]
+    if uk > 1.0:
+        uk = 1.0
+    elif uk < -1.0:
+        uk = -1.0
+    ua[k] = uk
+    return uk
 
 
 @njit(cache=True)
@@ -185,42 +225,13 @@ def simulate_realistic(
     y = np.empty(n)
     u = np.empty(n)
     ua = np.empty(n)
-    r0 = truth_constants(tv)
-    g1, offset, nl = r0[16], r0[17], r0[18]
-    lag_on = r0[15]
+    r = truth_constants(tv)
     s = (x0[0], x0[1], x0[2], x0[3], x0[4], x0[5], x0[6], x0[7])
     for k in range(n):
-        x1, x2, x3, sp, sv, q1, q2, z = s
         x4 = connection[k]
-        X[k, 0] = x1
-        X[k, 1] = x2
-        X[k, 2] = x3
-        X[k, 3] = x4
-        H[k, 0] = sp
-        H[k, 1] = sv
-        H[k, 2] = q1
-        H[k, 3] = q2
-        H[k, 4] = z
-        if y_hold[k] and k > 0:
-            v = y[k - 1]  # the sensor is stuck: it repeats its last reading
-        else:
-            pos = z if lag_on else x1
-            v = offset + g1 * (pos + nl * pos * pos * pos) + noise[k] + y_bias[k]
-            if quant_step > 0.0:
-                v = quant_step * math.floor(v / quant_step + 0.5)
-        y[k] = v
-        uc = K * (x_cmd[k] - v)
-        u[k] = min(1.0, max(-1.0, uc))
-        if math.isnan(u_override[k]):
-            uk = uc + u_offset[k]
-        else:
-            uk = u_override[k]
-        if uk > 1.0:
-            uk = 1.0
-        elif uk < -1.0:
-            uk = -1.0
-        ua[k] = uk
+        uk = _sample_r(k, s, x4, X, H, y, u, ua, x_cmd, noise, quant_step, K, u_offset, u_override, y_bias,
+                       y_hold, r)  # fmt: skip
         s = rk4_steps_realistic(
-            s, x4, n_sub, h, uk, mass[k], gain[k], ch_const[k], p, jammed[k], leak_factor[k], supply[k], r0
+            s, x4, n_sub, h, uk, mass[k], gain[k], ch_const[k], p, jammed[k], leak_factor[k], supply[k], r
         )
     return X, y, u, ua, H

@@ -112,9 +112,17 @@ def test_compiled_seed_words_are_the_jit_bit_for_bit() -> None:
         assert np.array_equal(got, ref)
 
 
+#: The benchmark's fault scenarios with the truth-only effects switched off: the matched kernel.
+_MATCHED = "[servo_valve.enabled=false,friction.enabled=false,lvdt.enabled=false,attachment.enabled=false]"
+
+
 @needs_build
 @pytest.mark.parametrize(
-    "scenario", ["addsafe-disconnection", "addsafe-jamming", "addsafe-pressure-loss", "addsafe-runaway"]
+    "scenario",
+    [
+        "addsafe-disconnection-matched",
+        *(f"addsafe-{k}{_MATCHED}" for k in ("jamming", "pressure-loss", "runaway")),
+    ],
 )
 def test_compiled_plant_is_the_jit_bit_for_bit(scenario: str, monkeypatch) -> None:
     from fddbench.sim import simulate as sim_module
@@ -139,10 +147,26 @@ def test_compiled_plant_is_the_jit_bit_for_bit(scenario: str, monkeypatch) -> No
 
 
 @needs_build
+@pytest.mark.parametrize(
+    "scenario", ["addsafe-disconnection", "addsafe-jamming", "addsafe-runaway", "addsafe-sensor-stuck"]
+)
+def test_compiled_realistic_plant_is_the_jit_bit_for_bit(scenario: str, monkeypatch) -> None:
+    from fddbench.sim import simulate as sim_module
+
+    compiled, jit = _pair("simulate_realistic")
+    seen: list[tuple] = []
+    monkeypatch.setattr(sim_module, "simulate_realistic", lambda *a: seen.append(a) or jit(*a))
+    sim_module.simulate_pair(load_scenario(scenario), (0, 5), seed=2)
+    assert len(seen) == 2
+    for args in seen:
+        _same(compiled(*args), jit(*args))
+
+
+@needs_build
 def test_a_plant_division_by_zero_still_raises_in_the_compiled_copy() -> None:
     # The truth simulation keeps Python's error model: mass zero must fail loudly, as in the JIT.
     compiled, jit = _pair("simulate_closed_loop")
-    sc = load_scenario("addsafe-disconnection")
+    sc = load_scenario("addsafe-disconnection-matched")
     seen: list[tuple] = []
     mp = pytest.MonkeyPatch()
     from fddbench.sim import simulate as sim_module
