@@ -1,5 +1,10 @@
-"""Campaign throughput: runs/s of addsafe-disconnection with EKF + A-EKF at --jobs 1 and 2,
-and its ratio to the C -O3 anchor of ``../shared/perf-anchor`` built and run in the same sitting.
+"""Campaign throughput: runs/s of the benchmark case with EKF + A-EKF at --jobs 1 and 2, and
+its ratio to the C -O3 anchor of ``../shared/perf-anchor`` built and run in the same sitting.
+
+The ratio is taken on the work the anchor does: ``addsafe-disconnection-matched``, whose truth
+is the paper's eq. (14) as the C program integrates it. The benchmark case proper
+(``addsafe-disconnection``, the realistic truth with its eight states) is run in each round too,
+at ``--jobs 2``, and its rate and ratio printed beside.
 
 Run: ``python benchmarks/bench_campaign.py [RUNS] [ROUNDS]`` (defaults 200 and 2) on an idle
 machine. The development VM's speed drifts by 10-20 % within minutes, so every figure is a
@@ -56,7 +61,10 @@ from fddbench.sim.simulate import simulate_pair
 from fddbench.study.campaign import run_campaign
 
 DETECTORS = ["ekf", "aekf"]
-SCENARIO = "addsafe-disconnection"
+#: The anchor's work: the benchmark case on the matched truth (eq. 14, as the C program has it).
+SCENARIO = "addsafe-disconnection-matched"
+#: The benchmark case itself, on the realistic truth: its rate and ratio are printed beside.
+REALISTIC = "addsafe-disconnection"
 
 
 def work_cpu_per_run(n: int = 20) -> float:
@@ -195,6 +203,14 @@ def anchor_runs_per_s(exe: Path, cores: int) -> float:
     return cores / (200_000 / (10 * P) + 2 * 20_000 / E)
 
 
+def realistic_rate(runs: int, jobs: int) -> float:
+    """runs/s of the same campaign on :data:`REALISTIC` (the realistic truth)."""
+    with tempfile.TemporaryDirectory() as d:
+        t0 = time.perf_counter()
+        run_campaign(DETECTORS, scenarios=[REALISTIC], runs=runs, jobs=jobs, out=d)
+        return runs / (time.perf_counter() - t0)
+
+
 def campaign(runs: int, jobs: int) -> tuple[float, float, float, float, dict[str, float]]:
     """(runs/s, busy core-seconds per run, work CPU seconds per run counted in the campaign,
     stolen share of the cores, CPU seconds per run of each part of :data:`PARTS`) of one
@@ -288,9 +304,12 @@ def main(runs: int = 200, rounds: int = 2) -> None:
                 line += f", harness {fig['h1'][-1]:.0%} / {fig['h2'][-1]:.0%}"
             # Time the hypervisor gave to other guests: this VM's drift shows up here.
             line += f" (stolen {stolen[0]:.0%} / {stolen[1]:.0%})"
+            fig.setdefault("real", []).append(realistic_rate(runs, cores))
+            line += f"; realistic truth jobs {cores} {fig['real'][-1]:.1f} runs/s"
             if exe is not None:
                 fig["anchor"].append(anchor_runs_per_s(exe, cores))
                 fig["ratio"].append(fig[f"r{cores}"][-1] / fig["anchor"][-1])
+                fig.setdefault("real_ratio", []).append(fig["real"][-1] / fig["anchor"][-1])
                 line += f"; anchor {fig['anchor'][-1]:.1f} runs/s, ratio {fig['ratio'][-1]:.2f}"
             print(line, flush=True)
     med = {k: statistics.median(v) for k, v in fig.items() if v}
@@ -337,6 +356,12 @@ def main(runs: int = 200, rounds: int = 2) -> None:
         print(f"C anchor: {med['anchor']:.1f} runs/s on {cores} cores")
         print(f"ratio campaign (--jobs {cores}) / C anchor: {med['ratio']:.2f} "
               f"(per round {', '.join(f'{r:.2f}' for r in fig['ratio'])}; goal >= 0.5)")  # fmt: skip
+    if "real" in med:
+        line = f"{REALISTIC} (realistic truth), --jobs {cores}: {med['real']:.1f} runs/s"
+        line += f", {med['real'] / med[f'r{cores}']:.2f}x the matched campaign"
+        if "real_ratio" in med:
+            line += f", ratio to the C anchor {med['real_ratio']:.2f} (the anchor: the matched truth)"
+        print(line)
 
 
 if __name__ == "__main__":
