@@ -18,6 +18,7 @@ from ._version import __version__
 if TYPE_CHECKING:  # pragma: no cover - for type checkers and IDEs only
     from .detect.checks import run_checks
     from .detect.registry import list_tunings, make_detector
+    from .plant.params import TruthDynamics
     from .score.load import export_results, load_results
     from .score.results import Results
     from .sim.scenario import Scenario, draw, load_scenario
@@ -33,6 +34,7 @@ _EXPORTS: dict[str, str] = {
     "Observations": "fddbench.sim.trial",
     "Trial": "fddbench.sim.trial",
     "Truth": "fddbench.sim.trial",
+    "TruthDynamics": "fddbench.plant.params",
     "Scenario": "fddbench.sim.scenario",
     "draw": "fddbench.sim.scenario",
     "load_scenario": "fddbench.sim.scenario",
@@ -61,6 +63,7 @@ __all__ = [
     "Scenario",
     "Trial",
     "Truth",
+    "TruthDynamics",
     "__version__",
     "compare",
     "compare_contenders",

@@ -14,12 +14,16 @@ app.add_typer(list_app, name="list")
 
 @list_app.command("scenarios")
 def list_scenarios() -> None:
-    """Built-in scenarios with their fault kind and description."""
+    """Built-in scenarios: fault kind, duration, truth (matched: the paper's model; realistic:
+    with truth-only dynamics) and description."""
     from ..sim.scenario import builtin_scenarios, load_scenario
 
-    for sid in sorted(builtin_scenarios()):
+    ids = sorted(builtin_scenarios())
+    width = max(map(len, ids)) + 1
+    for sid in ids:
         sc = load_scenario(sid)
-        typer.echo(f"{sid:<24} {sc.fault.kind:<14} {sc.duration_s:5.1f} s  {sc.description}")
+        truth = "realistic" if sc.truth_model.realistic else "matched"
+        typer.echo(f"{sid:<{width}} {sc.fault.kind:<14} {sc.duration_s:5.1f} s  {truth:<9}  {sc.description}")
 
 
 @list_app.command("faults")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -28,6 +29,8 @@ TRACE_COLUMNS = (
     "x4",
     "fault",
 )
+#: The realistic truth's extra states (``Truth.hidden``), written after :data:`TRACE_COLUMNS`.
+HIDDEN_COLUMNS = ("spool", "spool_rate_per_s", "surface_x_m", "surface_v_mps", "sensor_state_m")
 
 
 @app.command("simulate")
@@ -69,6 +72,10 @@ def simulate_command(
         },
         columns=list(TRACE_COLUMNS),
     )
+    hidden = trial.truth.hidden
+    if hidden is not None:  # the realistic truth's own states, after the matched ones
+        for i, name in enumerate(HIDDEN_COLUMNS):
+            frame[name] = hidden[:, i]
     try:
         out.parent.mkdir(parents=True, exist_ok=True)
         frame.to_csv(out, index=False, float_format="%.10g")
@@ -84,6 +91,7 @@ def simulate_command(
         "fault_time_s": trial.fault_time,
         "fault_values": trial.truth.fault_values,
         "parameters": trial.parameters,
+        "truth_dynamics": dataclasses.asdict(trial.truth.dynamics) if trial.truth.dynamics else None,
     }
     try:
         out.with_suffix(".json").write_text(json.dumps(meta, indent=2) + "\n")

@@ -85,7 +85,7 @@ class Truth:
     hidden : ndarray, shape (n, 5), optional
         With the realistic truth: spool position [-] and rate [1/s], surface position [m] and
         velocity [m/s] in rod coordinates, the position sensor's demodulated position [m].
-    dynamics : TruthDynamics, optional
+    dynamics : fddbench.TruthDynamics, optional
         The truth-only dynamics of this run (every effect off: the matched truth).
     """
 

@@ -8,7 +8,7 @@ import sys
 
 import pandas as pd
 
-from fddbench.cli.simulate_cmd import TRACE_COLUMNS
+from fddbench.cli.simulate_cmd import HIDDEN_COLUMNS, TRACE_COLUMNS
 
 
 def fddbench(*args: str, cwd=None) -> subprocess.CompletedProcess:
@@ -36,8 +36,10 @@ def test_simulate_writes_trace_and_parameters(tmp_path) -> None:
     )
     assert res.returncode == 0, res.stderr
     frame = pd.read_csv(out)
-    assert tuple(frame.columns) == TRACE_COLUMNS
+    # The benchmark case has the realistic truth: its own states follow the matched ones.
+    assert tuple(frame.columns) == TRACE_COLUMNS + HIDDEN_COLUMNS
     assert len(frame) == 2000
+    assert json.loads(out.with_suffix(".json").read_text())["truth_dynamics"]["servo_valve"]["enabled"]
     meta = json.loads(out.with_suffix(".json").read_text())
     assert meta["fault_time_s"] == 10.0
     assert meta["parameters"]["E_pa"] > 0

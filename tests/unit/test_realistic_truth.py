@@ -160,3 +160,29 @@ def test_disconnection_with_compliance_drops_the_load() -> None:
     before, after = np.abs(x3[(t > 8) & (t < 10)]).mean(), np.abs(x3[t > 11]).mean()
     assert after < 0.15 * before
     assert np.all(e.truth.aero_force[t >= 10.0] == 0.0)
+
+
+def test_faults_compose_with_the_new_states() -> None:
+    from fddbench.plant.realistic_reference import lvdt_reading
+
+    onset = {"time_s": 1.0}
+    # A jam locks the rod; the surface still swings on its spring, loaded by the hinge moment.
+    jam = simulate(scenario({**ALL_ON, "duration_s": 3.0, "fault": {"kind": "jamming", **onset}}), 0, 0)
+    after = jam.observations.t > 1.05
+    assert np.ptp(jam.truth.x[after, 0]) == 0.0
+    assert np.ptp(jam.truth.hidden[after, 2]) > 1e-6
+    # A runaway drives the valve's input: the spool follows it through its dynamics.
+    run = simulate(scenario({**ALL_ON, "duration_s": 2.0, "fault": {"kind": "runaway", **onset}}), 0, 0)
+    t, spool, u_valve = run.observations.t, run.truth.hidden[:, 0], run.truth.u_valve
+    assert np.max(np.abs(spool[t > 1.5] - u_valve[t > 1.5])) < 0.02
+    assert np.max(np.abs(spool - run.observations.u)[t > 1.5]) > 0.1  # not the computer's command
+    # A sensor bias adds to the LVDT's own errors.
+    bias = 2e-4
+    fault = {"kind": "sensor-bias", "bias_m": bias, **onset}
+    sb = simulate(scenario({**QUIET, **ALL_ON, "duration_s": 2.0, "fault": fault}), 0, 0)
+    spec = sb.truth.dynamics
+    stroke = load_scenario("addsafe-disconnection").plant.actuator.stroke_m
+    reading = np.array([lvdt_reading(z, spec, stroke) for z in sb.truth.hidden[:, 4]])
+    extra = sb.observations.y - reading
+    np.testing.assert_allclose(extra[sb.observations.t >= 1.0], bias, atol=1e-15)
+    np.testing.assert_allclose(extra[sb.observations.t < 1.0], 0.0, atol=1e-15)
