@@ -15,7 +15,9 @@ from fddbench.plant.realistic_reference import lvdt_reading, rhs_realistic_refer
 @pytest.mark.slow
 def test_rk4_truth_matches_solve_ivp(scenario_file) -> None:
     # Quantisation off: a one-LSB flip between integrators would change u and mask the comparison.
-    sc = load_scenario(scenario_file(changes={"sensor": {"quantisation_bits": 0}}))
+    # The matched truth (eq. 14 alone); the realistic one has its own test below.
+    no_lsb = {"sensor": {"quantisation_bits": 0}}
+    sc = load_scenario(scenario_file("addsafe-disconnection-matched", changes=no_lsb))
     trial = simulate(sc, run=2, seed=11)
     spec = draw(sc, 2, 11)
     obs, truth = trial.observations, trial.truth
