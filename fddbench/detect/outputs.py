@@ -41,14 +41,40 @@ def output_problem(out: object, n: int) -> str | None:
     t = out.threshold
     if t is not None and (isinstance(t, bool) or not isinstance(t, int | float) or math.isnan(t)):
         return f"threshold must be a number (the native threshold on indicator), got {t!r}"
-    with np.errstate(over="ignore"):  # a sum of finite values may overflow (_all_finite)
-        for name, arr in out.arrays().items():
-            a = np.asarray(arr)
-            if a.ndim == 0 or a.shape[0] != n:
-                return f"{name} has shape {a.shape}, expected ({n}, ...)"
-            if name == "alarm" and a.dtype != bool and not _all_finite(a):
-                first = int(np.argmax(~np.isfinite(a).reshape(n, -1).all(axis=1)))
-                return f"{name} contains NaN or inf (first at sample {first})"
+    for name, arr in out.arrays().items():
+        problem = array_problem(name, arr, n)
+        if problem is not None:
+            return problem
+    return None
+
+
+#: The arrays with one column per state; every other per-sample array has one value per sample.
+_TWO_D = ("states", "state_variances")
+
+
+def array_problem(name: str, arr: object, n: int) -> str | None:
+    """What is wrong with one per-sample array of an output, strictly (None: nothing).
+
+    ``alarm`` must be a 1-D bool array of ``n`` values (a float alarm's NaN would read as True);
+    ``states`` and ``state_variances`` 2-D real arrays of ``n`` rows; every other array 1-D real
+    (integer or float, not complex, bool, object or text) of ``n`` values. Non-finite values
+    of a real array are not a problem here: they mark a divergence (:func:`divergence`).
+    """
+    if not isinstance(arr, np.ndarray | list | tuple):
+        return f"{name} is a {type(arr).__name__}, expected a numpy array of {n} samples"
+    try:
+        a = np.asarray(arr)
+    except (ValueError, TypeError) as exc:  # ragged lists
+        return f"{name} is not an array ({str(exc)[:100]})"
+    want = 2 if name in _TWO_D else 1
+    if a.ndim != want or a.shape[0] != n:
+        expected = f"({n}, k)" if want == 2 else f"({n},)"
+        return f"{name} has shape {a.shape}, expected {expected}"
+    if name == "alarm":
+        if a.dtype != np.bool_:
+            return f"alarm has dtype {a.dtype}, expected bool (one True/False per sample)"
+    elif a.dtype.kind not in "fiu":
+        return f"{name} has dtype {a.dtype}, expected real numbers (float)"
     return None
 
 

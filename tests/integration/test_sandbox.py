@@ -346,3 +346,34 @@ def test_campaign_rows_are_the_same_through_shared_slots_or_the_socket(monkeypat
     inline = cols(run_campaign(["ekf", "aekf"], SCEN, jobs=2, **kw).runs)
     pd.testing.assert_frame_equal(shared[0], inline)
     pd.testing.assert_frame_equal(shared[1], inline)
+
+
+MALFORMED = {
+    "wide-alarm": "alarm has shape",
+    "nan-float-alarm": "alarm has dtype float64, expected bool",
+    "string-alarm": "alarm has dtype <U2, expected bool",
+    "object-alarm": "alarm has dtype object, expected bool",
+    "complex-indicator": "indicator has dtype complex128, expected real",
+    "two-column-indicator": "indicator has shape",
+    "huge-message": "characters cut",
+}
+
+
+@pytest.mark.parametrize("jobs", [1, 2])
+def test_malformed_outputs_are_error_rows_and_the_campaign_finishes(jobs: int, tmp_path: Path) -> None:
+    contenders = [_hostile("BadOutput", form, form=form) for form in MALFORMED] + [Contender("ekf")]
+    alone = run_campaign(["ekf"], SCEN, runs=2, seed=4, jobs=1)
+    res = run_campaign(contenders, SCEN, runs=2, seed=4, jobs=jobs, out=tmp_path / "out")
+    by = {c: g.reset_index(drop=True) for c, g in res.runs.groupby("contender")}
+    for form, words in MALFORMED.items():
+        rows = by[form]
+        assert set(rows["status"]) == {"error"}, (form, rows["message"].tolist())
+        assert rows["message"].str.contains(words, regex=False).all(), (form, rows["message"][0])
+        assert rows["message"].str.len().max() <= 2000
+    cols = ["run", "status", "detected", "detection_delay_s", "false_alarm_episodes", "rmse_post_fault"]
+    pd.testing.assert_frame_equal(by["ekf"][cols], alone.runs[cols].reset_index(drop=True), check_dtype=False)
+    # Every row written, the summary made, and the folder can be resumed (nothing left to do).
+    assert len(pd.read_csv(tmp_path / "out" / "runs.csv")) == 2 * len(contenders)
+    assert (tmp_path / "out" / "summary.csv").exists()
+    again = run_campaign(contenders, SCEN, runs=2, seed=4, jobs=jobs, out=tmp_path / "out", resume=True)
+    assert len(again.runs) == 2 * len(contenders)

@@ -167,7 +167,7 @@ def serve(conn: Any, ref: wire.DetectorRef, slots_fd: int | None = None) -> None
                     threshold = float(threshold)
                 head = {"status": "ok", "seconds": seconds, "cpu_seconds": cpu, "fault_class": fault_class,
                         "threshold": threshold}  # fmt: skip
-                arrays = wire.output_arrays(out, kind in wire.SCORING_KINDS)
+                arrays = wire.output_arrays(out, kind in wire.SCORING_KINDS, len(obs.t))
                 now = time.process_time()  # everything but the send: it is counted next time
                 head["child_cpu_seconds"], replied = now - replied, now
                 reply = wire.pack(head, arrays)

@@ -287,7 +287,7 @@ class Sandbox:
             return Outcome("crashed", None, f"detector process {_describe_exit(code)}", elapsed)
         header, arrays = got
         if header.get("status") != "ok":
-            return Outcome("error", None, str(header.get("message", "unknown error")), elapsed)
+            return Outcome("error", None, wire.short(str(header.get("message", "unknown error"))), elapsed)
         try:
             out = wire.output_from_arrays(
                 arrays, n_samples, header.get("fault_class"), header.get("threshold")
@@ -296,7 +296,7 @@ class Sandbox:
             cpu = float(header.get("cpu_seconds", math.nan))
             child_cpu = float(header.get("child_cpu_seconds", math.nan))
         except (ValueError, TypeError) as exc:
-            return Outcome("error", None, str(exc), elapsed)
+            return Outcome("error", None, wire.short(str(exc)), elapsed)
         if 0 < time_limit_s < seconds:
             # A reply that was already waiting when this process looked, late (a loaded machine
             # or a queued trial): the run itself took too long, whenever its reply was read.

@@ -114,14 +114,37 @@ def unpack(data: bytes | bytearray) -> tuple[dict[str, Any], dict[str, np.ndarra
     return header, arrays
 
 
+#: Longest message a row keeps [characters]: a plugin's exception text is cut there.
+MAX_MESSAGE_CHARS = 2000
+
+
+def short(text: str) -> str:
+    """``text`` on one line, cut to :data:`MAX_MESSAGE_CHARS` (with a note of how much was cut)."""
+    text = " ".join(str(text).split())
+    if len(text) <= MAX_MESSAGE_CHARS:
+        return text
+    return text[: MAX_MESSAGE_CHARS - 40] + f" ... [{len(text) - MAX_MESSAGE_CHARS + 40} characters cut]"
+
+
 def one_line(exc: BaseException) -> str:
-    return f"{type(exc).__name__}: {exc}".replace("\n", " ").strip()
+    """An exception as one bounded line: its type and message (:func:`short`)."""
+    try:
+        text = f"{type(exc).__name__}: {exc}"
+    except Exception:  # a plugin's exception whose __str__ raises
+        text = type(exc).__name__
+    return short(text)
 
 
-def output_arrays(out: Any, scoring_only: bool) -> dict[str, np.ndarray]:
-    """The output as bool / float64 arrays (the supervisor checks shapes and values)."""
+def output_arrays(out: Any, scoring_only: bool, n: int | None = None) -> dict[str, np.ndarray]:
+    """The output as bool / float64 arrays, checked strictly first for a trial of ``n`` samples
+    (:func:`~fddbench.detect.outputs.output_problem`: a wrong shape or dtype is the run's error,
+    never converted); the supervisor checks again what it receives."""
     if not isinstance(out, DetectorOutput):
         raise TypeError(f"run() returned {type(out).__name__}, expected DetectorOutput")
+    if n is not None:
+        problem = output_problem(out, n)
+        if problem:
+            raise ValueError(problem)
     arrays = {"alarm": np.asarray(out.alarm, dtype=bool), "indicator": np.asarray(out.indicator, dtype=float)}
     names = (
         ("estimate", "variance") if scoring_only else ("estimate", "variance", "states", "state_variances")
@@ -161,7 +184,7 @@ def output_from_arrays(
         raise ValueError("output lacks alarm or indicator")
     traces = {k[len("trace.") :]: v for k, v in arrays.items() if k.startswith("trace.")}
     out = DetectorOutput(
-        alarm=arrays["alarm"].astype(bool),
+        alarm=arrays["alarm"],
         indicator=arrays["indicator"],
         estimate=arrays.get("estimate"),
         variance=arrays.get("variance"),
