@@ -208,3 +208,59 @@ def test_pooled_calibration_holds_its_budget_on_a_held_out_envelope_twin() -> No
     alarmed = sum(r["false_alarm_episodes"] > 0 for r in rows)
     lo, hi = wilson_interval(alarmed, runs)
     assert lo <= budget <= hi, (alarmed, runs, record)
+
+
+def test_check_is_byte_exact_on_the_three_files(suite_dir: Path, tmp_path: Path) -> None:
+    import shutil
+
+    from fddbench.study.leaderboard.check import compare_boards
+
+    suite = load_suite(suite_dir / "suite.toml")
+    fresh = tmp_path / "fresh"
+    generate(suite, fresh, jobs=1)
+    board = tmp_path / "board"
+
+    def edited(name: str, change) -> list[str]:
+        shutil.rmtree(board, ignore_errors=True)
+        shutil.copytree(fresh, board)
+        (board / name).write_bytes(change((fresh / name).read_bytes()))
+        return compare_boards(board, fresh)
+
+    shutil.copytree(fresh, board)
+    assert compare_boards(board, fresh) == []
+    for name in ("results.csv", "results.json", "README.md"):
+        assert edited(name, lambda b: b.rstrip(b"\n")), name  # the final newline removed
+    assert edited("README.md", lambda b: b.replace(b"\n", b"\x0c", 1))  # a form feed for a newline
+    assert edited("README.md", lambda b: b.replace(b"\n", "\u2028".encode(), 1))
+    quoted = edited("results.csv", lambda b: b.replace(b",ekf,", b',"ekf",', 1))
+    assert quoted and "not byte for byte" in quoted[0], quoted
+
+
+def test_a_hand_edited_date_is_caught_from_the_history(suite_dir: Path) -> None:
+    import json
+    import os
+    import subprocess
+
+    def git(*args: str, date: str = "2026-01-02T12:00:00") -> None:
+        who = {f"GIT_{r}_{k}": "t" for r in ("AUTHOR", "COMMITTER") for k in ("NAME", "EMAIL")}
+        env = {**os.environ, **who, "GIT_COMMITTER_DATE": date, "GIT_AUTHOR_DATE": date}
+        subprocess.run(["git", *args], cwd=suite_dir, check=True, capture_output=True, env=env)
+
+    suite = load_suite(suite_dir / "suite.toml")
+    generate(suite, suite_dir, jobs=1)
+    git("init", "-q")
+    git("add", "-A")
+    git("commit", "-qm", "board")  # the inputs' hash first committed on 2026-01-02
+    assert check(suite, suite_dir, jobs=1) != []  # the files say today; the history says 01-02
+    generate(suite, suite_dir, jobs=1)
+    meta = json.loads((suite_dir / "results.json").read_text())
+    assert meta["inputs_last_changed"] == "2026-01-02"
+    git("commit", "-qam", "dated from the history", date="2026-01-03T12:00:00")
+    assert check(suite, suite_dir, jobs=1) == []
+    # A consistent hand edit of the date in README and JSON no longer passes.
+    for name in ("README.md", "results.json"):
+        path = suite_dir / name
+        path.write_text(path.read_text().replace("2026-01-02", "2025-06-30"))
+    git("commit", "-qam", "forged date", date="2026-01-04T12:00:00")
+    problems = check(suite, suite_dir, jobs=1)
+    assert any("2025-06-30" in p for p in problems), problems

@@ -21,12 +21,18 @@ def generate(
 ) -> None:
     """Write ``results.csv``, ``results.json`` and ``README.md`` for ``suite`` into ``out_dir``.
 
-    The "inputs last changed" date is kept from ``date_from`` (a README) while the inputs hash
-    is unchanged, so regenerating unchanged inputs reproduces the files byte for byte.
+    The "inputs last changed" date is the day of the first commit whose ``results.json`` holds
+    the current inputs hash (:func:`hash_date`), so a hand-edited date is caught; without that
+    history (no git, a shallow clone) it is kept from ``date_from`` (a README) while the hash is
+    unchanged; a hash no commit has yet is today's.
     """
     rows, record = compute(suite, jobs, progress)
     digest = inputs_hash(suite)
-    changed = _previous_date(date_from or out_dir / "README.md", digest) or date.today().isoformat()
+    board = (date_from.parent if date_from is not None else out_dir) / "results.json"
+    known, from_history = hash_date(board, digest)
+    if not from_history:
+        known = _previous_date(date_from or out_dir / "README.md", digest)
+    changed = known or date.today().isoformat()
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / "results.csv").write_text(render_csv(rows, suite.columns()))
     meta = {
@@ -47,6 +53,46 @@ def generate(
     }
     (out_dir / "results.json").write_text(json.dumps(meta, indent=2) + "\n")
     (out_dir / "README.md").write_text(render_readme(suite, rows, digest, changed))
+
+
+def hash_date(results_json: Path, digest: str) -> tuple[str | None, bool]:
+    """``(day, True)``: the committer's day of the first commit of ``results_json`` holding the
+    inputs hash ``digest`` (None when no commit has it yet); ``(None, False)`` when the file's
+    history cannot tell (not in a git repository with its full history, or no git)."""
+    import subprocess
+
+    folder = results_json.resolve().parent
+    if not folder.is_dir():
+        return None, False
+
+    def git(*args: str) -> str | None:
+        try:
+            res = subprocess.run(["git", *args], cwd=folder, capture_output=True, text=True, timeout=30)
+        except (OSError, subprocess.TimeoutExpired):
+            return None
+        return res.stdout.strip() if res.returncode == 0 else None
+
+    if git("rev-parse", "--is-shallow-repository") != "false":
+        return None, False  # not a repository, or a shallow clone: the first commit is not known
+    tracked = git("ls-files", "--error-unmatch", results_json.name)
+    if not tracked:
+        return None, False
+    needle = f'"inputs_hash": "{digest}"'
+    days = git("log", "--format=%cs", "--reverse", "-S", needle, "--", results_json.name)
+    if days is None:
+        return None, False
+    return (days.splitlines()[0] if days else None), True
+
+
+def _first_difference(committed: bytes, fresh: bytes) -> str:
+    """Where two texts first differ, for a file equal in every parsed cell but not byte for byte."""
+    k = next((i for i, (a, b) in enumerate(zip(committed, fresh, strict=False)) if a != b), None)
+    if k is None:
+        longer = "committed" if len(committed) > len(fresh) else "regenerated"
+        tail = (committed if len(committed) > len(fresh) else fresh)[min(len(committed), len(fresh)) :]
+        return f"the {longer} file goes on after the other ends: {tail[:40]!r}"
+    a, b = committed[max(0, k - 10) : k + 20], fresh[max(0, k - 10) : k + 20]
+    return f"at byte {k}: committed {a!r}, regenerated {b!r}"
 
 
 def diff_results(committed: str, fresh: str) -> list[str]:
@@ -112,17 +158,33 @@ def check(suite: Suite, board_dir: Path, jobs: int | None = None, progress=None)
                 problems.append(f"{board_dir / name}: missing (run `fddbench leaderboard`)")
         if problems:
             return problems
-        committed = (board_dir / "results.csv").read_bytes().decode("utf-8", errors="replace")
-        problems += diff_results(committed, (fresh / "results.csv").read_text())
-        for name in ("results.json", "README.md"):
-            old = (board_dir / name).read_bytes().decode("utf-8", errors="replace")
-            new = (fresh / name).read_text()
-            if "\r" in old:
-                problems.append(f"{name}: line endings: CR characters (CRLF), expected LF only")
-                old = old.replace("\r\n", "\n")
-            if old != new:
-                delta = difflib.unified_diff(
-                    old.splitlines(), new.splitlines(), f"committed {name}", "regenerated", lineterm="", n=0
-                )
-                problems += [f"{name}: {ln}" for ln in delta if not ln.startswith(("---", "+++"))]
+        return compare_boards(board_dir, fresh)
+
+
+def compare_boards(board_dir: Path, fresh: Path) -> list[str]:
+    """Every difference between the committed files in ``board_dir`` and freshly generated ones
+    in ``fresh``: cell by cell and line by line where they parse, and byte for byte (a missing
+    final newline, a form feed for a newline, a quoted cell) where they do not differ so."""
+    problems: list[str] = []
+    committed = (board_dir / "results.csv").read_bytes().decode("utf-8", errors="replace")
+    found = {"results.csv": diff_results(committed, (fresh / "results.csv").read_text())}
+    for name in ("results.json", "README.md"):
+        old = (board_dir / name).read_bytes().decode("utf-8", errors="replace")
+        new = (fresh / name).read_text()
+        found[name] = []
+        if "\r" in old:
+            found[name].append(f"{name}: line endings: CR characters (CRLF), expected LF only")
+            old = old.replace("\r\n", "\n")
+        if old != new:
+            # Split on \n only: str.splitlines() would take a form feed or U+2028 for one.
+            delta = difflib.unified_diff(
+                old.split("\n"), new.split("\n"), f"committed {name}", "regenerated", lineterm="", n=0
+            )
+            found[name] += [f"{name}: {ln}" for ln in delta if not ln.startswith(("---", "+++"))]
+    for name, listed in found.items():
+        old_b, new_b = (board_dir / name).read_bytes(), (fresh / name).read_bytes()
+        if old_b != new_b and not listed:  # equal cell by cell, line by line: say where
+            where = _first_difference(old_b, new_b)
+            listed.append(f"{name}: not byte for byte what the code writes, {where}")
+        problems += listed
     return problems
