@@ -6,6 +6,8 @@ from __future__ import annotations
 DEFAULT_SCENARIOS = ("addsafe-disconnection", "addsafe-nominal")
 #: Runs per scenario.
 DEFAULT_RUNS = 50
+#: Most runs per scenario a campaign takes: a million 20 s runs is ~5 CPU-days; more is a typo.
+MAX_RUNS = 1_000_000
 #: Master seed of every command (run, compare, simulate, plot, sweep).
 DEFAULT_SEED = 2026
 #: Per-run detector time limit [s].

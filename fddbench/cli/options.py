@@ -45,7 +45,9 @@ SCENARIOS_DEFAULT = list(DEFAULT_SCENARIOS)
 
 def runs_option(help_text: str) -> Any:
     """``--runs / -n`` (at least 1) with its own help text per command."""
-    return typer.Option("--runs", "-n", min=1, help=help_text)
+    from ..defaults import MAX_RUNS
+
+    return typer.Option("--runs", "-n", min=1, max=MAX_RUNS, help=help_text)
 
 
 def command_line() -> str:

@@ -136,10 +136,11 @@ def test_{module}_tuning_file_loads() -> None:
 
 
 def _names(name: str) -> tuple[str, str, str]:
-    if not re.fullmatch(r"[a-z][a-z0-9-]*", name):
+    if not re.fullmatch(r"[a-z][a-z0-9-]{0,63}", name):
         raise InputError(
-            "new-detector", name, "invalid detector id", "lower-case letters, digits and '-', e.g. my-cusum"
-        )
+            "new-detector", name[:80], "invalid detector id",
+            "up to 64 lower-case letters, digits and '-', starting with a letter, e.g. my-cusum",
+        )  # fmt: skip
     module = name.replace("-", "_")
     if keyword.iskeyword(module):
         raise InputError("new-detector", name, "is a Python keyword")
@@ -284,6 +285,8 @@ def new_detector_package(name: str, root: Path, streaming: bool = False) -> list
 
     did, module, cls = _names(name)
     root = Path(root)
+    if root.exists() and not root.is_dir():
+        raise InputError(str(root), "", "--package is a file, expected a new (or empty) folder")
     if root.exists() and any(root.iterdir()):
         raise InputError(str(root), "", "--package folder is not empty; choose a new folder")
     with tempfile.TemporaryDirectory() as scratch:

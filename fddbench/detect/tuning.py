@@ -100,6 +100,8 @@ def read_tuning_file(path: Path) -> tuple[str | None, str, dict[str, Any]]:
     from ..sim.toml_tables import read_toml_file
 
     _, data = read_toml_file(path, "tuning file")
+    if not data.get("params"):
+        raise InputError(str(path), "params", "the tuning file sets no parameter", "a [params] table")
     unknown = set(data) - {"detector", "description", "params"}
     if unknown:
         raise InputError(str(path), sorted(unknown)[0], "unknown key", "detector, description, params")

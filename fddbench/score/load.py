@@ -2,13 +2,20 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import pandas as pd
 
 from ..errors import InputError
-from .results import ID_COLUMNS, RUN_COLUMNS, STATUSES, TIMING_COLUMNS, Results, read_runs_frame
+from .results import (
+    ID_COLUMNS,
+    RUN_COLUMNS,
+    STATUSES,
+    TIMING_COLUMNS,
+    Results,
+    read_manifest,
+    read_runs_frame,
+)
 
 #: Columns holding true / false / empty.
 BOOL_COLUMNS = ("detected", "isolated_correctly")
@@ -85,7 +92,7 @@ def load_results(path: str | Path) -> Results:
             )
     runs = typed_runs(read_runs_frame(root / "runs.csv"))
     summary = typed_summary(pd.read_csv(root / "summary.csv", dtype=str, keep_default_na=False))
-    manifest = json.loads((root / "manifest.json").read_text())
+    manifest = read_manifest(root)
     conf_path = root / "confusion.csv"
     confusion = None
     if conf_path.is_file():

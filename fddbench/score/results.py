@@ -262,12 +262,57 @@ def read_runs_frame(source: Any) -> Any:
     """
     import pandas as pd
 
-    return pd.read_csv(
-        source,
-        dtype={c: str for c in STRING_COLUMNS},
-        keep_default_na=False,
-        na_values={c: [""] for c in RUN_COLUMNS if c not in STRING_COLUMNS},
-    )
+    from ..errors import InputError
+
+    try:
+        frame = pd.read_csv(
+            source,
+            dtype={c: str for c in STRING_COLUMNS},
+            keep_default_na=False,
+            na_values={c: [""] for c in RUN_COLUMNS if c not in STRING_COLUMNS},
+        )
+    except (ValueError, UnicodeDecodeError, pd.errors.ParserError, pd.errors.EmptyDataError) as exc:
+        name = str(source) if not hasattr(source, "read") else "runs.csv"
+        raise InputError(name, "", f"not a runs.csv fddbench wrote ({_first_line(exc)})") from None
+    missing = [c for c in ("scenario", "contender", "run", "status") if c not in frame.columns]
+    if missing:
+        name = str(source) if not hasattr(source, "read") else "runs.csv"
+        raise InputError(name, missing[0], "not a runs.csv fddbench wrote: column missing")
+    return frame
+
+
+def _first_line(exc: BaseException) -> str:
+    return str(exc).strip().splitlines()[0][:200] if str(exc).strip() else type(exc).__name__
+
+
+def read_manifest(folder: Any) -> dict[str, Any]:
+    """A results folder's ``manifest.json`` as a dict, or one line naming what is wrong with it.
+
+    Raises
+    ------
+    InputError
+        When the file is missing, unreadable, not JSON, or lacks the keys a results folder has.
+    """
+    import json
+    from pathlib import Path
+
+    from ..errors import InputError
+
+    path = Path(folder) / "manifest.json"
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise InputError(str(path), "", f"not a manifest fddbench wrote ({_first_line(exc)})") from None
+    if not isinstance(data, dict):
+        raise InputError(str(path), "", "not a manifest fddbench wrote (expected a JSON object)")
+    for key in ("seed", "scenarios"):
+        if key not in data:
+            raise InputError(str(path), key, "not a manifest fddbench wrote: key missing")
+    if not isinstance(data["scenarios"], list) or not all(
+        isinstance(s, dict) and "id" in s and "sha256" in s for s in data["scenarios"]
+    ):
+        raise InputError(str(path), "scenarios", "not a manifest fddbench wrote: expected a scenario list")
+    return data
 
 
 @dataclass(frozen=True)

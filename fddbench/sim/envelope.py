@@ -84,6 +84,10 @@ _BOUNDS = {"altitude_ft": (0.0, MAX_ALTITUDE_FT), "mach": (0.05, 0.95), "v_mps":
            "alpha_deg": (-30.0, 30.0)}  # fmt: skip
 
 
+#: Most points a ``[flight.grid]`` may have (the runs take them in turn).
+MAX_GRID_POINTS = 10_000
+
+
 def parse_flight(t: Table) -> tuple[FlightPoint, FlightEnvelope | None]:
     """The reference flight point and, when any key varies per run, the envelope."""
     d = FlightPoint()
@@ -119,6 +123,10 @@ def parse_flight(t: Table) -> tuple[FlightPoint, FlightEnvelope | None]:
                 )
             axes[key] = pts
         grid_t.check_unknown()
+        size = math.prod(len(v) for v in axes.values())
+        if size > MAX_GRID_POINTS:  # counted before a point is made
+            shape = " x ".join(str(len(v)) for v in axes.values())
+            raise grid_t.fail(next(iter(axes)), f"{shape} = {size} grid points", f"<= {MAX_GRID_POINTS}")
         grid = tuple(dict(zip(axes, combo, strict=True)) for combo in itertools.product(*axes.values()))
     keys_used = set(fixed) | set(values) | {k for g in grid[:1] for k in g}
     if "mach" in keys_used and "altitude_ft" not in keys_used:

@@ -185,6 +185,10 @@ class CsvProfile(CommandProfile):
             xs = np.array([float(r["x_cmd_m"]) for r in rows])
         except (KeyError, ValueError, TypeError) as exc:
             raise t.fail("path", f"{path.name} needs numeric columns t_s and x_cmd_m ({exc})") from None
+        for column, values in (("t_s", ts), ("x_cmd_m", xs)):
+            bad = np.flatnonzero(~np.isfinite(values))
+            if bad.size:  # row numbers as a spreadsheet shows them (the header is row 1)
+                raise t.fail("path", f"{path.name}: {column} is not a finite number at row {bad[0] + 2}")
         if len(ts) < 2 or np.any(np.diff(ts) <= 0):
             raise t.fail("path", f"{path.name}: t_s must be increasing with at least two rows")
         return cls(str(path), ts, xs)

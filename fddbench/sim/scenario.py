@@ -315,7 +315,11 @@ def parse_scenario(
     for name in list(unc_t.data):
         if name not in UNCERTAIN_PARAMETERS:
             raise unc_t.fail(name, "unknown uncertain parameter", ", ".join(UNCERTAIN_PARAMETERS))
-        uncertainty[name] = parse_distribution(unc_t, name, min=0.0)
+        d = parse_distribution(unc_t, name, min=0.0)
+        if d.kind != "lognormal" and d.support[0] <= 0.0 and name not in ("L", "B", "turbulence_sigma"):
+            allowed = "factors > 0 (0 only for L, B, turbulence)"
+            raise unc_t.fail(name, f"factor {d.describe()} can be 0", allowed)
+        uncertainty[name] = d
     scoring = parse_scoring(top.table("scoring", {}))
     top.check_unknown()
     return Scenario(
@@ -349,7 +353,10 @@ def _parse_plant(t: Table, flight: FlightPoint) -> PlantParams:
     for name in list(t.data):
         if name not in names:
             raise t.fail(name, "unknown plant parameter", ", ".join(sorted(names)))
-        values[name] = t.number(name, min=None if name.startswith("C_H") else 0.0)
+        # Sizes, masses, pressures, the bulk modulus, the valve's flow and the loop gain are
+        # positive (0 divides or freezes the model); leakage L and damping B may be 0.
+        positive = name not in ("L", "B") and not name.startswith("C_H")
+        values[name] = t.number(name, min=None if name.startswith("C_H") else 0.0, strict_min=positive)
     plant = base.with_values(**values)
     if "C_H0" not in values and any(k in values for k in ("C_Halpha", "C_Hdelta")):
         plant = replace(plant, aero=replace(plant.aero, C_H0=calibrate_ch0(plant.aero, flight)))

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 from typing import Any
@@ -11,7 +10,7 @@ import numpy as np
 import pandas as pd
 
 from ..errors import InputError
-from ..score.results import read_runs_frame
+from ..score.results import read_manifest, read_runs_frame
 from ..score.stats import mcnemar_exact, paired_bootstrap
 
 NSD = "no significant difference at 95 %"
@@ -226,7 +225,7 @@ def load_result_folders(folders: list[Path]) -> tuple[pd.DataFrame, list[str], l
         f = Path(f)
         if not (f / "runs.csv").exists() or not (f / "manifest.json").exists():
             raise InputError(str(f), "", "not a results folder (needs runs.csv and manifest.json)")
-        m = json.loads((f / "manifest.json").read_text())
+        m = read_manifest(f)
         runs = read_runs_frame(f / "runs.csv")
         key = {
             "seed": m["seed"],

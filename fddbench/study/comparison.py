@@ -7,7 +7,6 @@ folders), optionally calibrate each to one false-alarm budget, and test the diff
 
 from __future__ import annotations
 
-import json
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -15,7 +14,7 @@ from typing import Any
 
 from ..defaults import DEFAULT_RUNS, DEFAULT_SCENARIOS, DEFAULT_SEED
 from ..errors import InputError
-from ..score.results import RUN_COLUMNS, write_csv_atomic, write_json_atomic
+from ..score.results import RUN_COLUMNS, read_manifest, write_csv_atomic, write_json_atomic
 from .campaign import CampaignResult, Contender, run_campaign
 
 Progress = Callable[[int, int], None]
@@ -218,7 +217,7 @@ def _record_calibration(
         "evaluation_run_indices": [0, runs - 1],
         "contenders": record,
     }
-    manifest = json.loads((out / "manifest.json").read_text())
+    manifest = read_manifest(out)
     manifest["calibration"] = calibration
     write_json_atomic(out / "manifest.json", manifest)
 

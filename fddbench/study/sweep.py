@@ -20,7 +20,9 @@ from .campaign import Contender
 _FORM = re.compile(r"^(linspace|logspace)\(([^,]+),([^,]+),([^,]+)\)$")
 
 
-def parse_grid_item(item: str, option: str = "--grid") -> tuple[str, list[str]]:
+def parse_grid_item(
+    item: str, option: str = "--grid", max_points: int | None = None
+) -> tuple[str, list[str]]:
     """``key=v1,v2`` | ``key=linspace(a,b,n)`` | ``key=logspace(a,b,n)`` -> (key, values as text).
 
     ``logspace(a, b, n)`` follows numpy: ``n`` values from ``10**a`` to ``10**b``. ``option``
@@ -40,11 +42,17 @@ def parse_grid_item(item: str, option: str = "--grid") -> tuple[str, list[str]]:
             raise InputError(option, item, "linspace/logspace need numbers a, b and an integer n") from None
         if n < 1:
             raise InputError(option, item, "n must be >= 1")
+        if max_points is not None and n > max_points:  # refused before a value is made
+            raise InputError(option, item, f"{n} grid points", f"<= {max_points} (--max-grid)")
+        if not (math.isfinite(a) and math.isfinite(b)):
+            raise InputError(option, item, "linspace/logspace need finite numbers a and b")
         vals = np.linspace(a, b, n) if m.group(1) == "linspace" else np.logspace(a, b, n)
         return key, [repr(float(v)) for v in vals]
-    values = [v for v in spec.split(",") if v]
-    if not values:
+    values = spec.split(",")
+    if not any(values):
         raise InputError(option, item, "no values")
+    if not all(values):
+        raise InputError(option, item, "an empty value (two commas in a row, or a trailing comma)", "k=1,2,3")
     return key, values
 
 
@@ -61,7 +69,7 @@ def parse_grid(grid: list[str], option: str, max_points: int) -> list[tuple[str,
         For a bad item, a key given twice, or more than ``max_points`` points (counted before
         any is built).
     """
-    items = [parse_grid_item(g, option) for g in grid]
+    items = [parse_grid_item(g, option, max_points) for g in grid]
     keys = [k for k, _ in items]
     if len(set(keys)) != len(keys):
         raise InputError(option, ",".join(keys), "a key is given twice")

@@ -233,7 +233,7 @@ def test_sweep_grid_size_limit(tmp_path: Path) -> None:
     t0 = time.perf_counter()
     grid = ["--grid", "epsilon=linspace(0.01,0.05,10000)", "--grid", "r_scale=linspace(1,2,10000)"]
     res = _cli("sweep", "-d", "ekf", *grid, "--out", str(tmp_path / "g"))
-    _one_line_exit_2(res, "100000000 grid points", "--max-grid")
+    _one_line_exit_2(res, "10000 grid points", "--max-grid")  # the first item alone is too many
     assert time.perf_counter() - t0 < 20 and not (tmp_path / "g").exists()
 
 
@@ -244,3 +244,77 @@ def test_integrator_step_floor_and_sample_limit(scenario_file) -> None:
     path = scenario_file("addsafe-disconnection", {"duration_s": 1e5})
     res = _cli("simulate", "--scenario", str(path), "--out", str(path.with_suffix(".csv")))
     _one_line_exit_2(res, "duration_s", "samples")
+
+
+def _audit_inputs(tmp: Path) -> list[tuple[list[str], tuple[str, ...]]]:
+    """The audit's bad inputs (issue 30) and the words of their one-line refusal."""
+    (tmp / "empty.toml").write_text("")
+    (tmp / "nan.csv").write_text("t_s,x_cmd_m\n0,0\n1,nan\n2,0\n")
+    (tmp / "csv.toml").write_text(
+        'id = "csv"\ndescription = "x"\nduration_s = 2.0\n[command]\nkind = "csv"\npath = "nan.csv"\n'
+        '[fault]\nkind = "none"\n'
+    )
+    (tmp / "zero.toml").write_text(
+        'id = "z"\ndescription = "x"\nduration_s = 2.0\n[fault]\nkind = "none"\n'
+        '[uncertainty]\nE = { dist = "uniform", low = 0.0, high = 1.0 }\n'
+    )
+    (tmp / "grid.toml").write_text(
+        'id = "g"\ndescription = "x"\nduration_s = 2.0\n[fault]\nkind = "none"\n[flight.grid]\n'
+        f"mach = [{', '.join(['0.5'] * 200)}]\naltitude_ft = [{', '.join(['30000'] * 200)}]\n"
+    )
+    (tmp / "garbage").mkdir()
+    (tmp / "garbage" / "runs.csv").write_text('x,"unterminated\n')
+    (tmp / "garbage" / "summary.csv").write_text("x\n")
+    (tmp / "garbage" / "manifest.json").write_text("{not json")
+    out = str(tmp / "o")
+    run = ["run", "-d", "ekf", "--runs", "1", "--quiet", "--out", out]
+    return [
+        (["run", "-d", "ekf", "--runs", "100000000000000000000"], ("--runs", "1000000")),
+        ([*run, "--time-limit", "nan"], ("--time-limit", "finite")),
+        (["sweep", "-d", "aekf", "--grid", "gamma0=1,,2", "--runs", "1", "--out", out], ("empty value",)),
+        (["sweep", "-d", "aekf", "--grid", "gamma0=linspace(1,2,100000000)", "--runs", "1", "--out", out],
+         ("100000000 grid points",)),
+        (["sweep", "-d", "aekf", "--grid", f"gamma0=linspace(1,2,{10**15})", "--runs", "1", "--out", out],
+         ("grid points",)),
+        ([*run, "--scenario", "addsafe-disconnection[plant.E=0]"], ("plant.E", "(0, inf]")),
+        ([*run, "--scenario", "addsafe-oscillation[fault.frequency_hz=0]"], ("fault.frequency_hz",)),
+        ([*run, "--scenario", str(tmp / "zero.toml")], ("uncertainty.E", "can be 0")),
+        (["run", "-d", f"ekf={tmp / 'empty.toml'}", "--runs", "1", "--out", out], ("sets no parameter",)),
+        ([*run, "--scenario", str(tmp / "csv.toml")], ("x_cmd_m is not a finite number at row 3",)),
+        ([*run, "--scenario", str(tmp / "grid.toml")], ("40000 grid points",)),
+        (["compare", str(tmp / "garbage"), str(tmp / "garbage")], ("not a manifest fddbench wrote",)),
+        (["export", str(tmp / "garbage"), "--format", "parquet"], ("not a",)),
+        (["new-detector", "a" * 300], ("invalid detector id",)),
+        (["new-detector", "abc", "--package", str(tmp / "empty.toml")], ("--package is a file",)),
+    ]  # fmt: skip
+
+
+def test_the_audits_bad_inputs_are_refused_at_once(tmp_path: Path) -> None:
+    for args, words in _audit_inputs(tmp_path):
+        t0 = time.perf_counter()
+        res = _cli(*args, cwd=tmp_path)
+        _one_line_exit_2(res, *words)
+        assert time.perf_counter() - t0 < 20, args  # refused before anything is materialised
+        assert not (tmp_path / "o" / "runs.csv").exists(), args
+
+
+def test_resume_of_a_campaign_killed_before_its_manifest_starts_it(tmp_path: Path) -> None:
+    out = tmp_path / "o"
+    out.mkdir()  # what a campaign killed at once leaves
+    res = run_campaign(["ekf"], NOMINAL, runs=1, seed=1, jobs=1, out=out, resume=True)
+    assert len(res.runs) == 1 and (out / "manifest.json").exists()
+    (tmp_path / "p").mkdir()
+    (tmp_path / "p" / "runs.csv").write_text("scenario,contender\n")
+    with pytest.raises(InputError, match=r"runs\.csv without its manifest\.json"):
+        run_campaign(["ekf"], NOMINAL, runs=1, seed=1, jobs=1, out=tmp_path / "p", resume=True)
+
+
+def test_suite_sizes_are_bounded(tmp_path: Path) -> None:
+    from fddbench.study.leaderboard import load_suite
+
+    base = 'scenarios = ["addsafe-nominal"]\nseed = 1\n'
+    for text, key in ((base + "runs = 1000000000\n", "runs"), (base + "runs = true\n", "runs"),
+                      (base + "runs = 3\ncalibration_runs = 1000000000\n", "calibration_runs")):  # fmt: skip
+        (tmp_path / "suite.toml").write_text(text)
+        with pytest.raises(InputError, match=key):
+            load_suite(tmp_path / "suite.toml")

@@ -25,7 +25,7 @@ class Oscillation(Fault):
     summary: ClassVar[str] = "sinusoid added to (liquid) or replacing (solid) the valve command"
     keys: ClassVar[tuple[Key, ...]] = (
         Key("amplitude", "-", "amplitude in valve-command units (u in [-1, 1])", None, 0.0, 1.0),
-        Key("frequency_hz", "Hz", "oscillation frequency, below a quarter of the sample rate", None, 0.0),
+        Key("frequency_hz", "Hz", "oscillation frequency, below a quarter of the sample rate", None, 1e-3),
     )
     mode: str = "liquid"
 

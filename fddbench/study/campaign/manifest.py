@@ -106,10 +106,15 @@ def prepare_out(
     if out_dir.exists() and not out_dir.is_dir():
         raise InputError(str(out_dir), "", "--out exists and is not a folder")
     non_empty = out_dir.exists() and any(out_dir.iterdir())
+    mpath = out_dir / "manifest.json"
+    if resume and not mpath.exists() and not (out_dir / "runs.csv").exists():
+        # Killed before it wrote its manifest: nothing of it is kept, so resuming is starting.
+        resume, non_empty = False, False
     if resume:
-        mpath = out_dir / "manifest.json"
         if not mpath.exists():
-            raise InputError(str(mpath), "", "nothing to resume: no manifest.json in --out")
+            raise InputError(
+                str(mpath), "", "cannot resume: runs.csv without its manifest.json", "a new --out or --force"
+            )
         try:
             old = json.loads(read_text_file(mpath, "manifest"))
             a = _identity(old)

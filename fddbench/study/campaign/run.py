@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ...defaults import DEFAULT_RUNS, DEFAULT_SCENARIOS, DEFAULT_SEED, DEFAULT_TIME_LIMIT_S
+from ...defaults import DEFAULT_RUNS, DEFAULT_SCENARIOS, DEFAULT_SEED, DEFAULT_TIME_LIMIT_S, MAX_RUNS
 from ...errors import InputError
 from ...score.results import (
     RUN_COLUMNS,
@@ -127,6 +127,8 @@ def run_campaign(
         as :func:`fddbench.load_results` reads them.
     """
     contenders = _check_arguments(detectors, runs, merge_gap_s, post_window_s)
+    if not (isinstance(time_limit_s, int | float) and math.isfinite(time_limit_s) and time_limit_s >= 0):
+        raise InputError("--time-limit", "", f"expected a finite number of seconds >= 0, got {time_limit_s}")
     scen = _load_scenarios(scenarios, contenders, jobs, scheduler)
     manifest = build_manifest(
         scen,
@@ -162,8 +164,8 @@ def _check_arguments(
     names = [c.name for c in contenders]
     if len(set(names)) != len(names):
         raise InputError("--detector", "", f"contender labels must be unique, got {names}")
-    if runs < 1:
-        raise InputError("--runs", "", f"runs must be >= 1, got {runs}")
+    if not 1 <= runs <= MAX_RUNS:
+        raise InputError("--runs", "", f"runs must be between 1 and {MAX_RUNS:,}, got {runs}")
     if merge_gap_s is not None and not (math.isfinite(merge_gap_s) and merge_gap_s >= 0):
         raise InputError("--merge-gap", "", f"expected a finite number of seconds >= 0, got {merge_gap_s}")
     if post_window_s is not None and not (math.isfinite(post_window_s) and post_window_s > 0):

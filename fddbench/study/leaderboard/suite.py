@@ -9,6 +9,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..._version import __version__
+from ...defaults import MAX_RUNS
 from ...detect.registry import list_tunings, registered
 from ...errors import InputError
 from ...sim.scenario import load_scenario
@@ -154,8 +155,8 @@ def load_suite(path: Path) -> Suite:
     if not isinstance(scenarios, list) or not scenarios or not all(isinstance(s, str) for s in scenarios):
         raise InputError(str(path), "scenarios", "expected a non-empty list of scenario ids or paths")
     runs, seed = data.get("runs"), data.get("seed")
-    if not isinstance(runs, int) or runs < 1:
-        raise InputError(str(path), "runs", f"expected an integer >= 1, got {runs!r}")
+    if not isinstance(runs, int) or isinstance(runs, bool) or not 1 <= runs <= MAX_RUNS:
+        raise InputError(str(path), "runs", f"expected an integer from 1 to {MAX_RUNS:,}, got {runs!r}")
     if not isinstance(seed, int) or seed < 0:
         raise InputError(str(path), "seed", f"expected an integer >= 0, got {seed!r}")
     spec = data.get("contenders", "builtin")
@@ -182,6 +183,8 @@ def load_suite(path: Path) -> Suite:
         raise table.fail("tradeoff_budgets", f"{list(tradeoff)}", "a non-empty list of shares in [0, 1]")
     floor = math.ceil(MIN_ALLOWED_ALARMS / budget - 1e-9) if budget > 0 else 1000
     cal_runs = table.integer("calibration_runs", max(1000, floor), min=1)
+    if cal_runs > MAX_RUNS:
+        raise table.fail("calibration_runs", f"{cal_runs:,} runs", f"<= {MAX_RUNS:,}")
     if cal_runs < floor:
         raise table.fail(
             "calibration_runs",
