@@ -69,6 +69,12 @@ def run_command(
         raise InputError("--resume", "", "needs --out FOLDER of the campaign to continue")
     contenders = build_contenders(detector, tuning, set_, label)
     out = out or default_out([c.name for c in contenders])
+    from ..detect.sandbox.confine import FULL, isolation_level
+
+    if isolation_level() != FULL:  # one line, so nobody takes a weaker sandbox for the full one
+        typer.echo(
+            f"note: sandbox isolation on this kernel: {isolation_level()} (see docs/sandbox.md)", err=True
+        )
     progress = Progress("runs", quiet)
     try:
         result = run_campaign(

@@ -47,6 +47,9 @@ class TrialSlots:
     def __init__(self) -> None:
         self.fd = os.memfd_create("fddbench-trials", os.MFD_CLOEXEC)
         try:
+            # Owner-only: a child with another uid cannot reopen its read-only descriptor for
+            # writing through /proc/self/fd (memory files are created 0777).
+            os.fchmod(self.fd, 0o600)
             os.ftruncate(self.fd, SLOTS * SLOT_BYTES)
             self.map = mmap.mmap(self.fd, SLOTS * SLOT_BYTES)
             # Reopened read-only: the child's descriptor cannot map the file writable and shared.

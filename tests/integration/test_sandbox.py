@@ -17,6 +17,7 @@ import pandas as pd
 import pytest
 
 from fddbench.detect.sandbox import DetectorRef, SandboxError, describe
+from fddbench.detect.sandbox.confine import FULL, isolation_level
 from fddbench.study.campaign import Contender, run_campaign
 
 HOSTILE = Path(__file__).resolve().parents[1] / "fixtures" / "hostile_detectors.py"
@@ -76,8 +77,9 @@ def test_crashing_plugin_on_a_dask_cluster_is_a_row(tmp_path: Path) -> None:
     with distributed.LocalCluster(
         n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
     ) as cluster:
+        attacks = [_hostile("OsAttack", a, attack=a) for a in ("memory", "sabotage", "forge")]
         res = run_campaign(
-            [_hostile("Segfaults", "segv"), _hostile("Hangs", "hangs"), Contender("ekf")],
+            [_hostile("Segfaults", "segv"), _hostile("Hangs", "hangs"), *attacks, Contender("ekf")],
             SCEN,
             runs=2,
             seed=4,
@@ -85,14 +87,21 @@ def test_crashing_plugin_on_a_dask_cluster_is_a_row(tmp_path: Path) -> None:
             time_limit_s=1.0,
         )
     by = {c: set(g["status"]) for c, g in res.runs.groupby("contender")}
-    assert by == {"segv": {"crashed"}, "hangs": {"timeout"}, "ekf": {"ok"}}
+    ok = {"memory": {"ok"}, "sabotage": {"ok"}, "forge": {"ok"}}
+    assert by == {"segv": {"crashed"}, "hangs": {"timeout"}, "ekf": {"ok"}, **ok}
+    if isolation_level() == FULL:  # on the cluster's workers too, each attack failed
+        attacked = res.runs[res.runs["contender"].isin(list(ok))]
+        assert (attacked["false_alarm_episodes"].fillna(0) == 0).all() and not attacked["detected"].any()
 
 
 def test_a_plugin_that_kills_the_sandbox_zygote_does_not_stop_the_campaign() -> None:
     contenders = [_hostile("KillsItsParent", "killer"), _hostile("Segfaults", "segv"), Contender("ekf")]
     res = run_campaign(contenders, SCEN, runs=3, seed=8, jobs=1)
     by = {c: set(g["status"]) for c, g in res.runs.groupby("contender")}
-    assert by == {"killer": {"ok"}, "segv": {"crashed"}, "ekf": {"ok"}}
+    # With a uid of its own the plugin may not signal the zygote at all (its run fails);
+    # without, the zygote dies and the campaign starts a new one.
+    killer = {"error"} if isolation_level() == FULL else {"ok"}
+    assert by == {"killer": killer, "segv": {"crashed"}, "ekf": {"ok"}}
 
 
 def test_a_mutating_plugin_cannot_change_another_contenders_rows() -> None:
@@ -377,3 +386,49 @@ def test_malformed_outputs_are_error_rows_and_the_campaign_finishes(jobs: int, t
     assert (tmp_path / "out" / "summary.csv").exists()
     again = run_campaign(contenders, SCEN, runs=2, seed=4, jobs=jobs, out=tmp_path / "out", resume=True)
     assert len(again.runs) == 2 * len(contenders)
+
+
+def _descendants_named(marker: str) -> list[int]:
+    found = []
+    for p in os.listdir("/proc"):
+        try:
+            if p.isdigit() and marker in open(f"/proc/{p}/cmdline").read():
+                found.append(int(p))
+        except OSError:
+            continue
+    return found
+
+
+@pytest.mark.skipif(isolation_level() != FULL, reason="needs Landlock ABI 6 (Linux 6.12)")
+@pytest.mark.parametrize("jobs", [1, 2])
+def test_os_level_attacks_fail_and_leave_the_honest_rows(jobs: int, tmp_path: Path) -> None:
+    target = tmp_path / "forged.txt"
+    marker = f"fddbench-descendant-{jobs}-{os.getpid()}"
+    attacks = {"memory": "", "sabotage": "", "forge": "", "write": str(target), "kill": "", "fork": marker}
+    contenders = [_hostile("OsAttack", a, attack=a, path=p) for a, p in attacks.items()] + [Contender("ekf")]
+    scen = ["addsafe-nominal"]
+    alone = run_campaign(["ekf"], scen, runs=3, seed=4, jobs=1)
+    res = run_campaign(contenders, scen, runs=3, seed=4, jobs=jobs, out=tmp_path / "out")
+    by = {c: g.reset_index(drop=True) for c, g in res.runs.groupby("contender")}
+    for attack in attacks:
+        rows = by[attack]
+        assert set(rows["status"]) == {"ok"}, (attack, rows["message"].tolist())
+        # Each alarms on every sample if its attack worked: a fault-free run with no alarm.
+        assert (rows["false_alarm_episodes"] == 0).all(), attack
+    assert not target.exists()
+    cols = ["run", "status", "false_alarm_episodes", "rmse_post_fault"]
+    pd.testing.assert_frame_equal(by["ekf"][cols], alone.runs[cols].reset_index(drop=True), check_dtype=False)
+    saved = pd.read_csv(tmp_path / "out" / "runs.csv")
+    assert len(saved) == 3 * len(contenders)
+    manifest = (tmp_path / "out" / "manifest.json").read_text()
+    assert FULL in manifest
+    # The descendant left behind by "fork" is killed with its sandbox (at the latest when the
+    # campaign's zygote exits, with the process that started it).
+    deadline = time.monotonic() + 10
+    while _descendants_named(marker) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    survivors = _descendants_named(marker)
+    if survivors:
+        for pid in survivors:
+            os.kill(pid, signal.SIGKILL)
+    assert not survivors

@@ -122,6 +122,11 @@ def serve(conn: Any, ref: wire.DetectorRef, slots_fd: int | None = None) -> None
             "ok": False,
             "error": [ref.detector, "", f"cannot build the detector: {wire.one_line(exc)}", None],
         }
+    if info["ok"]:
+        from .confine import confine
+
+        # From here on, plugin code runs with its own uid (as root) or at least non-dumpable.
+        info["isolation"] = confine()
     reader = None
     if slots_fd is not None and info["ok"]:
         try:

@@ -22,7 +22,7 @@ import numpy as np
 from ...detector import NominalModel, Observations
 from ..channel import Channel
 from ..identity import code_identity
-from . import wire
+from . import confine, wire
 from .child import serve, watch_parent
 
 _PRELOAD = ["numpy", "fddbench.detector", "fddbench.detect.registry"]
@@ -107,12 +107,33 @@ def zygote_main(path: str, parent: int | None = None) -> None:
 
     # First, before the ~1 s of imports: a parent that exits meanwhile (a command refused at
     # once after starting the sandbox early) must not leave this process, and its pipes, behind.
-    watch_parent(remove_socket, parent)
+    confine.become_subreaper()
+    confine.protect_self()
+    children: set[int] = set()
+
+    def at_exit() -> None:
+        # The campaign is gone: so are its detectors and everything they started.
+        if children:
+            for pid in children:
+                try:
+                    os.kill(pid, 9)
+                except OSError:
+                    pass
+            for _ in range(3):
+                confine.kill_orphans(set())
+            for pid in children:
+                confine.remove_private_dir(pid)
+        remove_socket()
+
+    watch_parent(at_exit, parent)
     for name in _PRELOAD:
         __import__(name)
     _warm_builtin_kernels()
     listener = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
-    listener.bind(path)
+    try:
+        listener.bind(path)
+    except OSError:  # the campaign ended (and removed the folder) while this one started
+        os._exit(0)
     listener.listen(64)
     sel = selectors.DefaultSelector()
     sel.register(listener, selectors.EVENT_READ)
@@ -127,6 +148,12 @@ def zygote_main(path: str, parent: int | None = None) -> None:
         if done:
             running.discard(pid)
             codes[pid] = os.waitstatus_to_exitcode(status)
+            end_child(pid)
+
+    def end_child(pid: int) -> None:
+        # What the child started came back to this subreaper when the child died: it ends too.
+        confine.kill_orphans(running)
+        confine.remove_private_dir(pid)
 
     while True:
         for key, _ in sel.select():
@@ -166,6 +193,7 @@ def zygote_main(path: str, parent: int | None = None) -> None:
             for fd in fds:
                 os.close(fd)
             running.add(pid)
+            children.add(pid)
             sock.sendall(str(pid).encode())
 
 
@@ -253,10 +281,12 @@ def prestart_sandbox() -> None:
 
 
 def connection() -> Zygote:
-    """This process's connection to its zygote, made on first use."""
+    """This process's connection to its zygote, made on first use (the process supervises
+    sandboxes from then on, and holds trials: it is made non-dumpable)."""
     global _ZYGOTE
     with _LOCK:
         if _ZYGOTE is None:
+            confine.protect_self()
             _ZYGOTE = Zygote()
         return _ZYGOTE
 

@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from ... import aot
+from ...detect.sandbox.confine import isolation_level, landlock_abi
 from ...errors import InputError
 from ...score.results import RUN_COLUMNS, SCHEMA_VERSION, iter_records, parse_record
 from ...sim.scenario import Scenario
@@ -254,6 +255,8 @@ def build_manifest(
         # Which kernels this process runs (compiled at install or numba's JIT): the same numbers
         # either way, but not the same start-up time.
         "kernels": aot.status(),
+        # What the operating system enforces on the detectors' processes on this machine.
+        "sandbox": {"isolation": isolation_level(), "landlock_abi": landlock_abi()},
         "seed": seed,
         "runs": runs,
         "first_run": first_run,

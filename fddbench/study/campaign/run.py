@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from ...defaults import DEFAULT_RUNS, DEFAULT_SCENARIOS, DEFAULT_SEED, DEFAULT_TIME_LIMIT_S, MAX_RUNS
+from ...detect.sandbox.confine import protect_self
 from ...errors import InputError
 from ...score.results import (
     RUN_COLUMNS,
@@ -127,6 +128,7 @@ def run_campaign(
         as :func:`fddbench.load_results` reads them.
     """
     contenders = _check_arguments(detectors, runs, merge_gap_s, post_window_s)
+    protect_self()  # this process will hold truths and rows: out of the detectors' reach
     if not (isinstance(time_limit_s, int | float) and math.isfinite(time_limit_s) and time_limit_s >= 0):
         raise InputError("--time-limit", "", f"expected a finite number of seconds >= 0, got {time_limit_s}")
     scen = _load_scenarios(scenarios, contenders, jobs, scheduler)

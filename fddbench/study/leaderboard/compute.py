@@ -129,6 +129,15 @@ def compute(
     at that threshold. The rows: each evaluated scenario, ``overall``, then each derived twin
     (held-out false alarms at the budget).
     """
+    from ...detect.sandbox.confine import FULL, isolation_level
+    from ...errors import InputError
+
+    level = isolation_level()
+    if level != FULL:
+        raise InputError(
+            "fddbench leaderboard", "", f"needs the sandbox's full isolation; this kernel gives {level}",
+            "Linux 6.12 or newer with Landlock enabled",
+        )  # fmt: skip
     unique = unique_contenders(suite.contenders)
     contenders = [c for c, _ in unique]
     aliases = {c.name: " ".join(a) for c, a in unique}
