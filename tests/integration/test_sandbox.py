@@ -432,3 +432,32 @@ def test_os_level_attacks_fail_and_leave_the_honest_rows(jobs: int, tmp_path: Pa
         for pid in survivors:
             os.kill(pid, signal.SIGKILL)
     assert not survivors
+
+
+@pytest.mark.parametrize("where", ["import", "constructor"])
+def test_a_plugin_that_hangs_while_it_is_built_is_one_line(where: str, tmp_path: Path, monkeypatch) -> None:
+    from fddbench.detect.sandbox import supervisor
+
+    body = (
+        "import time\n"
+        "from dataclasses import dataclass\n"
+        "from fddbench.detector import Detector, DetectorOutput\n"
+        "@dataclass(frozen=True)\n"
+        "class T:\n"
+        "    k: float = 1.0\n"
+        + ("time.sleep(600)\n" if where == "import" else "")
+        + "class Slow(Detector):\n"
+        "    summary = 'hangs while built'\n"
+        "    Tuning = T\n"
+        "    def __init__(self, *a, **k):\n"
+        + ("        time.sleep(600)\n" if where == "constructor" else "")
+        + "        super().__init__(*a, **k)\n"
+        "    def run(self, obs, model):\n"
+        "        raise RuntimeError('never')\n"
+    )
+    (tmp_path / "slow.py").write_text(body)
+    monkeypatch.setattr(supervisor, "BUILD_TIME_LIMIT_S", 2.0)
+    t0 = time.monotonic()
+    with pytest.raises(SandboxError, match="import or constructor hangs"):
+        run_campaign([f"{tmp_path / 'slow.py'}:Slow"], SCEN, runs=1, jobs=1)
+    assert time.monotonic() - t0 < 30

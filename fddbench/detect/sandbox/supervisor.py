@@ -51,6 +51,11 @@ class Outcome:
     child_cpu_seconds: float = float("nan")
 
 
+#: Longest a detector's import and construction may take [s] (they run before its first trial,
+#: outside the per-run time limit): a plugin that hangs there is one line, not a hang.
+BUILD_TIME_LIMIT_S = 120.0
+
+
 class SandboxError(InputError):
     """The detector cannot be built (bad reference, tuning, key, or its constructor raised)."""
 
@@ -163,7 +168,14 @@ class Sandbox:
             self._pid = self._zygote.fork(self.ref, fds)
         theirs.close()
         self._conn = Channel(mine)
-        got = self._receive(None)
+        try:
+            got = self._receive(BUILD_TIME_LIMIT_S)
+        except TimeoutError:
+            self._stop()
+            raise SandboxError(
+                self.ref.detector, "", f"building the detector took longer than {BUILD_TIME_LIMIT_S:g} s "
+                "(its import or constructor hangs)",
+            ) from None  # fmt: skip
         if got is None:
             code = self._stop()
             raise SandboxError(
