@@ -461,3 +461,21 @@ def test_a_plugin_that_hangs_while_it_is_built_is_one_line(where: str, tmp_path:
     with pytest.raises(SandboxError, match="import or constructor hangs"):
         run_campaign([f"{tmp_path / 'slow.py'}:Slow"], SCEN, runs=1, jobs=1)
     assert time.monotonic() - t0 < 30
+
+
+def test_plugin_output_goes_to_a_bounded_log_not_the_terminal(tmp_path: Path) -> None:
+    import json
+
+    from fddbench.detect.sandbox.supervisor import MAX_LOG_BYTES
+
+    out = tmp_path / "o"
+    res = _cli("run", "-d", f"{HOSTILE}:Chatty", "-d", "ekf", "-s", "addsafe-nominal", "--runs", "2",
+               "--format", "json", "--quiet", "--out", str(out))  # fmt: skip
+    assert res.returncode == 0, res.stderr[-500:]
+    json.loads(res.stdout)  # the command's output is its JSON, nothing else
+    assert "chatty" not in res.stderr and len(res.stderr) < 2000
+    logs = list((out / "logs").iterdir())
+    assert len(logs) == 1 and logs[0].name.startswith("Chatty-")
+    text = logs[0].read_bytes()
+    assert b"chatty says hello" in text and b"output cut at" in text
+    assert len(text) <= MAX_LOG_BYTES + 100

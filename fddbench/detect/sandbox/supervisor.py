@@ -12,10 +12,12 @@ from __future__ import annotations
 import math
 import os
 import signal
+import sys
 import threading
 import time
 from collections import deque
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -49,6 +51,56 @@ class Outcome:
     #: CPU time of the child process since its previous output [s]: ``run`` and the sandbox's
     #: own work around it (receiving, reading, checking, packing), for the campaign benchmark.
     child_cpu_seconds: float = float("nan")
+
+
+#: Where the children's stdout and stderr go: a folder (a campaign's ``logs/``, one file per
+#: detector, each cut at :data:`MAX_LOG_BYTES`), or None: this process's stderr, cut likewise.
+LOG_DIR: Path | None = None
+#: Most bytes of a plugin's output kept per log file (or per child on stderr).
+MAX_LOG_BYTES = 1 << 20
+
+
+def log_name(ref: Any) -> str:
+    """The log file name of a detector reference: readable, and distinct per tuning/overrides."""
+    import hashlib
+    import re
+
+    key = repr((ref.detector, ref.tuning, tuple(ref.overrides)))
+    stem = re.sub(r"[^A-Za-z0-9_.=-]+", "_", Path(str(ref.detector).split(":")[-1]).name)[:40]
+    return f"{stem}-{hashlib.sha256(key.encode()).hexdigest()[:8]}.log"
+
+
+def _collect_output(fd: int, ref: Any) -> None:
+    """Read a child's output pipe in a daemon thread into its log (bounded); never the terminal's
+    stdout, so ``--format json`` and tables stay clean."""
+
+    def pump() -> None:
+        kept = 0
+        with os.fdopen(fd, "rb", buffering=0) as pipe:
+            while chunk := pipe.read(65536):
+                # Looked up per chunk: a child kept across campaigns writes to the current one's.
+                target = None if LOG_DIR is None else LOG_DIR / log_name(ref)
+                room = MAX_LOG_BYTES - (
+                    target.stat().st_size if target is not None and target.exists() else kept
+                )
+                if room <= 0:
+                    continue  # drained, not kept: a chatty plugin must not block on a full pipe
+                piece = chunk[:room]
+                if len(chunk) > room:
+                    piece += f"\n[fddbench: output cut at {MAX_LOG_BYTES} bytes]\n".encode()
+                kept += len(piece)
+                try:
+                    if target is None:
+                        sys.stderr.buffer.write(piece)
+                        sys.stderr.flush()
+                    else:
+                        target.parent.mkdir(parents=True, exist_ok=True)
+                        with target.open("ab") as fh:
+                            fh.write(piece)
+                except (OSError, ValueError, AttributeError):
+                    pass
+
+    threading.Thread(target=pump, name="fddbench-child-output", daemon=True).start()
 
 
 #: Longest a detector's import and construction may take [s] (they run before its first trial,
@@ -158,7 +210,8 @@ class Sandbox:
                 self._slots = shared_slots.TrialSlots()
             except OSError:  # no memory files here: every trial goes inline
                 self._slots = None
-        fds = [theirs.fileno()] + ([self._slots.child_fd] if self._slots is not None else [])
+        out_r, out_w = os.pipe()
+        fds = [theirs.fileno(), out_w] + ([self._slots.child_fd] if self._slots is not None else [])
         try:
             self._zygote = zygote.connection()
             self._pid = self._zygote.fork(self.ref, fds)
@@ -167,6 +220,8 @@ class Sandbox:
             self._zygote = zygote.connection()
             self._pid = self._zygote.fork(self.ref, fds)
         theirs.close()
+        os.close(out_w)
+        _collect_output(out_r, self.ref)
         self._conn = Channel(mine)
         try:
             got = self._receive(BUILD_TIME_LIMIT_S)

@@ -163,7 +163,7 @@ def zygote_main(path: str, parent: int | None = None) -> None:
                 sel.register(client, selectors.EVENT_READ)
                 continue
             try:
-                msg, fds, _, _ = socket.recv_fds(sock, 1 << 16, 2)
+                msg, fds, _, _ = socket.recv_fds(sock, 1 << 16, 3)
             except OSError:
                 msg, fds = b"", []
             if not msg:
@@ -186,7 +186,11 @@ def zygote_main(path: str, parent: int | None = None) -> None:
                     typing.cast(socket.socket, k.fileobj).close()
                 code = 0
                 try:
-                    serve(Channel(fds[0]), ref, fds[1] if len(fds) > 1 else None)
+                    # Descriptors: its socket, where its output goes, then its trial file.
+                    os.dup2(fds[1], 1)
+                    os.dup2(fds[1], 2)
+                    os.close(fds[1])
+                    serve(Channel(fds[0]), ref, fds[2] if len(fds) > 2 else None)
                 except BaseException:
                     code = 1
                 os._exit(code)
@@ -242,7 +246,8 @@ class Zygote:
         return path
 
     def fork(self, ref: wire.DetectorRef, fds: list[int]) -> int:
-        """Fork a child for ``ref``; ``fds``: its end of the socket, then its trial slots' file."""
+        """Fork a child for ``ref``; ``fds``: its end of the socket, the pipe its stdout and
+        stderr go to, then its trial slots' file."""
         import socket
 
         with self.lock:

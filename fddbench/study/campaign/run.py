@@ -145,6 +145,11 @@ def run_campaign(
     )
     out_dir = Path(out) if out is not None else None
     done: set[tuple[str, str, int]] = set()
+    from ...detect.sandbox import supervisor as sandbox_supervisor
+
+    # Plugins' stdout and stderr: logs/<detector>.log in the results folder (workers forked
+    # from now on inherit it), never the terminal's stdout; without a folder, stderr, cut.
+    sandbox_supervisor.LOG_DIR = None if out_dir is None else out_dir / "logs"
     if out_dir is not None:
         done = prepare_out(out_dir, manifest, resume, force)
         write_json_atomic(out_dir / "manifest.json", manifest)
