@@ -15,6 +15,7 @@ from .results import (
     Results,
     read_manifest,
     read_runs_frame,
+    verify_runs,
 )
 
 #: Columns holding true / false / empty.
@@ -22,7 +23,7 @@ BOOL_COLUMNS = ("detected", "isolated_correctly")
 #: Columns holding a few repeated labels.
 CATEGORY_COLUMNS = ("scenario", "contender", "detector", "tuning", "status", "fault_kind", "isolated_kind")
 #: Columns holding free text.
-TEXT_COLUMNS = ("message",)
+TEXT_COLUMNS = ("message", "row_digest")
 
 
 def _typed(frame: pd.DataFrame, int_columns: tuple[str, ...]) -> pd.DataFrame:
@@ -93,6 +94,7 @@ def load_results(path: str | Path) -> Results:
     runs = typed_runs(read_runs_frame(root / "runs.csv"))
     summary = typed_summary(pd.read_csv(root / "summary.csv", dtype=str, keep_default_na=False))
     manifest = read_manifest(root)
+    verify_runs(root, manifest)
     conf_path = root / "confusion.csv"
     confusion = None
     if conf_path.is_file():

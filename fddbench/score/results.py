@@ -25,7 +25,7 @@ Status = Literal["ok", "diverged", "error", "timeout", "crashed"]
 STATUSES: tuple[Status, ...] = typing.get_args(Status)
 
 #: Bump when columns are added, removed or change meaning.
-SCHEMA_VERSION = 5
+SCHEMA_VERSION = 6
 
 ID_COLUMNS = ("scenario", "contender", "detector", "tuning", "run", "seed", "status", "message")
 PARAMETER_COLUMNS = (
@@ -71,9 +71,12 @@ METRIC_COLUMNS = (
     "estimate_at_bound_share",
     "detector_s_per_sample",
 )
-RUN_COLUMNS = ID_COLUMNS + PARAMETER_COLUMNS + METRIC_COLUMNS
-#: Wall-clock measurements: the only columns that differ between identical campaigns.
+#: Last: the row's digest (:mod:`fddbench.score.digest`), keyed per campaign.
+RUN_COLUMNS = ID_COLUMNS + PARAMETER_COLUMNS + METRIC_COLUMNS + ("row_digest",)
+#: Wall-clock measurements: the only figures that differ between identical campaigns.
 TIMING_COLUMNS = ("detector_s_per_sample",)
+#: The columns that differ between identical campaigns: the timings and the keyed digest.
+VOLATILE_COLUMNS = (*TIMING_COLUMNS, "row_digest")
 
 
 def is_missing(v: Any) -> bool:
@@ -118,8 +121,8 @@ class RowWriter:
     dropped, so resuming never sees half a row.
     """
 
-    def __init__(self, path: Path, columns: tuple[str, ...] = RUN_COLUMNS) -> None:
-        self.path, self.columns = Path(path), columns
+    def __init__(self, path: Path, columns: tuple[str, ...] = RUN_COLUMNS, key: bytes | None = None) -> None:
+        self.path, self.columns, self.key = Path(path), columns, key
         repair_partial_line(self.path)
         new = not self.path.exists() or self.path.stat().st_size == 0
         self._fh = self.path.open("a", newline="")
@@ -131,8 +134,14 @@ class RowWriter:
 
     def write(self, rows: Iterable[dict[str, Any]]) -> None:
         """Append rows (missing keys are empty cells): flushed now, synced to disk within 1 s."""
+        from .digest import DIGEST_COLUMN, row_digest
+
+        sign = self.key is not None and self.columns[-1] == DIGEST_COLUMN
         for row in rows:
-            self._writer.writerow([_cell(row.get(c)) for c in self.columns])
+            cells = [_cell(row.get(c)) for c in self.columns]
+            if sign:
+                cells[-1] = row_digest(self.key, cells[:-1])  # type: ignore[arg-type]
+            self._writer.writerow(cells)
         self._sync()
 
     def _sync(self, force: bool = False) -> None:
@@ -175,6 +184,48 @@ def iter_records(path: Path) -> Iterator[tuple[int, bytes]]:
 def parse_record(raw: bytes) -> list[str]:
     """Cells of one raw record from :func:`iter_records`."""
     return next(csv.reader(io.StringIO(raw.decode("utf-8"), newline="")))
+
+
+def tampered_row(path: Path, key: bytes) -> tuple[int, list[str]] | None:
+    """The first row of ``runs.csv`` at ``path`` whose digest does not match its cells (its line
+    number and cells), or None when every row matches."""
+    from .digest import check_row
+
+    for i, (_, raw) in enumerate(iter_records(path), start=1):
+        if i == 1:
+            continue  # the header
+        cells = parse_record(raw)
+        if not check_row(key, cells):
+            return i, cells
+    return None
+
+
+def verify_runs(folder: Any, manifest: dict[str, Any]) -> None:
+    """Refuse (one line) a results folder whose ``runs.csv`` holds a row edited since it was
+    written; a folder whose key is not on this machine is left as it is.
+
+    Raises
+    ------
+    InputError
+        Naming the row (line, scenario, contender, run).
+    """
+    from pathlib import Path
+
+    from ..errors import InputError
+    from .digest import load_key
+
+    key = load_key(manifest.get("row_key_id"))
+    path = Path(folder) / "runs.csv"
+    if key is None or not path.exists():
+        return
+    bad = tampered_row(path, key)
+    if bad is not None:
+        line, cells = bad
+        what = f"{cells[0]} / {cells[1]} / run {cells[4]}" if len(cells) > 4 else "a short row"
+        raise InputError(
+            str(path), f"line {line}", f"row {what} does not match its digest: edited after it was written",
+            "the rows as the campaign wrote them: run it again into a new --out",
+        )  # fmt: skip
 
 
 def repair_partial_line(path: Path) -> None:
@@ -251,7 +302,12 @@ def write_json_atomic(path: Path, data: dict[str, Any]) -> None:
     os.replace(tmp, path)
 
 
-STRING_COLUMNS = (*tuple(c for c in ID_COLUMNS if c not in ("run", "seed")), "fault_kind", "isolated_kind")
+STRING_COLUMNS = (
+    *tuple(c for c in ID_COLUMNS if c not in ("run", "seed")),
+    "fault_kind",
+    "isolated_kind",
+    "row_digest",
+)
 
 
 def read_runs_frame(source: Any) -> Any:

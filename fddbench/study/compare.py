@@ -10,7 +10,7 @@ import numpy as np
 import pandas as pd
 
 from ..errors import InputError
-from ..score.results import read_manifest, read_runs_frame
+from ..score.results import read_manifest, read_runs_frame, verify_runs
 from ..score.stats import mcnemar_exact, paired_bootstrap
 
 NSD = "no significant difference at 95 %"
@@ -226,6 +226,7 @@ def load_result_folders(folders: list[Path]) -> tuple[pd.DataFrame, list[str], l
         if not (f / "runs.csv").exists() or not (f / "manifest.json").exists():
             raise InputError(str(f), "", "not a results folder (needs runs.csv and manifest.json)")
         m = read_manifest(f)
+        verify_runs(f, m)
         runs = read_runs_frame(f / "runs.csv")
         key = {
             "seed": m["seed"],

@@ -318,3 +318,27 @@ def test_suite_sizes_are_bounded(tmp_path: Path) -> None:
         (tmp_path / "suite.toml").write_text(text)
         with pytest.raises(InputError, match=key):
             load_suite(tmp_path / "suite.toml")
+
+
+def test_a_row_edited_by_hand_is_refused_by_resume_compare_and_load(tmp_path: Path) -> None:
+    import csv
+
+    from fddbench import compare_folders, load_results
+
+    out = tmp_path / "o"
+    run_campaign(["ekf"], NOMINAL, runs=3, seed=2, jobs=1, out=out)
+    assert load_results(out).runs["row_digest"].str.len().eq(32).all()
+    rows = list(csv.reader((out / "runs.csv").open()))
+    col = rows[0].index("false_alarm_episodes")
+    rows[2][col] = "7"  # a forged count for run 1
+    with (out / "runs.csv").open("w", newline="") as fh:
+        csv.writer(fh, lineterminator="\n").writerows(rows)
+    for attempt in (
+        lambda: run_campaign(["ekf"], NOMINAL, runs=4, seed=2, jobs=1, out=out, resume=True),
+        lambda: load_results(out),
+        lambda: compare_folders([out, out], tmp_path / "c"),
+    ):
+        with pytest.raises(InputError, match=r"line 3: row addsafe-nominal / ekf / run 1 does not match"):
+            attempt()
+    res = _cli("compare", str(out), str(out))
+    _one_line_exit_2(res, "does not match its digest")

@@ -16,7 +16,7 @@ import pytest
 import fddbench
 from fddbench import load_scenario
 from fddbench.errors import InputError
-from fddbench.score.results import RUN_COLUMNS, SCHEMA_VERSION, TIMING_COLUMNS, read_runs_frame
+from fddbench.score.results import RUN_COLUMNS, SCHEMA_VERSION, VOLATILE_COLUMNS, read_runs_frame
 from fddbench.study import campaign
 from fddbench.study.campaign import Contender, execute, executors, run_campaign
 
@@ -24,7 +24,7 @@ FIXTURES = Path(__file__).resolve().parents[1] / "fixtures" / "broken_detectors.
 
 
 def _same_rows(a: pd.DataFrame, b: pd.DataFrame) -> None:
-    cols = [c for c in RUN_COLUMNS if c not in TIMING_COLUMNS]
+    cols = [c for c in RUN_COLUMNS if c not in VOLATILE_COLUMNS]
     pd.testing.assert_frame_equal(a[cols].reset_index(drop=True), b[cols].reset_index(drop=True))
 
 
@@ -39,7 +39,7 @@ def test_rows_do_not_depend_on_jobs_and_match_the_files(tmp_path: Path) -> None:
     assert (
         manifest["complete"]
         and manifest["seed"] == 3
-        and manifest["fddbench_schema_version"] == SCHEMA_VERSION == 5
+        and manifest["fddbench_schema_version"] == SCHEMA_VERSION == 6
     )
     assert {c["label"] for c in manifest["contenders"]} == {"ekf", "aekf"}
     assert set(manifest["kernels"]) == {"_aot_filters", "_aot_plant"}

@@ -20,7 +20,7 @@ from typing import Any
 from ... import aot
 from ...detect.sandbox.confine import isolation_level, landlock_abi
 from ...errors import InputError
-from ...score.results import RUN_COLUMNS, SCHEMA_VERSION, iter_records, parse_record
+from ...score.results import RUN_COLUMNS, SCHEMA_VERSION, iter_records, parse_record, verify_runs
 from ...sim.scenario import Scenario
 from ...sim.toml_tables import read_text_file
 from .contenders import Contender
@@ -145,7 +145,9 @@ def prepare_out(
                 "(resume never deletes rows)",
                 f">= {old['runs']}",
             )
-        return _existing_keys(out_dir / "runs.csv", manifest)
+        keys = _existing_keys(out_dir / "runs.csv", manifest)
+        verify_runs(out_dir, old)  # a row edited since it was written is refused, not kept
+        return keys
     if non_empty and not force:
         raise InputError(
             str(out_dir), "", "--out is not empty", "--resume to continue it or --force to overwrite"

@@ -150,13 +150,15 @@ def run_campaign(
     # Plugins' stdout and stderr: logs/<detector>.log in the results folder (workers forked
     # from now on inherit it), never the terminal's stdout; without a folder, stderr, cut.
     sandbox_supervisor.LOG_DIR = None if out_dir is None else out_dir / "logs"
+    key = None
     if out_dir is not None:
+        manifest["row_key_id"], key = _row_key(out_dir, resume)
         done = prepare_out(out_dir, manifest, resume, force)
         write_json_atomic(out_dir / "manifest.json", manifest)
     settings = (time_limit_s, keep_indicators, merge_gap_s, post_window_s)
     tasks = _plan_tasks(scen, contenders, range(first_run, first_run + runs), seed, done, settings)
     del done
-    kept, indicators = _stream_rows(tasks, jobs, scheduler, out_dir, progress)
+    kept, indicators = _stream_rows(tasks, jobs, scheduler, out_dir, progress, key)
     order = _row_order([s.id for s in scen], [c.name for c in contenders], first_run, runs)
     frame = _final_frame(out_dir, kept, order)
     del kept
@@ -227,18 +229,42 @@ def _plan_tasks(
     return tasks
 
 
+def _row_key(out_dir: Path, resume: bool) -> tuple[str, bytes]:
+    """The key that signs this campaign's rows: the folder's own when resuming it, else new."""
+    import json
+
+    from ...score.digest import load_key, new_key
+
+    path = out_dir / "manifest.json"
+    if resume and path.exists():
+        try:
+            key_id = json.loads(path.read_text()).get("row_key_id")
+        except (OSError, ValueError, AttributeError):
+            key_id = None  # a corrupt manifest: prepare_out names it
+        if key_id:
+            key = load_key(key_id)
+            if key is None:
+                raise InputError(
+                    str(path), "row_key_id", "cannot resume: the key signing its rows is not on this machine",
+                    "resume where the campaign started, or a new --out",
+                )  # fmt: skip
+            return key_id, key
+    return new_key()
+
+
 def _stream_rows(
     tasks: list[Task],
     jobs: int | None,
     scheduler: str | None,
     out_dir: Path | None,
     progress: Callable[[int, int], None] | None,
+    row_key: bytes | None = None,
 ) -> tuple[list[dict[str, Any]], Indicators]:
     """Compute the tasks; rows go to ``runs.csv`` as they come (memory flat in the number of
     runs) or, without a folder, are returned. Kept indicator series are returned apart."""
     kept: list[dict[str, Any]] = []
     indicators: Indicators = {}
-    writer = RowWriter(out_dir / "runs.csv") if out_dir is not None else None
+    writer = RowWriter(out_dir / "runs.csv", key=row_key) if out_dir is not None else None
     try:
         for i, rows in enumerate(execute_all(tasks, jobs, scheduler), start=1):
             for r in rows:

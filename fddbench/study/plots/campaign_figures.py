@@ -9,7 +9,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
-from ...score.results import read_runs_frame
+from ...score.results import read_manifest, read_runs_frame, verify_runs
 from .common import FALSE_ALARM_COLOUR, contender_colours, legend_outside, save
 
 #: Column suffix -> (quantity unit, [(threshold, factor, unit), ...] largest first).
@@ -67,6 +67,8 @@ def plot_campaign(
     contender, detected runs coloured by their delay, missed runs as red crosses.
     """
     results_dir = Path(results_dir)
+    if (results_dir / "manifest.json").exists():  # a folder of fddbench's: its rows as written
+        verify_runs(results_dir, read_manifest(results_dir))
     runs = read_runs_frame(results_dir / "runs.csv")
     summary = pd.read_csv(results_dir / "summary.csv", dtype={"scenario": str, "contender": str})
     out = Path(out) if out is not None else results_dir / "figures"
