@@ -126,18 +126,7 @@ def simulate_reference(
     for k in range(n):
         x[3] = effects["connection"][k]
         X[k] = x
-        if effects["y_hold"][k] and k > 0:
-            y[k] = y[k - 1]
-        else:
-            y[k] = quantise(x[0] + noise[k] + effects["y_bias"][k], quant_step)
-        u_fcc = K * (x_cmd[k] - y[k])
-        u[k] = min(1.0, max(-1.0, u_fcc))
-        if np.isnan(effects["u_override"][k]):
-            uk = u_fcc + effects["u_offset"][k]
-        else:
-            uk = effects["u_override"][k]
-        uk = min(1.0, max(-1.0, uk))
-        ua[k] = uk
+        uk = sense_and_command(k, x[0], y, u, ua, x_cmd, noise, quant_step, K, effects)
         args = (
             uk,
             effects["mass"][k],
@@ -153,9 +142,42 @@ def simulate_reference(
             x = rk4_reference(x, h, *args)
             if effects["jammed"][k]:
                 x[1] = 0.0
-            # End stops at the deflection limit (inelastic): the rod stays at the stop.
-            if abs(x[0]) > stop:
-                x[0] = np.sign(x[0]) * stop
-                if x[1] * x[0] > 0.0:
-                    x[1] = 0.0
+            x[0], x[1] = end_stop(x[0], x[1], stop)
     return X, y, u, ua
+
+
+def sense_and_command(
+    k: int,
+    position: float,
+    y: np.ndarray,
+    u: np.ndarray,
+    ua: np.ndarray,
+    x_cmd: np.ndarray,
+    noise: np.ndarray,
+    quant_step: float,
+    K: float,
+    effects: dict[str, np.ndarray],
+) -> float:
+    """Sample ``k`` of the sensor and the computer for the sensor's noise-free ``position``:
+    fills ``y[k]``, ``u[k]`` and ``ua[k]`` and returns what the valve receives."""
+    if effects["y_hold"][k] and k > 0:
+        y[k] = y[k - 1]
+    else:
+        y[k] = quantise(position + noise[k] + effects["y_bias"][k], quant_step)
+    u_fcc = K * (x_cmd[k] - y[k])
+    u[k] = min(1.0, max(-1.0, u_fcc))
+    if np.isnan(effects["u_override"][k]):
+        uk = u_fcc + effects["u_offset"][k]
+    else:
+        uk = effects["u_override"][k]
+    ua[k] = uk = min(1.0, max(-1.0, uk))
+    return uk
+
+
+def end_stop(x: float, v: float, limit: float) -> tuple[float, float]:
+    """An inelastic stop at ``+-limit``: the position held there, no velocity into it."""
+    if abs(x) > limit:
+        x = float(np.sign(x)) * limit
+        if v * x > 0.0:
+            v = 0.0
+    return x, v

@@ -224,10 +224,25 @@ def _sample(
     X[k, 1] = x2
     X[k, 2] = x3
     X[k, 3] = x4
+    return sense_and_command(
+        k, x1, y, u, ua, x_cmd, noise, quant_step, K, u_offset, u_override, y_bias, y_hold
+    )
+
+
+@njit(cache=True, inline="always")
+def sense_and_command(
+    k, position, y, u, ua, x_cmd, noise, quant_step, K, u_offset, u_override, y_bias, y_hold
+):  # fmt: skip
+    """Sample ``k`` of the sensor and the computer, for the sensor's noise-free ``position``.
+
+    Records the reading ``y[k]`` (plus noise and a fault's bias, quantised; or held when the
+    sensor is stuck), the computer's command ``u[k]`` and what the valve gets ``ua[k]``, which
+    it returns. One rule for the matched and the realistic truth.
+    """
     if y_hold[k] and k > 0:
         v = y[k - 1]  # the sensor is stuck: it repeats its last reading
     else:
-        v = x1 + noise[k] + y_bias[k]
+        v = position + noise[k] + y_bias[k]
         if quant_step > 0.0:
             v = quant_step * math.floor(v / quant_step + 0.5)
     y[k] = v

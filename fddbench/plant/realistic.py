@@ -16,7 +16,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .kernels import _SIN_LIMIT, _accumulate, _constants_l, _end_stops, deflection
+from .kernels import _SIN_LIMIT, _accumulate, _constants_l, _end_stops, deflection, sense_and_command
 from .params import (
     P_R,
     T_BV,
@@ -117,20 +117,6 @@ def rhs_realistic(x1, x2, x3, sp, sv, q1, q2, z, x4, u, gain, ch_const, jammed, 
 
 
 @njit(cache=True, inline="always")
-def _limit(x, v, stop):
-    # An inelastic stop: position held at the limit, no velocity into it.
-    if x > stop:
-        x = stop
-        if v > 0.0:
-            v = 0.0
-    elif x < -stop:
-        x = -stop
-        if v < 0.0:
-            v = 0.0
-    return x, v
-
-
-@njit(cache=True, inline="always")
 def rk4_steps_realistic(s, x4, n, h, u, mass, gain, ch_const, p, jammed, leak_factor, supply, r):
     """``n`` RK4 steps of size ``h`` of the eight-state truth; ``s`` and the result are tuples."""
     c = _constants_l(p, mass, leak_factor)
@@ -162,9 +148,9 @@ def _advance(x1, x2, x3, sp, sv, q1, q2, z, a1, a2, a3, a4, a5, a6, a7, a8, h6, 
     x1, x2 = _end_stops(x1 + h6 * a1, x2 + h6 * a2, stop, jammed)
     x3 = x3 + h6 * a3
     if r[2]:
-        sp, sv = _limit(sp + h6 * a4, sv + h6 * a5, r[3])
+        sp, sv = _end_stops(sp + h6 * a4, sv + h6 * a5, r[3], False)
     if r[11]:
-        q1, q2 = _limit(q1 + h6 * a6, q2 + h6 * a7, stop)
+        q1, q2 = _end_stops(q1 + h6 * a6, q2 + h6 * a7, stop, False)
     else:
         q1, q2 = x1, x2
     z = z + h6 * a8 if r[15] else x1
@@ -184,26 +170,11 @@ def _sample_r(k, s, x4, X, H, y, u, ua, x_cmd, noise, quant_step, K, u_offset, u
     H[k, 2] = q1
     H[k, 3] = q2
     H[k, 4] = z
-    if y_hold[k] and k > 0:
-        v = y[k - 1]  # the sensor is stuck: it repeats its last reading
-    else:
-        pos = z if r[15] else x1
-        v = r[17] + r[16] * (pos + r[18] * pos * pos * pos) + noise[k] + y_bias[k]
-        if quant_step > 0.0:
-            v = quant_step * math.floor(v / quant_step + 0.5)
-    y[k] = v
-    uc = K * (x_cmd[k] - v)
-    u[k] = min(1.0, max(-1.0, uc))
-    if math.isnan(u_override[k]):
-        uk = uc + u_offset[k]
-    else:
-        uk = u_override[k]
-    if uk > 1.0:
-        uk = 1.0
-    elif uk < -1.0:
-        uk = -1.0
-    ua[k] = uk
-    return uk
+    pos = z if r[15] else x1
+    reading = r[17] + r[16] * (pos + r[18] * pos * pos * pos)  # the LVDT's errors
+    return sense_and_command(
+        k, reading, y, u, ua, x_cmd, noise, quant_step, K, u_offset, u_override, y_bias, y_hold
+    )
 
 
 @njit(cache=True)

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .actuator import quantise
+from .actuator import end_stop, sense_and_command
 from .aero import rod_force
 from .params import DEFLECTION_LIMIT_RAD, P_AP, P_B, P_CHD, P_E, P_L, P_PHIN, P_PS, P_R, P_VM, TruthDynamics
 
@@ -106,14 +106,6 @@ def lvdt_reading(position: float, truth: TruthDynamics, stroke_m: float) -> floa
     return lv.offset_m + (1.0 + lv.gain_error) * (position + lv.nonlinearity * position**3 / stroke_m**2)
 
 
-def _stop(x: float, v: float, limit: float) -> tuple[float, float]:
-    if abs(x) > limit:
-        x = float(np.sign(x)) * limit
-        if v * x > 0.0:
-            v = 0.0
-    return x, v
-
-
 def simulate_realistic_reference(
     s0: np.ndarray,
     n_sub: int,
@@ -148,18 +140,8 @@ def simulate_realistic_reference(
         conn = effects["connection"][k]
         X[k] = (s[0], s[1], s[2], conn)
         H[k] = s[3:]
-        if effects["y_hold"][k] and k > 0:
-            y[k] = y[k - 1]
-        else:
-            reading = lvdt_reading(s[7] if lag else s[0], truth, stroke)
-            y[k] = quantise(reading + noise[k] + effects["y_bias"][k], quant_step)
-        u_fcc = K * (x_cmd[k] - y[k])
-        u[k] = min(1.0, max(-1.0, u_fcc))
-        if np.isnan(effects["u_override"][k]):
-            uk = u_fcc + effects["u_offset"][k]
-        else:
-            uk = effects["u_override"][k]
-        ua[k] = uk = min(1.0, max(-1.0, uk))
+        reading = lvdt_reading(s[7] if lag else s[0], truth, stroke)
+        uk = sense_and_command(k, reading, y, u, ua, x_cmd, noise, quant_step, K, effects)
         jammed = bool(effects["jammed"][k])
         args = (conn, uk, effects["mass"][k], gain[k], ch_const[k], p, truth, m_rod, m_surface, jammed,
                 effects["leak_factor"][k], effects["supply"][k])  # fmt: skip
@@ -171,11 +153,11 @@ def simulate_realistic_reference(
             s = s + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
             if jammed:
                 s[1] = 0.0
-            s[0], s[1] = _stop(s[0], s[1], stop)
+            s[0], s[1] = end_stop(s[0], s[1], stop)
             if truth.servo_valve.enabled:
-                s[3], s[4] = _stop(s[3], s[4], truth.servo_valve.spool_limit)
+                s[3], s[4] = end_stop(s[3], s[4], truth.servo_valve.spool_limit)
             if truth.attachment.enabled:
-                s[5], s[6] = _stop(s[5], s[6], stop)
+                s[5], s[6] = end_stop(s[5], s[6], stop)
             else:
                 s[5], s[6] = s[0], s[1]
             if not lag:
