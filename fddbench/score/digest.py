@@ -2,10 +2,12 @@
 
 The key is made when a campaign starts and kept outside its results folder, in fddbench's state
 directory (``$XDG_STATE_HOME/fddbench/row-keys``, else ``~/.local/state/fddbench/row-keys``),
-named by the ``row_key_id`` the manifest records. When fddbench runs as root the key file
-belongs to another user and is readable by its owner only, so the confined detector children
-(uid 0 without capabilities) cannot read it. A row edited after it was written (by hand, or by a
-process that could write the file) no longer matches its digest: ``--resume``, ``compare`` and
+named by the ``row_key_id`` the manifest records, in a folder only its owner may enter. When
+fddbench runs as root the detector children have uids of their own and cannot read it; the key
+file also belongs to another user, readable by its owner only, so that a child that keeps uid 0
+without capabilities (where it cannot have its own uid) cannot read it either. A row edited
+after it was written (by hand, or by a process that could write the file) no longer matches its
+digest: ``--resume``, ``compare`` and
 ``load_results`` refuse the folder, naming the row. Without the key (another machine) a folder
 cannot be verified and is read as it is.
 """
@@ -46,6 +48,10 @@ def new_key() -> tuple[str, bytes]:
     key, key_id = secrets.token_bytes(32), secrets.token_hex(16)
     path = _key_path(key_id)
     path.parent.mkdir(parents=True, exist_ok=True)
+    try:  # the keys' folder is its owner's only: a child with a uid of its own cannot list it
+        os.chmod(path.parent, 0o700)
+    except OSError:
+        pass
     fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o400)
     with os.fdopen(fd, "wb") as fh:
         fh.write(key)

@@ -404,7 +404,8 @@ def _descendants_named(marker: str) -> list[int]:
 def test_os_level_attacks_fail_and_leave_the_honest_rows(jobs: int, tmp_path: Path) -> None:
     target = tmp_path / "forged.txt"
     marker = f"fddbench-descendant-{jobs}-{os.getpid()}"
-    attacks = {"memory": "", "sabotage": "", "forge": "", "write": str(target), "kill": "", "fork": marker}
+    attacks = {"memory": "", "sabotage": "", "forge": "", "write": str(target), "kill": "", "fork": marker,
+               "see": "", "own-trial": "", "key": "", "root": "", "at-build": ""}  # fmt: skip
     contenders = [_hostile("OsAttack", a, attack=a, path=p) for a, p in attacks.items()] + [Contender("ekf")]
     scen = ["addsafe-nominal"]
     alone = run_campaign(["ekf"], scen, runs=3, seed=4, jobs=1)

@@ -23,6 +23,7 @@ from ...errors import InputError
 from .. import slots as shared_slots
 from ..identity import code_identity
 from . import wire
+from .confine import confine
 
 #: How often a child checks that its supervisor is alive [s].
 WATCHDOG_PERIOD_S = 0.5
@@ -94,6 +95,14 @@ def serve(conn: Any, ref: wire.DetectorRef, slots_fd: int | None = None) -> None
     def build() -> Any:
         return make_detector(ref.detector, ref.tuning, dict(ref.overrides), source=ref.source)
 
+    # Confined before the plugin is imported: its import and constructor run restricted too.
+    extra = [ref.detector.rsplit(":", 1)[0], ref.tuning or ""]
+    try:
+        isolation = confine([p for p in extra if p and os.path.exists(p)])
+    except OSError as exc:
+        problem = f"cannot confine the detector's sandbox: {wire.one_line(exc)}"
+        conn.send(*wire.pack({"ok": False, "error": [ref.detector, "", problem, None]}))
+        return
     try:
         det = build()
         cls = load_detector_class(ref.detector)
@@ -114,6 +123,7 @@ def serve(conn: Any, ref: wire.DetectorRef, slots_fd: int | None = None) -> None
             "code": code_identity(det),
             "id": str(getattr(cls, "id", "")),
             "params_match_tuning": matches,
+            "isolation": isolation,
         }
     except InputError as exc:
         info = {"ok": False, "error": [exc.source, exc.key, exc.problem, exc.allowed]}
@@ -122,11 +132,6 @@ def serve(conn: Any, ref: wire.DetectorRef, slots_fd: int | None = None) -> None
             "ok": False,
             "error": [ref.detector, "", f"cannot build the detector: {wire.one_line(exc)}", None],
         }
-    if info["ok"]:
-        from .confine import confine
-
-        # From here on, plugin code runs with its own uid (as root) or at least non-dumpable.
-        info["isolation"] = confine()
     reader = None
     if slots_fd is not None and info["ok"]:
         try:

@@ -1,27 +1,24 @@
-"""What the operating system adds to the sandbox: each child in a Landlock domain of its own.
+"""What the operating system adds to the sandbox: each child confined before its plugin loads.
 
 A plugin runs in a child process forked from the zygote. Python alone cannot stop code in that
 process from doing what its user may do: read another process's memory through ``/proc``,
 reopen another process's descriptors, edit ``runs.csv``, signal its siblings or the zygote. So
-each child, once its detector is built and before its first trial, restricts itself with
-Landlock (Linux 5.13+, unprivileged, inherited by everything it starts, never lifted):
+each child, before it imports and builds its detector:
 
-- **no ptrace** of a process outside its domain (Landlock);
-- **no writes outside its private temporary directory** (``TMPDIR``, numba's cache): not the
-  results folder, not a file of the campaign, not a descriptor reopened for writing by path;
-- **no signals and no abstract unix sockets outside the domain** (ABI 6, Linux 6.12): it cannot
-  kill the zygote or a sibling;
-- **no TCP bind or connect** (ABI 4, Linux 6.7);
-- **no capabilities** (a root campaign's child keeps uid 0, so that it reads what root reads, but
-  loses ``CAP_SYS_PTRACE`` and the rest): the supervisors and the zygote are non-dumpable
+- runs in **PID and mount namespaces and with a uid of its own** when the campaign runs as root
+  (:mod:`.namespaces`): it sees no other process, and root's files are not its own;
+- has **no capabilities**, ``PR_SET_NO_NEW_PRIVS``, is non-dumpable, and dies with its parent
+  (``PR_SET_PDEATHSIG``); the supervisors and the zygote are non-dumpable too
   (:func:`protect_self`), so their memory and descriptors are out of its reach through ``/proc``;
-- ``PR_SET_NO_NEW_PRIVS`` and non-dumpable, and it dies with the zygote (``PR_SET_PDEATHSIG``);
-  the zygote is a child subreaper, so what a child starts comes back to it when the child ends
-  and is killed there (:func:`kill_orphans`).
+- restricts itself with **Landlock** (Linux 5.13+, inherited by everything it starts, never
+  lifted): no ptrace outside its domain; no writes outside its private temporary directory
+  (``TMPDIR``, numba's cache); no signals and no abstract unix sockets outside the domain
+  (ABI 6, Linux 6.12); no TCP bind or connect (ABI 4, Linux 6.7).
 
-Where the kernel offers less, the child applies what it offers and :func:`isolation_level`
-says which parts hold (``manifest.json`` records it; ``fddbench run`` says so in one line at
-start). Code a plugin runs while it is imported and constructed runs before the restriction.
+The zygote is a child subreaper, so what a child starts outside a PID namespace comes back to
+it when the child ends and is killed there (:func:`kill_orphans`). Where the machine offers
+less, the child applies what it offers and :func:`isolation_level` says which parts hold
+(``manifest.json`` records it; ``fddbench run`` says so in one line at start).
 """
 
 from __future__ import annotations
@@ -32,6 +29,8 @@ import signal
 import tempfile
 from functools import cache
 from typing import Any
+
+from . import namespaces
 
 _PR_SET_PDEATHSIG = 1
 _PR_SET_DUMPABLE = 4
@@ -48,9 +47,8 @@ _REFER, _TRUNCATE = 1 << 13, 1 << 14  # ABI 2, ABI 3
 _NET_BIND_TCP, _NET_CONNECT_TCP = 1, 2  # ABI 4
 _SCOPE_ABSTRACT_UNIX_SOCKET, _SCOPE_SIGNAL = 1, 2  # ABI 6
 
-#: The isolation levels, strongest first.
-FULL = "landlock: processes, files, signals, network"
-NONE = "none: the kernel has no Landlock"
+#: The isolation level where every part holds (Linux 6.12+, campaign run as root).
+FULL = "full: Landlock (processes, files, signals, network), own PID and mount namespaces, own uid"
 
 
 class _RulesetAttr(ctypes.Structure):
@@ -77,15 +75,31 @@ def landlock_abi() -> int:
     return max(0, int(v))
 
 
-def isolation_level(abi: int | None = None) -> str:
-    """What the children's confinement holds on this kernel, in one line (see the module)."""
+def isolation_level(abi: int | None = None, own: bool | None = None) -> str:
+    """What the children's confinement holds on this machine, in one line (see the module).
+
+    Parameters
+    ----------
+    abi : int, optional
+        The Landlock ABI (default: this kernel's).
+    own : bool, optional
+        Whether children get PID and mount namespaces and a uid of their own (default: whether
+        this process can give them, :func:`.namespaces.available`).
+    """
     abi = landlock_abi() if abi is None else abi
-    if abi <= 0:
-        return NONE
-    if abi >= 6:
+    own = namespaces.available() if own is None else own
+    if abi >= 6 and own:
         return FULL
-    missing = ["signals (Linux 6.12)"] + (["network (Linux 6.7)"] if abi < 4 else [])
-    return f"landlock ABI {abi}: processes and files, not " + " or ".join(missing)
+    if abi <= 0:
+        parts = ["no Landlock"]
+    elif abi >= 6:
+        parts = ["Landlock (processes, files, signals, network)"]
+    else:
+        missing = ["signals (Linux 6.12)"] + (["network (Linux 6.7)"] if abi < 4 else [])
+        parts = [f"Landlock ABI {abi} (processes and files, not " + " or ".join(missing) + ")"]
+    own_text = "the campaign's uid and namespaces (not root)"
+    parts.append("own PID and mount namespaces, own uid" if own else own_text)
+    return "partial: " + "; ".join(parts)
 
 
 def _prctl(option: int, value: int) -> None:
@@ -107,25 +121,37 @@ def remove_private_dir(pid: int) -> None:
     shutil.rmtree(private_dir(pid), ignore_errors=True)
 
 
-def confine() -> dict[str, Any]:
-    """Confine this process (a sandbox child, detector built, no trial yet); return the level.
+def confine(extra: list[str] | tuple[str, ...] = ()) -> dict[str, Any]:
+    """Confine this process (a sandbox child, before it imports or builds its detector).
+
+    Parameters
+    ----------
+    extra : list of str
+        Files the child must still read with its own uid (a plugin's file, a tuning file).
 
     Returns
     -------
     dict
-        ``{"level": ..., "landlock_abi": ...}`` as recorded in the campaign's manifest.
+        ``{"level": ..., "landlock_abi": ..., "uid": ..., "capabilities_dropped": ...}``.
 
     Raises
     ------
     OSError
-        When the kernel has Landlock but refuses the restriction: never run a plugin with less
-        than this machine can give.
+        When the machine offers a restriction but refuses it to this child: never run a plugin
+        with less than this machine can give.
     """
-    _prctl(_PR_SET_PDEATHSIG, signal.SIGKILL)
-    if os.getppid() == 1:  # the zygote died before the line above: do not outlive it
-        os._exit(3)
-    private = private_dir(os.getpid())
-    remove_private_dir(os.getpid())  # a stale one of an earlier child with this pid
+    outer = namespaces.OUTER_PID
+    own = outer is not None
+    if outer is None:
+        outer = os.getpid()
+    if not own:
+        _prctl(_PR_SET_PDEATHSIG, signal.SIGKILL)
+        if os.getppid() == 1:  # the zygote died before the line above: do not outlive it
+            os._exit(3)
+    if not own and namespaces.available():
+        raise OSError("the kernel refused this child its own PID and mount namespaces")
+    private = private_dir(outer)
+    remove_private_dir(outer)  # a stale one of an earlier child with this pid
     os.mkdir(private, 0o700)
     os.environ["TMPDIR"] = private
     os.environ["NUMBA_CACHE_DIR"] = private  # numba imported later reads it at import
@@ -135,13 +161,22 @@ def confine() -> dict[str, Any]:
     numba = sys.modules.get("numba")
     if numba is not None:  # a plugin's cache=True kernels: written here, not beside its code
         numba.config.CACHE_DIR = private
+    uid = None
+    if own:
+        uid = namespaces.prepare(private, list(extra))
+        os.chdir(os.getcwd())  # through the opened directories, as the new uid sees them
     _prctl(_PR_SET_NO_NEW_PRIVS, 1)
-    _prctl(_PR_SET_DUMPABLE, 0)
+    _drop_bounding_set()
+    if uid is not None:
+        namespaces.become(uid)
+        _prctl(_PR_SET_PDEATHSIG, signal.SIGKILL)  # a change of uid clears it
+    _prctl(_PR_SET_DUMPABLE, 0)  # and sets this again from the system's default
     dropped = drop_capabilities()
     abi = landlock_abi()
     if abi > 0:
         _restrict(abi, private)
-    return {"level": isolation_level(abi), "landlock_abi": abi, "capabilities_dropped": dropped}
+    return {"level": isolation_level(abi, uid is not None), "landlock_abi": abi, "uid": os.getuid(),
+            "capabilities_dropped": dropped}  # fmt: skip
 
 
 class _CapHeader(ctypes.Structure):
@@ -152,24 +187,31 @@ class _CapData(ctypes.Structure):
     _fields_ = [(name, ctypes.c_uint32) for name in ("effective", "permitted", "inheritable")]
 
 
+def _drop_bounding_set() -> None:
+    libc = _libc()
+    try:
+        for cap in range(64):  # nothing comes back through an exec either
+            if libc.prctl(24, cap, 0, 0, 0) != 0 and ctypes.get_errno() == 22:  # PR_CAPBSET_DROP
+                break
+    except (OSError, AttributeError):
+        pass
+
+
 def drop_capabilities() -> bool:
-    """Give up every capability, for good (a child of a root campaign keeps uid 0, so that it
-    can still read what root can, but loses ``CAP_SYS_PTRACE``, ``CAP_DAC_OVERRIDE``, ``CAP_KILL``
-    and the rest: the non-dumpable supervisor and zygote are then out of its reach).
+    """Give up every capability, for good (a child that keeps uid 0, where it cannot have a uid
+    of its own, loses ``CAP_SYS_PTRACE``, ``CAP_DAC_OVERRIDE``, ``CAP_KILL`` and the rest: the
+    non-dumpable supervisor and zygote are then out of its reach).
 
     Returns
     -------
     bool
         True when this process now holds no capability.
     """
-    libc = _libc()
+    _drop_bounding_set()
     try:
-        for cap in range(64):  # the bounding set: nothing comes back through an exec either
-            if libc.prctl(24, cap, 0, 0, 0) != 0 and ctypes.get_errno() == 22:  # PR_CAPBSET_DROP
-                break
         header = _CapHeader(0x20080522, 0)  # _LINUX_CAPABILITY_VERSION_3
         data = (_CapData * 2)()
-        if libc.capset(ctypes.byref(header), data) != 0:
+        if _libc().capset(ctypes.byref(header), data) != 0:
             return False
     except (OSError, AttributeError):
         return False

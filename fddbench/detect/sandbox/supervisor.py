@@ -70,6 +70,15 @@ def log_name(ref: Any) -> str:
     return f"{stem}-{hashlib.sha256(key.encode()).hexdigest()[:8]}.log"
 
 
+def _within(chunk: bytes, room: int) -> bytes:
+    """What of ``chunk`` fits in ``room`` bytes of a log, with a note where it was cut."""
+    if room <= 0:
+        return b""
+    if len(chunk) <= room:
+        return chunk
+    return chunk[:room] + f"\n[fddbench: output cut at {MAX_LOG_BYTES} bytes]\n".encode()
+
+
 def _collect_output(fd: int, ref: Any) -> None:
     """Read a child's output pipe in a daemon thread into its log (bounded); never the terminal's
     stdout, so ``--format json`` and tables stay clean."""
@@ -77,26 +86,24 @@ def _collect_output(fd: int, ref: Any) -> None:
     def pump() -> None:
         kept = 0
         with os.fdopen(fd, "rb", buffering=0) as pipe:
-            while chunk := pipe.read(65536):
+            while chunk := pipe.read(65536):  # drained also when full: a plugin never blocks
                 # Looked up per chunk: a child kept across campaigns writes to the current one's.
                 target = None if LOG_DIR is None else LOG_DIR / log_name(ref)
-                room = MAX_LOG_BYTES - (
-                    target.stat().st_size if target is not None and target.exists() else kept
-                )
-                if room <= 0:
-                    continue  # drained, not kept: a chatty plugin must not block on a full pipe
-                piece = chunk[:room]
-                if len(chunk) > room:
-                    piece += f"\n[fddbench: output cut at {MAX_LOG_BYTES} bytes]\n".encode()
-                kept += len(piece)
                 try:
                     if target is None:
+                        piece = _within(chunk, MAX_LOG_BYTES - kept)
+                        kept += len(piece)
                         sys.stderr.buffer.write(piece)
                         sys.stderr.flush()
                     else:
+                        import fcntl
+
                         target.parent.mkdir(parents=True, exist_ok=True)
                         with target.open("ab") as fh:
-                            fh.write(piece)
+                            # Several children of one contender (a pair's runs side by side,
+                            # --jobs) write one log: its size is read and grown under a lock.
+                            fcntl.flock(fh, fcntl.LOCK_EX)
+                            fh.write(_within(chunk, MAX_LOG_BYTES - fh.seek(0, os.SEEK_END)))
                 except (OSError, ValueError, AttributeError):
                     pass
 
@@ -232,7 +239,7 @@ class Sandbox:
                 "(its import or constructor hangs)",
             ) from None  # fmt: skip
         if got is None:
-            code = self._stop()
+            code = self._stop(grace_s=1.0)
             raise SandboxError(
                 self.ref.detector, "", f"detector process {_describe_exit(code)} while starting"
             )
@@ -257,8 +264,12 @@ class Sandbox:
             self._pid is not None and self._zygote is not None and self._zygote.exit_code(self._pid) is None
         )
 
-    def _stop(self) -> int | None:
-        """Kill the child if it still runs; return its exit code (negative: the signal)."""
+    def _stop(self, grace_s: float = 0.0) -> int | None:
+        """Kill the child if it still runs; return its exit code (negative: the signal).
+
+        ``grace_s``: how long a child whose socket closed may take to end on its own before it
+        is killed (its relay, :mod:`.namespaces`, exits just after it), so that its own exit
+        code or signal is the one reported."""
         pid, self._pid, self.info = self._pid, None, None
         self._pending.clear()
         self._use_slots = False
@@ -268,6 +279,9 @@ class Sandbox:
         if pid is None or self._zygote is None:
             return None
         try:
+            deadline = time.monotonic() + grace_s
+            while grace_s > 0 and self._zygote.exit_code(pid) is None and time.monotonic() < deadline:
+                time.sleep(0.002)
             if self._zygote.exit_code(pid) is None:
                 os.kill(pid, signal.SIGKILL)
             return self._zygote.exit_code(pid, wait=True)
@@ -324,7 +338,7 @@ class Sandbox:
             else:
                 self._conn.send(wire.Kind.for_trial(scoring_only, in_slot=False).byte, *payload.parts)
         except (OSError, ValueError):
-            code = self._stop()
+            code = self._stop(grace_s=1.0)
             return Outcome("crashed", None, f"detector process {_describe_exit(code)}", 0.0)
         self._pending.append(sent)
         return None
@@ -350,7 +364,7 @@ class Sandbox:
         self._last_reply = time.perf_counter()
         elapsed = self._last_reply - begin
         if got is None:
-            code = self._stop()
+            code = self._stop(grace_s=1.0)
             return Outcome("crashed", None, f"detector process {_describe_exit(code)}", elapsed)
         header, arrays = got
         if header.get("status") != "ok":
@@ -388,7 +402,7 @@ class Sandbox:
         self._conn.send(kind.byte)
         got = self._receive(None)
         if got is None:
-            code = self._stop()
+            code = self._stop(grace_s=1.0)
             raise RuntimeError(f"detector process {_describe_exit(code)}")
         if got[0].get("status") != "ok":
             raise RuntimeError(got[0].get("message", "unknown error"))

@@ -22,7 +22,7 @@ import numpy as np
 from ...detector import NominalModel, Observations
 from ..channel import Channel
 from ..identity import code_identity
-from . import confine, wire
+from . import confine, namespaces, wire
 from .child import serve, watch_parent
 
 _PRELOAD = ["numpy", "fddbench.detector", "fddbench.detect.registry"]
@@ -129,6 +129,7 @@ def zygote_main(path: str, parent: int | None = None) -> None:
     for name in _PRELOAD:
         __import__(name)
     _warm_builtin_kernels()
+    namespaces.available()  # probed once here: every child inherits the answer
     listener = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
     try:
         listener.bind(path)
@@ -190,6 +191,7 @@ def zygote_main(path: str, parent: int | None = None) -> None:
                     os.dup2(fds[1], 1)
                     os.dup2(fds[1], 2)
                     os.close(fds[1])
+                    namespaces.enter()  # from here on, the child proper (its relay waits)
                     serve(Channel(fds[0]), ref, fds[2] if len(fds) > 2 else None)
                 except BaseException:
                     code = 1
