@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import errno
 import sys
 
 import typer
@@ -41,6 +42,9 @@ def _root(
     """Benchmark harness for model-based fault detection of flight-control actuators."""
 
 
+_WRITE_ERRNOS = (errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EFBIG)
+
+
 def main() -> None:
     """Entry point: bad input is one line on stderr and exit code 2, never a traceback."""
     from . import (  # noqa: F401  (registers the commands)
@@ -75,4 +79,11 @@ def main() -> None:
     except typer.Abort:
         print("aborted", file=sys.stderr)
         sys.exit(130)
+    except OSError as err:
+        if err.errno not in _WRITE_ERRNOS:
+            raise
+        # A full disk (or quota, or read-only filesystem) wherever it strikes: one line.
+        where = f"{err.filename}: " if err.filename else ""
+        print(f"error: {where}cannot write: {err.strerror}; what was written before is kept", file=sys.stderr)
+        sys.exit(2)
     sys.exit(code if isinstance(code, int) else 0)

@@ -288,18 +288,33 @@ def rows_to_csv(rows: Iterable[dict[str, Any]], columns: tuple[str, ...]) -> str
 def write_csv_atomic(path: Path, rows: Iterable[dict[str, Any]], columns: tuple[str, ...]) -> None:
     """Write a whole CSV through a temporary file and rename, so readers never see half of it."""
     tmp = Path(path).with_suffix(".csv.tmp")
-    with tmp.open("w", newline="") as fh:
-        fh.write(rows_to_csv(rows, columns))
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
+    try:
+        with tmp.open("w", newline="") as fh:
+            fh.write(rows_to_csv(rows, columns))
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except OSError as exc:
+        raise _named(exc, tmp, path) from None
 
 
 def write_json_atomic(path: Path, data: dict[str, Any]) -> None:
     """Write JSON through a temporary file and rename."""
     tmp = Path(path).with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(data, indent=2, sort_keys=False, default=str) + "\n")
-    os.replace(tmp, path)
+    try:
+        tmp.write_text(json.dumps(data, indent=2, sort_keys=False, default=str) + "\n")
+        os.replace(tmp, path)
+    except OSError as exc:
+        raise _named(exc, tmp, path) from None
+
+
+def _named(exc: OSError, tmp: Path, path: Path) -> OSError:
+    """The error of a failed atomic write, naming the file meant (the old one stays whole)."""
+    try:
+        tmp.unlink()
+    except OSError:
+        pass
+    return OSError(exc.errno, exc.strerror, str(path))
 
 
 STRING_COLUMNS = (

@@ -342,3 +342,46 @@ def test_a_row_edited_by_hand_is_refused_by_resume_compare_and_load(tmp_path: Pa
             attempt()
     res = _cli("compare", str(out), str(out))
     _one_line_exit_2(res, "does not match its digest")
+
+
+@pytest.fixture
+def small_disk(tmp_path: Path):
+    """A 256 kB filesystem with 16 kB left (a tmpfs: needs root, as CI runs)."""
+    import os
+    import shutil
+
+    disk = tmp_path / "disk"
+    disk.mkdir()
+    if os.geteuid() != 0 or shutil.which("mount") is None:
+        pytest.skip("mounting a small filesystem needs root")
+    made = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=256k", "tmpfs", str(disk)], check=False)
+    if made.returncode != 0:
+        pytest.skip("this machine does not let root mount a tmpfs")
+    st = os.statvfs(disk)
+    (disk / "filler").write_bytes(b"0" * (st.f_bavail * st.f_frsize - 16384))
+    try:
+        yield disk
+    finally:
+        subprocess.run(["umount", "-l", str(disk)], check=False)
+
+
+def test_a_full_disk_is_one_line_and_resume_completes_the_rows(small_disk: Path) -> None:
+    out = small_disk / "out"
+    args = ("run", "-d", "ekf", "-s", "addsafe-nominal", "--runs", "60", "--out", str(out), "--quiet")
+    t0 = time.monotonic()
+    _one_line_exit_2(_cli(*args), f"{out / 'runs.csv'}: cannot write", "No space left", "--resume")
+    kept = pd.read_csv(out / "runs.csv")
+    assert 0 < len(kept) < 60
+    # The manifest cannot be rewritten either: one line, naming it.
+    _one_line_exit_2(_cli(*args, "--resume"), "cannot write", "No space left")
+    assert time.monotonic() - t0 < 60
+    (small_disk / "filler").unlink()
+    done = _cli(*args, "--resume")
+    assert done.returncode == 0, done.stderr
+    rows = pd.read_csv(out / "runs.csv")
+    assert len(rows) == 60 and sorted(rows["run"]) == list(range(60))
+    # The rows written whole before the disk filled are kept as they were (the last line may
+    # have been cut mid-row: resume computes that run again).
+    whole = kept.iloc[:-1].sort_values("run").reset_index(drop=True)
+    again = rows[rows["run"].isin(whole["run"])].sort_values("run").reset_index(drop=True)
+    pd.testing.assert_frame_equal(again, whole, check_dtype=False)

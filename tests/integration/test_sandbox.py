@@ -71,21 +71,17 @@ def test_crashing_plugins_are_rows_and_honest_rows_are_kept(jobs: int) -> None:
     )
 
 
-@pytest.mark.slow  # starts a Dask LocalCluster (~9 s)
-def test_crashing_plugin_on_a_dask_cluster_is_a_row(tmp_path: Path) -> None:
-    distributed = pytest.importorskip("distributed")
-    with distributed.LocalCluster(
-        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
-    ) as cluster:
-        attacks = [_hostile("OsAttack", a, attack=a) for a in ("memory", "sabotage", "forge")]
-        res = run_campaign(
-            [_hostile("Segfaults", "segv"), _hostile("Hangs", "hangs"), *attacks, Contender("ekf")],
-            SCEN,
-            runs=2,
-            seed=4,
-            scheduler=cluster.scheduler_address,
-            time_limit_s=1.0,
-        )
+@pytest.mark.slow  # on the module's Dask LocalCluster
+def test_crashing_plugin_on_a_dask_cluster_is_a_row(dask_scheduler: str) -> None:
+    attacks = [_hostile("OsAttack", a, attack=a) for a in ("memory", "sabotage", "forge")]
+    res = run_campaign(
+        [_hostile("Segfaults", "segv"), _hostile("Hangs", "hangs"), *attacks, Contender("ekf")],
+        SCEN,
+        runs=2,
+        seed=4,
+        scheduler=dask_scheduler,
+        time_limit_s=1.0,
+    )
     by = {c: set(g["status"]) for c, g in res.runs.groupby("contender")}
     ok = {"memory": {"ok"}, "sabotage": {"ok"}, "forge": {"ok"}}
     assert by == {"segv": {"crashed"}, "hangs": {"timeout"}, "ekf": {"ok"}, **ok}
@@ -357,6 +353,26 @@ def test_campaign_rows_are_the_same_through_shared_slots_or_the_socket(monkeypat
     pd.testing.assert_frame_equal(shared[1], inline)
 
 
+@pytest.fixture(scope="module")
+def dask_scheduler():
+    """A Dask LocalCluster's address, shared by this module's cluster variants (~9 s to start)."""
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+    ) as cluster:
+        yield cluster.scheduler_address
+
+
+#: Where a campaign runs: in this process, on two local workers, on a Dask cluster (slow).
+WHERE = [1, 2, pytest.param("dask", marks=pytest.mark.slow)]
+
+
+def _where(where: int | str, request: pytest.FixtureRequest) -> dict:
+    if where == "dask":
+        return {"scheduler": request.getfixturevalue("dask_scheduler")}
+    return {"jobs": where}
+
+
 MALFORMED = {
     "wide-alarm": "alarm has shape",
     "nan-float-alarm": "alarm has dtype float64, expected bool",
@@ -368,11 +384,12 @@ MALFORMED = {
 }
 
 
-@pytest.mark.parametrize("jobs", [1, 2])
-def test_malformed_outputs_are_error_rows_and_the_campaign_finishes(jobs: int, tmp_path: Path) -> None:
+@pytest.mark.parametrize("where", WHERE)
+def test_malformed_outputs_are_error_rows_and_the_campaign_finishes(where, tmp_path: Path, request) -> None:
     contenders = [_hostile("BadOutput", form, form=form) for form in MALFORMED] + [Contender("ekf")]
     alone = run_campaign(["ekf"], SCEN, runs=2, seed=4, jobs=1)
-    res = run_campaign(contenders, SCEN, runs=2, seed=4, jobs=jobs, out=tmp_path / "out")
+    at = _where(where, request)
+    res = run_campaign(contenders, SCEN, runs=2, seed=4, out=tmp_path / "out", **at)
     by = {c: g.reset_index(drop=True) for c, g in res.runs.groupby("contender")}
     for form, words in MALFORMED.items():
         rows = by[form]
@@ -384,7 +401,7 @@ def test_malformed_outputs_are_error_rows_and_the_campaign_finishes(jobs: int, t
     # Every row written, the summary made, and the folder can be resumed (nothing left to do).
     assert len(pd.read_csv(tmp_path / "out" / "runs.csv")) == 2 * len(contenders)
     assert (tmp_path / "out" / "summary.csv").exists()
-    again = run_campaign(contenders, SCEN, runs=2, seed=4, jobs=jobs, out=tmp_path / "out", resume=True)
+    again = run_campaign(contenders, SCEN, runs=2, seed=4, out=tmp_path / "out", resume=True, **at)
     assert len(again.runs) == 2 * len(contenders)
 
 
@@ -400,16 +417,16 @@ def _descendants_named(marker: str) -> list[int]:
 
 
 @pytest.mark.skipif(isolation_level() != FULL, reason="needs Landlock ABI 6 (Linux 6.12)")
-@pytest.mark.parametrize("jobs", [1, 2])
-def test_os_level_attacks_fail_and_leave_the_honest_rows(jobs: int, tmp_path: Path) -> None:
+@pytest.mark.parametrize("where", WHERE)
+def test_os_level_attacks_fail_and_leave_the_honest_rows(where, tmp_path: Path, request) -> None:
     target = tmp_path / "forged.txt"
-    marker = f"fddbench-descendant-{jobs}-{os.getpid()}"
+    marker = f"fddbench-descendant-{where}-{os.getpid()}"
     attacks = {"memory": "", "sabotage": "", "forge": "", "write": str(target), "kill": "", "fork": marker,
                "see": "", "own-trial": "", "key": "", "root": "", "at-build": ""}  # fmt: skip
     contenders = [_hostile("OsAttack", a, attack=a, path=p) for a, p in attacks.items()] + [Contender("ekf")]
     scen = ["addsafe-nominal"]
     alone = run_campaign(["ekf"], scen, runs=3, seed=4, jobs=1)
-    res = run_campaign(contenders, scen, runs=3, seed=4, jobs=jobs, out=tmp_path / "out")
+    res = run_campaign(contenders, scen, runs=3, seed=4, out=tmp_path / "out", **_where(where, request))
     by = {c: g.reset_index(drop=True) for c, g in res.runs.groupby("contender")}
     for attack in attacks:
         rows = by[attack]
@@ -464,14 +481,16 @@ def test_a_plugin_that_hangs_while_it_is_built_is_one_line(where: str, tmp_path:
     assert time.monotonic() - t0 < 30
 
 
-def test_plugin_output_goes_to_a_bounded_log_not_the_terminal(tmp_path: Path) -> None:
+@pytest.mark.parametrize("where", [1, pytest.param("dask", marks=pytest.mark.slow)])
+def test_plugin_output_goes_to_a_bounded_log_not_the_terminal(where, tmp_path: Path, request) -> None:
     import json
 
     from fddbench.detect.sandbox.supervisor import MAX_LOG_BYTES
 
     out = tmp_path / "o"
+    at = ["--scheduler", request.getfixturevalue("dask_scheduler")] if where == "dask" else []
     res = _cli("run", "-d", f"{HOSTILE}:Chatty", "-d", "ekf", "-s", "addsafe-nominal", "--runs", "2",
-               "--format", "json", "--quiet", "--out", str(out))  # fmt: skip
+               "--format", "json", "--quiet", "--out", str(out), *at)  # fmt: skip
     assert res.returncode == 0, res.stderr[-500:]
     json.loads(res.stdout)  # the command's output is its JSON, nothing else
     assert "chatty" not in res.stderr and len(res.stderr) < 2000

@@ -157,6 +157,18 @@ def _import_summary_modules() -> None:
     stats._scipy_stats()
 
 
+def _execute_on_worker(unit: tuple[Task, ...], log_dir: str | None) -> list[list[dict[str, Any]]]:
+    """A unit's rows on a Dask worker; plugins' output goes to the campaign's logs when the
+    worker sees its results folder (a shared filesystem), else to the worker's stderr."""
+    from pathlib import Path
+
+    from ...detect.sandbox import supervisor
+
+    logs = None if log_dir is None else Path(log_dir)
+    supervisor.LOG_DIR = logs if logs is not None and logs.parent.is_dir() else None
+    return execute_tasks(unit)
+
+
 def _execute_dask(tasks: list[Task], scheduler: str) -> Iterable[list[dict[str, Any]]]:
     try:
         from distributed import Client
@@ -177,6 +189,9 @@ def _execute_dask(tasks: list[Task], scheduler: str) -> Iterable[list[dict[str, 
         raise InputError(
             "--scheduler", scheduler, f"bad scheduler address ({exc})", "tcp://HOST:PORT"
         ) from None
+    from ...detect.sandbox import supervisor
+
+    log_dir = None if supervisor.LOG_DIR is None else str(supervisor.LOG_DIR)
     with client:
         # As many in flight as the cluster has threads (times IN_FLIGHT_PER_WORKER), topped up
         # as tasks finish: the scheduler and this process hold a bounded number of results.
@@ -189,7 +204,7 @@ def _execute_dask(tasks: list[Task], scheduler: str) -> Iterable[list[dict[str, 
             unit = next(queue, None)
             if unit is None:
                 return None
-            fut = client.submit(execute_tasks, unit, pure=False)
+            fut = client.submit(_execute_on_worker, unit, log_dir, pure=False)
             index[fut.key] = unit
             return fut
 

@@ -282,7 +282,10 @@ def _stream_rows(
                 progress(i, len(tasks))
     finally:
         if writer is not None:
-            writer.close()
+            try:
+                writer.close()
+            except OSError as exc:  # the last flush on a full disk: the same one line
+                raise write_error(Path(out_dir or ".") / "runs.csv", exc) from None
     return kept, indicators
 
 
