@@ -73,7 +73,7 @@ def run_command(
 
     if isolation_level() != FULL:  # one line, so nobody takes a weaker sandbox for the full one
         typer.echo(
-            f"note: sandbox isolation on this kernel: {isolation_level()} (see docs/sandbox.md)", err=True
+            f"note: sandbox isolation on this machine: {isolation_level()} (see docs/sandbox.md)", err=True
         )
     progress = Progress("runs", quiet)
     try:

@@ -30,6 +30,26 @@ def _cli(*args: str, **kw) -> subprocess.CompletedProcess:
     )
 
 
+@pytest.fixture(scope="module")
+def dask_scheduler():
+    """A Dask LocalCluster's address, shared by this module's cluster variants (~9 s to start)."""
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+    ) as cluster:
+        yield cluster.scheduler_address
+
+
+#: Where a campaign runs: in this process, on two local workers, on a Dask cluster (slow).
+WHERE = [1, 2, pytest.param("dask", marks=pytest.mark.slow)]
+
+
+def _where(where: int | str, request: pytest.FixtureRequest) -> dict:
+    if where == "dask":
+        return {"scheduler": request.getfixturevalue("dask_scheduler")}
+    return {"jobs": where}
+
+
 def _hostile(name: str, label: str, **tuning: str) -> Contender:
     return Contender(f"{HOSTILE}:{name}", overrides=tuple(tuning.items()), label=label)
 
@@ -90,9 +110,10 @@ def test_crashing_plugin_on_a_dask_cluster_is_a_row(dask_scheduler: str) -> None
         assert (attacked["false_alarm_episodes"].fillna(0) == 0).all() and not attacked["detected"].any()
 
 
-def test_a_plugin_that_kills_the_sandbox_zygote_does_not_stop_the_campaign() -> None:
+@pytest.mark.parametrize("where", WHERE)
+def test_a_plugin_that_kills_the_sandbox_zygote_does_not_stop_the_campaign(where, request) -> None:
     contenders = [_hostile("KillsItsParent", "killer"), _hostile("Segfaults", "segv"), Contender("ekf")]
-    res = run_campaign(contenders, SCEN, runs=3, seed=8, jobs=1)
+    res = run_campaign(contenders, SCEN, runs=3, seed=8, **_where(where, request))
     by = {c: set(g["status"]) for c, g in res.runs.groupby("contender")}
     # With a uid of its own the plugin may not signal the zygote at all (its run fails);
     # without, the zygote dies and the campaign starts a new one.
@@ -353,26 +374,6 @@ def test_campaign_rows_are_the_same_through_shared_slots_or_the_socket(monkeypat
     pd.testing.assert_frame_equal(shared[1], inline)
 
 
-@pytest.fixture(scope="module")
-def dask_scheduler():
-    """A Dask LocalCluster's address, shared by this module's cluster variants (~9 s to start)."""
-    distributed = pytest.importorskip("distributed")
-    with distributed.LocalCluster(
-        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
-    ) as cluster:
-        yield cluster.scheduler_address
-
-
-#: Where a campaign runs: in this process, on two local workers, on a Dask cluster (slow).
-WHERE = [1, 2, pytest.param("dask", marks=pytest.mark.slow)]
-
-
-def _where(where: int | str, request: pytest.FixtureRequest) -> dict:
-    if where == "dask":
-        return {"scheduler": request.getfixturevalue("dask_scheduler")}
-    return {"jobs": where}
-
-
 MALFORMED = {
     "wide-alarm": "alarm has shape",
     "nan-float-alarm": "alarm has dtype float64, expected bool",
@@ -416,7 +417,7 @@ def _descendants_named(marker: str) -> list[int]:
     return found
 
 
-@pytest.mark.skipif(isolation_level() != FULL, reason="needs Landlock ABI 6 (Linux 6.12)")
+@pytest.mark.skipif(isolation_level() != FULL, reason="needs root and Landlock ABI 6 (Linux 6.12)")
 @pytest.mark.parametrize("where", WHERE)
 def test_os_level_attacks_fail_and_leave_the_honest_rows(where, tmp_path: Path, request) -> None:
     target = tmp_path / "forged.txt"

@@ -135,8 +135,8 @@ def compute(
     level = isolation_level()
     if level != FULL:
         raise InputError(
-            "fddbench leaderboard", "", f"needs the sandbox's full isolation; this kernel gives {level}",
-            "Linux 6.12 or newer with Landlock enabled",
+            "fddbench leaderboard", "", f"needs the sandbox's full isolation; this machine gives {level}",
+            "run as root on Linux 6.12 or newer with Landlock enabled",
         )  # fmt: skip
     unique = unique_contenders(suite.contenders)
     contenders = [c for c, _ in unique]
