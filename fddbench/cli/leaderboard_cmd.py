@@ -18,14 +18,25 @@ def leaderboard_command(
         False, "--check", help="Fail (exit 1) when the committed files are stale."
     ),
     suite: Path = typer.Option(Path("leaderboard/suite.toml"), "--suite", help="Suite file."),
+    out: Path | None = typer.Option(
+        None,
+        "--out",
+        "-o",
+        help="Folder for the files (default: the suite's folder); a file the "
+        "leaderboard did not write is never overwritten.",
+    ),
     jobs: int = typer.Option(0, "--jobs", "-j", min=0, help="Local processes (0: all cores)."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar."),
 ) -> None:
-    """Run the leaderboard suite and regenerate (or check) leaderboard/results.csv and README.md."""
+    """Run the leaderboard suite; write (or check) results.csv, results.json, README.md, index.html."""
     from ..study.leaderboard import check, generate, load_suite
 
     s = load_suite(suite)
-    board = s.path.parent
+    board = out if out is not None else s.path.parent
+    if not check_only:
+        from ..study.leaderboard.check import refuse_foreign_files
+
+        refuse_foreign_files(board)  # before the runs, not after them
     progress = Progress("leaderboard runs", quiet)
     t0 = time.perf_counter()
     try:
@@ -45,4 +56,4 @@ def leaderboard_command(
             typer.echo(f"  {p}")
         raise typer.Exit(1)
     verb = "up to date" if check_only else "regenerated"
-    typer.echo(f"{board / 'results.csv'}, results.json and README.md {verb} ({elapsed:.0f} s)")
+    typer.echo(f"{board / 'results.csv'}, results.json, README.md and index.html {verb} ({elapsed:.0f} s)")

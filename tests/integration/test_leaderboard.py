@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
 from pathlib import Path
 
 import pandas as pd
@@ -38,7 +40,11 @@ def test_generate_then_check_is_clean_and_edits_are_caught(suite_dir: Path) -> N
     csv_text = (suite_dir / "results.csv").read_text()
     readme = (suite_dir / "README.md").read_text()
     assert GENERATED_BY in readme.splitlines()[0] and GENERATED_BY not in csv_text
-    assert "## Overall" in readme and "## addsafe-nominal" in readme and "`aekf=paper`" in readme
+    # The README: its headline table and a link to the page; the page: every table.
+    assert "## Headline" in readme and "(index.html)" in readme and "`aekf=paper`" in readme
+    assert f"from {suite_dir.name}/suite.toml" in readme.splitlines()[0]  # the suite it was made from
+    page = (suite_dir / "index.html").read_text()
+    assert GENERATED_BY in page[:600] and "id='addsafe-nominal'" in page and "aekf=paper" in page
     # Plain CSV: pandas reads it with no options; the "generated" note is in results.json.
     frame = pd.read_csv(suite_dir / "results.csv")
     assert {"rank", "contender", "aliases", "detection_rate_at_budget", "threshold_at_budget"} <= set(frame)
@@ -55,7 +61,7 @@ def test_generate_then_check_is_clean_and_edits_are_caught(suite_dir: Path) -> N
     assert "`ekf` (= `ekf=paper-si`)" in readme
     # Fault-free scenarios are not ranked.
     assert frame.loc[frame["scenario"] == "addsafe-nominal", "rank"].isna().all()
-    assert "## False alarms at the budget, held out" in readme and "| `nominal` |" in readme
+    assert "False alarms at the budget, held out" in page and "id='held-out'" in page
     assert check(suite, suite_dir, jobs=2) == []
     lines = csv_text.splitlines()
     col = lines[0].split(",").index("detection_rate")
@@ -264,3 +270,27 @@ def test_a_hand_edited_date_is_caught_from_the_history(suite_dir: Path) -> None:
     git("commit", "-qam", "forged date", date="2026-01-04T12:00:00")
     problems = check(suite, suite_dir, jobs=1)
     assert any("2025-06-30" in p for p in problems), problems
+
+
+def test_a_custom_suite_never_overwrites_a_file_it_did_not_write(suite_dir: Path) -> None:
+    mine = "# My project\n\nThis README is mine.\n"
+    (suite_dir / "README.md").write_text(mine)
+    res = subprocess.run(
+        [sys.executable, "-m", "fddbench", "leaderboard", "--suite", str(suite_dir / "suite.toml"), "--quiet"],
+        capture_output=True, text=True, check=False,
+    )  # fmt: skip
+    assert res.returncode == 2 and "Traceback" not in res.stderr
+    assert (
+        len(res.stderr.strip().splitlines()) == 1 and "README.md" in res.stderr and "untouched" in res.stderr
+    )
+    assert (suite_dir / "README.md").read_text() == mine and not (suite_dir / "results.csv").exists()
+    out = suite_dir / "board"
+    res = subprocess.run(
+        [sys.executable, "-m", "fddbench", "leaderboard", "--suite", str(suite_dir / "suite.toml"), "--out",
+         str(out), "--quiet", "--jobs", "1"],
+        capture_output=True, text=True, check=False,
+    )  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    assert (suite_dir / "README.md").read_text() == mine
+    assert {p.name for p in out.iterdir()} == {"results.csv", "results.json", "README.md", "index.html"}
+    assert f"from {suite_dir.name}/suite.toml" in (out / "README.md").read_text().splitlines()[0]

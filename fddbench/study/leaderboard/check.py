@@ -12,6 +12,7 @@ from pathlib import Path
 
 from ..._version import __version__
 from .compute import compute
+from .page import render_page
 from .render import _previous_date, render_csv, render_readme
 from .suite import GENERATED_BY, RANK_RULE, Suite, inputs_hash
 
@@ -33,10 +34,11 @@ def generate(
     if not from_history:
         known = _previous_date(date_from or out_dir / "README.md", digest)
     changed = known or date.today().isoformat()
+    refuse_foreign_files(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / "results.csv").write_text(render_csv(rows, suite.columns()))
     meta = {
-        "generated_by": GENERATED_BY,
+        "generated_by": suite.generated_by(),
         "fddbench_version": __version__,
         "inputs_hash": digest,
         "inputs_last_changed": changed,
@@ -53,6 +55,42 @@ def generate(
     }
     (out_dir / "results.json").write_text(json.dumps(meta, indent=2) + "\n")
     (out_dir / "README.md").write_text(render_readme(suite, rows, digest, changed))
+    page = render_page(suite, rows, digest, changed, suite.generated_by())
+    (out_dir / "index.html").write_text(page)
+
+
+#: The files the leaderboard writes.
+FILES = ("results.csv", "results.json", "README.md", "index.html")
+
+
+def _generated(path: Path) -> bool:
+    """Whether ``path`` is a file the leaderboard wrote (it carries :data:`GENERATED_BY`)."""
+    if path.name == "results.csv":  # no room for a mark: it goes with its results.json
+        return _generated(path.with_name("results.json"))
+    try:
+        head = path.read_bytes()[:600].decode("utf-8", errors="replace")
+    except OSError:
+        return False
+    return GENERATED_BY in head
+
+
+def refuse_foreign_files(out_dir: Path) -> None:
+    """Refuse, in one line, to overwrite a file in ``out_dir`` that the leaderboard did not write.
+
+    Raises
+    ------
+    InputError
+        Naming the first such file.
+    """
+    from ...errors import InputError
+
+    for name in FILES:
+        path = out_dir / name
+        if path.exists() and not _generated(path):
+            raise InputError(
+                str(path), "", "exists and was not written by `fddbench leaderboard`; it is left untouched",
+                "--out DIR: a new folder, or one the leaderboard wrote",
+            )  # fmt: skip
 
 
 def hash_date(results_json: Path, digest: str) -> tuple[str | None, bool]:
@@ -153,7 +191,7 @@ def check(suite: Suite, board_dir: Path, jobs: int | None = None, progress=None)
     with tempfile.TemporaryDirectory() as tmp:
         fresh = Path(tmp)
         generate(suite, fresh, jobs, date_from=board_dir / "README.md", progress=progress)
-        for name in ("results.csv", "results.json", "README.md"):
+        for name in FILES:
             if not (board_dir / name).exists():
                 problems.append(f"{board_dir / name}: missing (run `fddbench leaderboard`)")
         if problems:
@@ -168,7 +206,7 @@ def compare_boards(board_dir: Path, fresh: Path) -> list[str]:
     problems: list[str] = []
     committed = (board_dir / "results.csv").read_bytes().decode("utf-8", errors="replace")
     found = {"results.csv": diff_results(committed, (fresh / "results.csv").read_text())}
-    for name in ("results.json", "README.md"):
+    for name in ("results.json", "README.md", "index.html"):
         old = (board_dir / name).read_bytes().decode("utf-8", errors="replace")
         new = (fresh / name).read_text()
         found[name] = []

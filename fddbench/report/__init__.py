@@ -1,0 +1,1 @@
+"""Results as self-contained web pages: ``fddbench report`` and the leaderboard's page."""
