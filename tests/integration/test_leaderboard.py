@@ -276,7 +276,8 @@ def test_a_custom_suite_never_overwrites_a_file_it_did_not_write(suite_dir: Path
     mine = "# My project\n\nThis README is mine.\n"
     (suite_dir / "README.md").write_text(mine)
     res = subprocess.run(
-        [sys.executable, "-m", "fddbench", "leaderboard", "--suite", str(suite_dir / "suite.toml"), "--quiet"],
+        [sys.executable, "-m", "fddbench", "leaderboard", "--suite", str(suite_dir / "suite.toml"),
+         "--quiet"],
         capture_output=True, text=True, check=False,
     )  # fmt: skip
     assert res.returncode == 2 and "Traceback" not in res.stderr
