@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import json
 import os
+import sys
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, NoReturn
 
 import typer
 
@@ -28,6 +29,22 @@ from .options import (
     default_out,
     runs_option,
 )
+
+
+def interrupted(out: Path, resumed: bool) -> NoReturn:
+    """Ctrl-C of a campaign: one line saying what is kept and how to go on; exit 130."""
+    import shlex
+
+    try:
+        with (out / "runs.csv").open("rb") as fh:
+            kept = max(0, sum(1 for _ in fh) - 1)
+    except OSError:
+        kept = 0
+    again = "fddbench " + shlex.join(sys.argv[1:]) + ("" if resumed else " --resume")
+    if "--out" not in sys.argv and "-o" not in sys.argv:
+        again += f" --out {shlex.quote(str(out))}"
+    typer.echo(f"interrupted: {kept} rows kept in {out}; continue with `{again}`", err=True)
+    raise typer.Exit(130)
 
 
 @app.command("run")
@@ -92,6 +109,9 @@ def run_command(
             command_line=command_line(),
             merge_gap_s=merge_gap,
         )
+    except KeyboardInterrupt:
+        progress.close()
+        interrupted(out, resume)
     finally:
         progress.close()
     if fmt == "json":

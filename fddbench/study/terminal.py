@@ -8,18 +8,73 @@ from typing import Any
 
 from ..score.results import is_missing
 
+#: Below this many columns, a table drops its low-priority columns before it wraps.
+NARROW = 100
+
+
+def output_width() -> int | None:
+    """The width tables are laid out for: the terminal's (``COLUMNS`` when set), or None when
+    the output is not a terminal (a pipe, a CI log: full width, no row wraps)."""
+    import os
+    import sys
+
+    if os.environ.get("COLUMNS", "").isdigit():
+        return int(os.environ["COLUMNS"])
+    if sys.stdout.isatty():
+        return shutil.get_terminal_size((100, 24)).columns
+    return None
+
 
 def render_table(
-    columns: list[str], rows: list[list[str]], caption: str | None = None, right: tuple[int, ...] = ()
+    columns: list[str],
+    rows: list[list[str]],
+    caption: str | None = None,
+    right: tuple[int, ...] = (),
+    drop: tuple[int, ...] = (),
+    width: int | None = -1,
 ) -> str:
-    """A table as text: columns sized to their cells, wrapped only beyond the terminal width.
+    """A table as text that fits the output's width.
 
-    ``right`` lists the columns aligned right (numbers). Output that is not a terminal (CI
-    logs, pipes) gets a wide page (at least 200 columns), so long contender labels do not wrap
-    a row into several lines.
+    Parameters
+    ----------
+    columns, rows : list
+        Header and cells.
+    caption : str, optional
+        A note under the table.
+    right : tuple of int
+        Columns aligned right (numbers).
+    drop : tuple of int
+        Columns that may be left out, first to go first, when the table is wider than the
+        output and the output is narrower than :data:`NARROW`; what is left wraps within its
+        cells. The caption then names what was left out.
+    width : int or None
+        The width to fit (default: :func:`output_width`; None: as wide as the table needs).
     """
-    from rich import box
     from rich.console import Console
+
+    width = output_width() if width == -1 else width
+    keep = list(range(len(columns)))
+    table = _rich_table(columns, rows, caption, right, keep)
+    measure = Console(width=10_000, color_system=None).measure(table).maximum
+    if width is not None and measure > width and width < NARROW:
+        for col in drop:
+            keep.remove(col)
+            table = _rich_table(columns, rows, caption, right, keep)
+            if Console(width=10_000, color_system=None).measure(table).maximum <= width:
+                break
+        left_out = [columns[i] for i in range(len(columns)) if i not in keep]
+        if left_out:
+            note = f"left out to fit {width} columns: {', '.join(left_out)} (a wider terminal shows them)"
+            table = _rich_table(columns, rows, f"{caption}; {note}" if caption else note, right, keep)
+    page = max(measure, 200) if width is None else width
+    buf = io.StringIO()
+    Console(file=buf, width=page, color_system=None, highlight=False, soft_wrap=False).print(table)
+    return "\n".join(line.rstrip() for line in buf.getvalue().splitlines())
+
+
+def _rich_table(columns: list[str], rows: list[list[str]], caption: str | None, right: tuple[int, ...],
+                keep: list[int]) -> Any:  # fmt: skip
+    from rich import box
     from rich.markup import escape
     from rich.table import Table
 
@@ -30,14 +85,11 @@ def render_table(
         caption_justify="left",
         pad_edge=False,
     )
-    for i, name in enumerate(columns):
-        table.add_column(escape(name), justify="right" if i in right else "left", overflow="fold")
+    for i in keep:
+        table.add_column(escape(columns[i]), justify="right" if i in right else "left", overflow="fold")
     for r in rows:
-        table.add_row(*(escape(str(c)) for c in r))
-    width = max(shutil.get_terminal_size((200, 24)).columns, 200)
-    buf = io.StringIO()
-    Console(file=buf, width=width, color_system=None, highlight=False, soft_wrap=False).print(table)
-    return "\n".join(line.rstrip() for line in buf.getvalue().splitlines())
+        table.add_row(*(escape(str(r[i])) for i in keep))
+    return table
 
 
 def _fmt(v: float, digits: int = 2) -> str:
@@ -84,4 +136,5 @@ def summary_table(summary: Any) -> str:
         "rates: share of runs, Wilson 95 % interval; FA episodes per pre-fault flight hour, 95 % "
         "interval resampling whole runs; delay: median over detected runs, bootstrap 95 %"
     )
-    return render_table(columns, rows, caption, right=(2, 3, 4, 5, 6, 7))
+    # Narrow terminals lose the tail percentile first, then the episode rate.
+    return render_table(columns, rows, caption, right=(2, 3, 4, 5, 6, 7), drop=(7, 5))

@@ -72,6 +72,53 @@ def test_table_sizes_columns_to_long_labels() -> None:
     assert "0.50 [0.1, 0.9]" in row and "note [s]" in text
 
 
+def _summary() -> pd.DataFrame:
+    from fddbench import run_campaign
+
+    return run_campaign(["ekf", "aekf"], ["addsafe-disconnection"], runs=2, seed=1, jobs=1).summary
+
+
+def test_the_summary_table_fits_80_and_200_columns() -> None:
+    summary = _summary()
+    text80 = _summary_at(summary, 80)
+    assert max(len(line) for line in text80.splitlines()) <= 80
+    assert "left out to fit 80 columns: FA episodes/h, p95 [s]" in " ".join(text80.split())
+    assert any("aekf" in line and "1.00 [" in line for line in text80.splitlines())  # rows stay whole
+    text200 = _summary_at(summary, 200)
+    assert max(len(line) for line in text200.splitlines()) <= 200 and "left out" not in text200
+    for col in ("p95 [s]", "FA episodes/h", "delay median [s]"):
+        assert col in text200
+    assert sum("aekf" in line for line in text200.splitlines()) == 1  # one line per row: no wrap
+
+
+def _summary_at(summary: pd.DataFrame, width: int) -> str:
+    import os
+
+    from fddbench.study.terminal import summary_table
+
+    old = os.environ.get("COLUMNS")
+    os.environ["COLUMNS"] = str(width)
+    try:
+        return summary_table(summary)
+    finally:
+        if old is None:
+            del os.environ["COLUMNS"]
+        else:
+            os.environ["COLUMNS"] = old
+
+
+def test_piped_tables_are_full_width(tmp_path: Path) -> None:
+    import os
+
+    env = {k: v for k, v in os.environ.items() if k != "COLUMNS"}
+    cmd = [sys.executable, "-m", "fddbench", "run", "-d", "ekf", "-d", "aekf", "--runs", "2",
+           "--out", str(tmp_path / "o"), "--quiet"]  # fmt: skip
+    res = subprocess.run(cmd, capture_output=True, text=True, check=False, env=env)
+    assert res.returncode == 0, res.stderr
+    rows = [line for line in res.stdout.splitlines() if line.strip().startswith("addsafe-")]
+    assert len(rows) == 4 and all("[" in r for r in rows) and "left out" not in res.stdout
+
+
 def test_run_label_and_short_file_plugin_labels(tmp_path: Path) -> None:
     plugin = f"{FIXTURES / 'isolating_detector.py'}:TrackingLoss"
     from fddbench.study.campaign import build_contenders

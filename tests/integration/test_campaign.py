@@ -224,3 +224,62 @@ def test_merge_gap_is_a_scoring_setting_recorded_and_checked_on_resume(tmp_path:
     assert raw.manifest["scoring"]["addsafe-nominal"]["merge_gap_s"] == 0.0
     with pytest.raises(InputError, match="scoring"):
         run_campaign(["ekf"], merge_gap_s=0.5, out=tmp_path / "m", resume=True, **common)
+
+
+def _processes_mentioning(text: str) -> list[int]:
+    found = []
+    for p in os.listdir("/proc"):
+        if not p.isdigit():
+            continue
+        try:
+            with open(f"/proc/{p}/cmdline", "rb") as fh:
+                if text.encode() in fh.read():
+                    found.append(int(p))
+        except OSError:
+            continue
+    return found
+
+
+@pytest.mark.parametrize("jobs", [1, 2])
+def test_ctrl_c_is_one_line_leaves_no_process_and_resume_completes(jobs: int, tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    args = [
+        "run",
+        "-d",
+        "ekf",
+        "-d",
+        "aekf",
+        "--runs",
+        "120",
+        "--jobs",
+        str(jobs),
+        "--out",
+        str(out),
+        "--quiet",
+    ]
+    proc = subprocess.Popen([sys.executable, "-m", "fddbench", *args], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)  # fmt: skip
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and proc.poll() is None:
+        runs = out / "runs.csv"
+        if runs.exists() and runs.read_bytes().count(b"\n") > 30:
+            break
+        time.sleep(0.05)
+    assert proc.poll() is None, "the campaign ended before it could be interrupted"
+    t0 = time.monotonic()
+    os.killpg(proc.pid, signal.SIGINT)  # as a terminal's Ctrl-C: the whole foreground group
+    _, err = proc.communicate(timeout=30)
+    took = time.monotonic() - t0
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err and len(err.strip().splitlines()) == 1, err
+    assert "rows kept in" in err and "--resume" in err
+    assert took < 2.0, took
+    time.sleep(0.5)
+    assert _processes_mentioning(str(out)) == [] and _processes_mentioning(f", {proc.pid})") == []
+    again = err.split("continue with `")[1].rstrip("`\n").split()[1:]
+    assert _cli(*again).returncode == 0
+    whole = tmp_path / "whole"
+    assert _cli(*args[:-3], "--out", str(whole), "--quiet").returncode == 0
+    cols = ["scenario", "contender", "run", "status", "detected", "detection_delay_s", "false_alarm_episodes"]
+    resumed = pd.read_csv(out / "runs.csv")[cols]
+    pd.testing.assert_frame_equal(resumed, pd.read_csv(whole / "runs.csv")[cols])

@@ -109,6 +109,9 @@ def zygote_main(path: str, parent: int | None = None) -> None:
     # once after starting the sandbox early) must not leave this process, and its pipes, behind.
     confine.become_subreaper()
     confine.protect_self()
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the campaign's: this ends with it
     children: set[int] = set()
 
     def at_exit() -> None:

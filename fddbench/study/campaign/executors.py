@@ -79,16 +79,24 @@ def execute_all(tasks: list[Task], jobs: int | None, scheduler: str | None) -> I
     while pending:
         broken = False
         # watch_parent: workers exit with the main process, even after kill -9 of it.
-        with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=watch_parent) as pool:
+        with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_worker_start) as pool:
             # A bounded number in flight: 100 000 runs do not become 100 000 futures holding
             # their rows (memory flat in the number of runs).
             limit = IN_FLIGHT_PER_WORKER * jobs
             # After a worker died, one unit per message too: its batch-mates are not lost with it.
             queue = _batches(list(pending), limit, UNITS_PER_BATCH if not restarts else 1)
             futures: dict[Any, list[int]] = {}
-            submitted_all = _top_up(pool, futures, queue, pending, limit)
+            try:
+                submitted_all = _top_up(pool, futures, queue, pending, limit)
+            except KeyboardInterrupt:
+                _stop_now(pool)
+                raise
             while futures:
-                done, _ = wait(futures, return_when=FIRST_COMPLETED)
+                try:
+                    done, _ = wait(futures, return_when=FIRST_COMPLETED)
+                except KeyboardInterrupt:  # Ctrl-C: the rows written so far stay; the rest stops now
+                    _stop_now(pool)
+                    raise
                 for fut in done:
                     batch = futures.pop(fut)
                     try:
@@ -116,6 +124,25 @@ def execute_all(tasks: list[Task], jobs: int | None, scheduler: str | None) -> I
             # Alone from now on: a run that kills its worker must not take its partner with it.
             singles = [(t,) for unit in pending.values() for t in unit]
             pending = dict(enumerate(singles))
+
+
+def _worker_start() -> None:
+    """A campaign worker: Ctrl-C is the main process's to handle (it stops the workers); the
+    worker exits with the main process, even after kill -9 of it."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    watch_parent()
+
+
+def _stop_now(pool: Any) -> None:
+    """Kill the pool's workers (their sandboxes end with them) instead of waiting for their runs."""
+    for proc in list(getattr(pool, "_processes", {}).values()):
+        try:
+            proc.kill()
+        except OSError:
+            pass
+    pool.shutdown(wait=False, cancel_futures=True)
 
 
 def _batches(indices: list[int], in_flight: int, most: int = UNITS_PER_BATCH) -> Iterator[list[int]]:
