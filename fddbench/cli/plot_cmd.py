@@ -43,9 +43,12 @@ def plot_run_command(
     from ..study.campaign import build_contenders
     from ..study.plots import plot_run
 
-    paths = plot_run(scenario, run, seed, build_contenders(detector, tuning, set_), out, svg, aekf_q)
+    notes: list[str] = []
+    paths = plot_run(scenario, run, seed, build_contenders(detector, tuning, set_), out, svg, aekf_q, notes)
     for p in paths:
         typer.echo(f"wrote {p}")
+    for line in notes:
+        typer.echo(f"note: {line}", err=True)
 
 
 @plot_app.command("campaign")

@@ -63,7 +63,8 @@ def sweep_command(
         force=force,
         max_grid=max_grid,
         plot=plot,
-        progress=Progress("sweep runs", quiet),
+        # A task is one trial (a scenario's run) on which every grid point's contender runs.
+        progress=Progress("sweep trials", quiet),
         command_line=command_line(),
     )
     done: Any
@@ -87,6 +88,13 @@ def sweep_command(
             **common,
         )
     typer.echo(done.text)
+    points = len(done.frame.drop_duplicates(subset=list(done.keys)))
+    per_point = len(done.frame) // max(1, points)  # contenders per point (one with --grid)
+    bases = len(scenario)
+    typer.echo(
+        f"{points} grid points x {bases} scenario(s) x {runs} runs: {points * bases * runs * per_point} "
+        f"detector runs on {bases * runs if not scenario_grid else points * bases * runs} trials"
+    )
     for p in done.figures:
         typer.echo(f"wrote {p}")
     typer.echo(f"results: {done.out}")

@@ -99,3 +99,57 @@ def test_plot_campaign_and_run_with_plot(tmp_path: Path) -> None:
     assert len(pd.read_csv(tmp_path / "c" / "campaign_delay_vs_fault_time_s.csv")) > 0
     res = fddbench("plot", "campaign", str(tmp_path / "r"), "--param", "colour")
     assert res.returncode == 2 and "E_pa" in res.stderr
+
+
+def test_plot_run_says_what_it_cannot_draw_and_draws_fig3_only_with_an_adaptive_filter(
+    tmp_path: Path,
+) -> None:
+    fixtures = Path(__file__).resolve().parents[1] / "fixtures"
+    out = tmp_path / "figs"
+    res = fddbench("plot", "run", "-d", "linear-residual", "-d", "innovation-cusum", "-d",
+                   f"{fixtures / 'isolating_detector.py'}:TrackingLoss", "--out", str(out))  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    assert not (out / "fig3_ekf_with_aekf_q.png").exists()  # no A-EKF asked for
+    assert not (out / "fig2_x4_estimates.png").exists() and (out / "fig6_residual_statistic.png").exists()
+    notes = [ln for ln in res.stderr.splitlines() if ln.startswith("note:")]
+    assert len(notes) == 1 and "tracking-loss" in notes[0] and "fig7_indicators" in notes[0]
+    f7 = pd.read_csv(out / "fig7_indicators.csv")
+    assert {"t_s", "tracking-loss.indicator", "tracking-loss.alarm"} <= set(f7.columns)
+    png_size(out / "fig7_indicators.png")
+
+
+def test_residual_statistics_are_labelled_per_detector() -> None:
+    from fddbench.study.plots import run_figures
+
+    assert set(run_figures.STATISTIC_LABELS) == {"linear-residual", "innovation-cusum"}
+    assert "CUSUM" in run_figures.STATISTIC_LABELS["innovation-cusum"]
+
+
+def test_calibrated_operating_points_are_marked_on_the_tradeoff(tmp_path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from fddbench.study.plots import plot_tradeoff
+
+    csv = tmp_path / "tradeoff.csv"
+    curve = {"contender": ["a"] * 3, "threshold": [1.0, 2.0, 3.0], "false_alarm_rate": [0.5, 0.1, 0.0],
+             "detection_rate": [1.0, 0.8, 0.2], "delay_median_s": [0.5, 1.0, 3.0]}  # fmt: skip
+    pd.DataFrame(curve).to_csv(csv, index=False)
+    seen = {}
+    real = plt.Figure.savefig
+
+    def spy(fig, *args, **kwargs):
+        seen["labels"] = [line.get_label() for ax in fig.axes for line in ax.get_lines()]
+        seen["stars"] = [tuple(line.get_xydata()[0]) for ax in fig.axes for line in ax.get_lines()
+                         if line.get_marker() == "*"]  # fmt: skip
+        return real(fig, *args, **kwargs)
+
+    plt.Figure.savefig = spy  # type: ignore[method-assign]
+    try:
+        plot_tradeoff(csv, tmp_path / "figs", ["s"], 3, chosen={"a": 2.1}, budget=0.1)
+    finally:
+        plt.Figure.savefig = real  # type: ignore[method-assign]
+    assert "a: calibrated threshold 2.1" in seen["labels"] and "budget 0.1" in seen["labels"]
+    assert (0.1, 1.0) in seen["stars"] and (0.1, 0.8) in seen["stars"]

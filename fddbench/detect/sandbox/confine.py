@@ -155,6 +155,7 @@ def confine(extra: list[str] | tuple[str, ...] = ()) -> dict[str, Any]:
     os.mkdir(private, 0o700)
     os.environ["TMPDIR"] = private
     os.environ["NUMBA_CACHE_DIR"] = private  # numba imported later reads it at import
+    _matplotlib_config(private)
     tempfile.tempdir = private
     import sys
 
@@ -177,6 +178,24 @@ def confine(extra: list[str] | tuple[str, ...] = ()) -> dict[str, Any]:
         _restrict(abi, private)
     return {"level": isolation_level(abi, uid is not None), "landlock_abi": abi, "uid": os.getuid(),
             "capabilities_dropped": dropped}  # fmt: skip
+
+
+def _matplotlib_config(private: str) -> None:
+    """Give matplotlib (python-control imports it) a writable config folder holding the
+    campaign user's font cache: without one it warns and rebuilds the cache in every child."""
+    import glob
+    import shutil
+
+    home = os.path.expanduser("~")
+    cache = os.environ.get("MPLCONFIGDIR") or os.path.join(
+        os.environ.get("XDG_CACHE_HOME") or os.path.join(home, ".cache"), "matplotlib"
+    )
+    for path in glob.glob(os.path.join(cache, "fontlist-*.json")):
+        try:
+            shutil.copy(path, private)
+        except OSError:
+            pass
+    os.environ["MPLCONFIGDIR"] = private
 
 
 class _CapHeader(ctypes.Structure):

@@ -209,7 +209,8 @@ def prepare(private: str, extra: list[str]) -> int:
     if closed:
         raise OSError(f"{closed[0]} is not readable by other users, so not by the detector's own uid")
     uid = child_uid(OUTER_PID)
-    os.chown(private, uid, uid)
+    for name in [".", *os.listdir(private)]:  # what confine() put there (matplotlib's font cache)
+        os.chown(os.path.join(private, name), uid, uid)
     return uid
 
 

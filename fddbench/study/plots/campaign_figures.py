@@ -200,9 +200,20 @@ def _delay_map(ok: pd.DataFrame, contenders: list[str], p1: str, p2: str, out: P
 
 
 def plot_tradeoff(
-    tradeoff_csv: Path, out: Path, scenarios: list[str], runs: int, svg: bool = False
+    tradeoff_csv: Path,
+    out: Path,
+    scenarios: list[str],
+    runs: int,
+    svg: bool = False,
+    chosen: dict[str, float] | None = None,
+    budget: float | None = None,
 ) -> list[Path]:
-    """Trade-off curves: median detection delay and detection rate against the false-alarm rate."""
+    """Trade-off curves: median detection delay and detection rate against the false-alarm rate.
+
+    ``chosen``: each contender's calibrated threshold, drawn as its operating point (a star)
+    on both curves, at the point of the curve with the nearest threshold; ``budget``: the
+    false-alarm budget it was chosen for (a vertical line).
+    """
     curves = pd.read_csv(tradeoff_csv, dtype={"contender": str})
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 4))
     colours = contender_colours(list(dict.fromkeys(curves["contender"])))
@@ -211,6 +222,17 @@ def plot_tradeoff(
         col = colours[name]
         a1.plot(g["false_alarm_rate"], g["delay_median_s"], "o-", ms=3, color=col, label=name)
         a2.plot(g["false_alarm_rate"], g["detection_rate"], "o-", ms=3, color=col, label=name)
+        threshold = (chosen or {}).get(name)
+        if threshold is not None and len(g):
+            at = g.iloc[int((g["threshold"] - threshold).abs().to_numpy().argmin())]
+            label = f"{name}: calibrated threshold {threshold:.4g}"
+            a1.plot([at["false_alarm_rate"]], [at["delay_median_s"]], "*", ms=14, color=col, mec="k")
+            a2.plot(
+                [at["false_alarm_rate"]], [at["detection_rate"]], "*", ms=14, color=col, mec="k", label=label
+            )
+    if budget is not None:
+        for ax in (a1, a2):
+            ax.axvline(budget, color="0.4", ls=":", lw=1, label=f"budget {budget:g}" if ax is a2 else None)
     a1.set_ylabel("median detection delay [s]")
     a2.set_ylabel("detection rate [-]")
     for ax in (a1, a2):

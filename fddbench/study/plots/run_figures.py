@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import typing
 from dataclasses import dataclass
 from pathlib import Path
@@ -41,6 +42,8 @@ class RunOutputs:
     outputs: dict[str, DetectorOutput]
     params: dict[str, dict]
     merge_gap_s: float = DEFAULT_MERGE_GAP_S
+    #: Each contender's detector id (``ekf``, ``path/file.py:Class``), for labels.
+    detectors: dict[str, str] = dataclasses.field(default_factory=dict)
 
 
 def run_detectors(scenario: str, run: int, seed: int, contenders: list[Contender]) -> RunOutputs:
@@ -48,7 +51,7 @@ def run_detectors(scenario: str, run: int, seed: int, contenders: list[Contender
     sc = load_scenario(scenario)
     trial = simulate(sc, run=run, seed=seed)
     model = NominalModel.from_scenario(sc, trial.observations)
-    outputs, params = {}, {}
+    outputs, params, detectors = {}, {}, {}
     payload = trial_payload(trial.observations, model)
     for c in contenders:
         # In the sandbox, like a campaign: the plugin never shares a process with the truth.
@@ -57,7 +60,8 @@ def run_detectors(scenario: str, run: int, seed: int, contenders: list[Contender
         if outcome.output is None:
             raise InputError("--detector", c.name, f"run {run} {outcome.status}: {outcome.message}")
         outputs[c.name] = outcome.output
-    return RunOutputs(sc.id, run, seed, trial, outputs, params, sc.scoring.merge_gap_s)
+        detectors[c.name] = c.detector
+    return RunOutputs(sc.id, run, seed, trial, outputs, params, sc.scoring.merge_gap_s, detectors)
 
 
 def _mark_fault(ax, t_f: float | None) -> None:
@@ -284,20 +288,34 @@ def fig_theta(r: RunOutputs, out: Path, svg: bool = False) -> list[Path]:
     return save(fig, pd.DataFrame(frame), out, "fig5_theta", svg)
 
 
+#: What the ``statistic`` trace of each built-in residual test is (Fig. 6's labels).
+STATISTIC_LABELS = {
+    "linear-residual": "mean e^2/S over the window",
+    "innovation-cusum": "CUSUM max(g+, g-) of the normalised innovation",
+}
+
+
+def _residual_tests(r: RunOutputs) -> dict[str, DetectorOutput]:
+    return {k: v for k, v in r.outputs.items() if "statistic" in v.traces and "threshold" in r.params[k]}
+
+
 def fig_residual_statistic(r: RunOutputs, out: Path, svg: bool = False) -> list[Path]:
-    """The linear-residual baseline: its windowed statistic and threshold."""
-    res = {k: v for k, v in r.outputs.items() if "statistic" in v.traces and "threshold" in r.params[k]}
+    """Fig. 6: each residual test's statistic against its threshold, labelled per detector."""
+    res = _residual_tests(r)
     colours = contender_colours(list(res))
     t = r.trial.observations.t
     fig, ax = plt.subplots(figsize=(8, 4))
     frame = {"t_s": t}
     for name, o in res.items():
         col = colours[name]
-        ax.plot(t, o.traces["statistic"], color=col, lw=1, label=f"{name}: mean e^2/S over the window")
+        what = STATISTIC_LABELS.get(r.detectors.get(name, ""), "its test statistic")
+        ax.plot(t, o.traces["statistic"], color=col, lw=1, label=f"{name}: {what}")
         ax.axhline(r.params[name]["threshold"], color=col, ls="--", label=f"{name}: threshold")
         frame[f"{name}.statistic"] = o.traces["statistic"]
         frame[f"{name}.alarm"] = o.alarm.astype(int)
-    _finish(ax, r, "normalised residual energy [-]", "Linearised residual test", list(res))
+    kinds = {r.detectors.get(n, "") for n in res}
+    ylabel = "normalised residual energy [-]" if kinds == {"linear-residual"} else "test statistic [-]"
+    _finish(ax, r, ylabel, "Residual tests: statistic and threshold", list(res))
     return save(fig, pd.DataFrame(frame), out, "fig6_residual_statistic", svg)
 
 
@@ -326,6 +344,29 @@ def default_run_figures_dir(scenario_id: str, run: int, seed: int) -> Path:
     return Path("results") / "figures" / f"{scenario_id}-run{run}-seed{seed}"
 
 
+def fig_indicators(r: RunOutputs, names: list[str], out: Path, svg: bool = False) -> list[Path]:
+    """Fig. 7, for contenders no other figure draws: each one's indicator and alarm episodes."""
+    t = r.trial.observations.t
+    fig, axes = plt.subplots(len(names), 1, figsize=(8, 2.2 + 1.8 * len(names)), sharex=True, squeeze=False)
+    frame: dict[str, Any] = {"t_s": t}
+    colours = contender_colours(names)
+    for ax, name in zip(axes[:, 0], names, strict=True):
+        o = r.outputs[name]
+        ax.plot(t, o.indicator, color=colours[name], lw=1, label=f"{name}: indicator")
+        if o.threshold is not None:
+            ax.axhline(o.threshold, color=colours[name], ls="--", lw=1, label=f"{name}: threshold")
+        for i0, i1 in alarm_episodes(t, o.alarm, r.merge_gap_s):
+            ax.axvspan(float(t[i0]), float(t[i1]), color=FALSE_ALARM_COLOUR, alpha=0.15, lw=0)
+        _mark_fault(ax, r.trial.fault_time)
+        ax.set_ylabel("indicator [-]")
+        ax.grid(alpha=0.3)
+        legend_outside(ax, 7)
+        frame[f"{name}.indicator"], frame[f"{name}.alarm"] = o.indicator, o.alarm.astype(int)
+    axes[-1, 0].set_xlabel("time [s]")
+    axes[0, 0].set_title(_title(r, "Indicator and alarm episodes (shaded)", names))
+    return save(fig, pd.DataFrame(frame), out, "fig7_indicators", svg)
+
+
 def plot_run(
     scenario: str,
     run: int,
@@ -334,29 +375,45 @@ def plot_run(
     out: Path | None = None,
     svg: bool = False,
     with_aekf_q: bool = True,
+    notes: list[str] | None = None,
 ) -> list[Path]:
-    """The paper's Fig. 1-5 for one run (and Fig. 6 for a residual test).
+    """The paper's Fig. 1-5 for one run, Fig. 6 for residual tests, Fig. 7 for the rest.
 
-    ``with_aekf_q`` (default) includes Fig. 3, the EKF run with the A-EKF's Q; ``out`` defaults
-    to :func:`default_run_figures_dir`.
+    Fig. 2 and 4 draw the contenders with an x4 estimate, Fig. 3 (with ``with_aekf_q``, the
+    default) the EKF run with each plotted A-EKF's Q, and only when an adaptive filter is
+    plotted; Fig. 5 the adaptive filters, Fig. 6 the contenders with a ``statistic`` trace and a
+    threshold. A contender none of these draws gets its indicator and alarms in Fig. 7, and a
+    line in ``notes`` saying why. ``out`` defaults to :func:`default_run_figures_dir`.
     """
     r = run_detectors(scenario, run, seed, contenders)
     out = Path(out) if out is not None else default_run_figures_dir(r.scenario_id, run, seed)
     paths = fig_rod_and_force(r, out, svg)
-    if _estimators(r):
+    estimators = _estimators(r)
+    adaptive = [n for n, o in r.outputs.items() if "theta" in o.traces]
+    if estimators:
         paths += fig_x4_estimates(r, out, svg)
-    if with_aekf_q:
+    if with_aekf_q and adaptive:
         extra = run_detectors(scenario, run, seed, ekf_with_aekf_q(r))
         r3 = RunOutputs(r.scenario_id, r.run, r.seed, r.trial, extra.outputs, extra.params, r.merge_gap_s)
         paths += fig_x4_estimates(
             r3, out, svg, stem="fig3_ekf_with_aekf_q", title="Estimate of x4 by the EKF with the A-EKF's Q"
         )
-    if _estimators(r):
+    if estimators:
         paths += fig_error_zoom(r, out, svg)
-    if any("theta" in o.traces for o in r.outputs.values()):
+    if adaptive:
         paths += fig_theta(r, out, svg)
-    if any("statistic" in o.traces and "threshold" in r.params[k] for k, o in r.outputs.items()):
+    tests = _residual_tests(r)
+    if tests:
         paths += fig_residual_statistic(r, out, svg)
+    rest = [n for n in r.outputs if n not in estimators and n not in tests and n not in adaptive]
+    if rest:
+        paths += fig_indicators(r, rest, out, svg)
+        if notes is not None:
+            for name in rest:
+                notes.append(
+                    f"{name}: no x4 estimate, no theta trace and no 'statistic' trace with a threshold in "
+                    "its output, so Fig. 2-6 cannot draw it; its indicator and alarms are in fig7_indicators"
+                )
     return paths
 
 
