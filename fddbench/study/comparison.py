@@ -144,11 +144,7 @@ def compare_contenders(
         if plot:
             from .plots import plot_tradeoff
 
-            chosen = {
-                n: float(c["threshold"])
-                for n, c in record.items()
-                if c.get("threshold") is not None
-            }
+            chosen = {n: float(c["threshold"]) for n, c in record.items() if c.get("threshold") is not None}
             figures = plot_tradeoff(out / "tradeoff.csv", out / "figures", scenario_ids, runs, chosen=chosen,
                                     budget=calibrate_far)  # fmt: skip
     return _finish(all_runs, names, calibrated_names, scenario_ids, out, figures)
