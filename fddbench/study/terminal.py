@@ -13,13 +13,14 @@ NARROW = 100
 
 
 def output_width() -> int | None:
-    """The width tables are laid out for: the terminal's (``COLUMNS`` when set), or None when
-    the output is not a terminal (a pipe, a CI log: full width, no row wraps)."""
+    """The width tables are laid out for: ``FDDBENCH_COLUMNS`` when set, else the terminal's
+    (``COLUMNS`` when set), or None when the output is not a terminal (a pipe, a CI log: full
+    width, no row wraps)."""
     import os
     import sys
 
-    if os.environ.get("COLUMNS", "").isdigit():
-        return int(os.environ["COLUMNS"])
+    if os.environ.get("FDDBENCH_COLUMNS", "").isdigit():
+        return int(os.environ["FDDBENCH_COLUMNS"])
     if sys.stdout.isatty():
         return shutil.get_terminal_size((100, 24)).columns
     return None

@@ -96,21 +96,21 @@ def _summary_at(summary: pd.DataFrame, width: int) -> str:
 
     from fddbench.study.terminal import summary_table
 
-    old = os.environ.get("COLUMNS")
-    os.environ["COLUMNS"] = str(width)
+    old = os.environ.get("FDDBENCH_COLUMNS")
+    os.environ["FDDBENCH_COLUMNS"] = str(width)
     try:
         return summary_table(summary)
     finally:
         if old is None:
-            del os.environ["COLUMNS"]
+            del os.environ["FDDBENCH_COLUMNS"]
         else:
-            os.environ["COLUMNS"] = old
+            os.environ["FDDBENCH_COLUMNS"] = old
 
 
 def test_piped_tables_are_full_width(tmp_path: Path) -> None:
     import os
 
-    env = {k: v for k, v in os.environ.items() if k != "COLUMNS"}
+    env = {**os.environ, "COLUMNS": "80"}  # a terminal's setting; a pipe is full width anyway
     cmd = [sys.executable, "-m", "fddbench", "run", "-d", "ekf", "-d", "aekf", "--runs", "2",
            "--out", str(tmp_path / "o"), "--quiet"]  # fmt: skip
     res = subprocess.run(cmd, capture_output=True, text=True, check=False, env=env)
