@@ -54,6 +54,7 @@ def main() -> None:
         leaderboard_cmd,
         list_cmd,
         plot_cmd,
+        replay_cmd,
         report_cmd,
         run_cmd,
         scaffold_cmd,

@@ -38,9 +38,15 @@ def simulate_command(
     scenario: str = typer.Option("addsafe-disconnection", help="Scenario id or TOML path."),
     run: int = typer.Option(0, min=0, help="Run index within the Monte Carlo campaign."),
     seed: int = typer.Option(DEFAULT_SEED, min=0, help="Master seed (the same default as run)."),
-    out: Path = typer.Option(Path("trace.csv"), help="CSV file to write; a .json goes beside it."),
+    out: Path = typer.Option(Path("trace.csv"), help="File to write; a .json goes beside it."),
+    fmt: str = typer.Option(
+        "trace",
+        "--format",
+        help="trace: observations and truth in one CSV, to inspect; csv or parquet: "
+        "a recording to replay (what a detector sees; the truth and labels in files of their own).",
+    ),
 ) -> None:
-    """Simulate one run and write its observations and truth."""
+    """Simulate one run and write its observations and truth (or a recording of it)."""
     import numpy as np
     import pandas as pd
 
@@ -49,8 +55,25 @@ def simulate_command(
 
     if out.is_dir():
         raise InputError(str(out), "", "--out is a folder, expected a CSV file name", "e.g. --out trace.csv")
+    if fmt not in ("trace", "csv", "parquet"):
+        raise InputError("--format", fmt, "unknown format", "trace, csv, parquet")
     sc = load_scenario(scenario)
     trial = simulate(sc, run=run, seed=seed)
+    if fmt != "trace":
+        from ..sim.recording import write_recording
+
+        target = out.with_suffix("." + fmt)
+        try:
+            written = write_recording(trial, target, sc)
+        except ImportError:
+            raise InputError(
+                "--format", fmt, "writing Parquet needs pyarrow", "pip install 'fddbench[parquet]'"
+            ) from None
+        except OSError as exc:
+            raise InputError(str(target), "", f"cannot write: {exc.strerror or exc}") from None
+        n = trial.observations.n_samples
+        typer.echo(f"wrote {written[0]} ({n} samples), its truth {written[1].name} and labels {written[2].name}")
+        return
     o, x = trial.observations, trial.truth.x
     frame = pd.DataFrame(
         {

@@ -8,6 +8,7 @@ the observations and the nominal model; this process keeps the truth.
 
 from __future__ import annotations
 
+import dataclasses
 import tomllib
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -67,6 +68,24 @@ def _parse_cached(text: str, source: str, base_dir: str, sid: str) -> Scenario:
 
 
 @dataclass(frozen=True)
+class RecordingRef:
+    """A recording replayed by a task: read (and its hash checked) by whichever process runs it."""
+
+    path: str
+    sha256: str
+    index: int
+
+    def load(self) -> Any:
+        """The recording, checked against the hash the campaign started with."""
+        from ...sim.recording import read_recording
+
+        rec = read_recording(self.path, self.index)
+        if rec.sha256 != self.sha256:
+            raise RuntimeError(f"{self.path} changed since the campaign started (its hash differs)")
+        return rec
+
+
+@dataclass(frozen=True)
 class Task:
     """One (scenario, run) and the contenders to score on it."""
 
@@ -78,6 +97,10 @@ class Task:
     keep_indicator: bool = False
     merge_gap_s: float | None = None
     post_window_s: float | None = None
+    #: A recording replayed instead of a simulated run (``scenario`` is then its nominal model).
+    recording: RecordingRef | None = None
+    #: The rows' scenario column when it is not ``scenario.id`` (a recording's own label).
+    label: str | None = None
 
 
 def execute_task(task: Task) -> list[dict[str, Any]]:
@@ -107,7 +130,7 @@ def execute_tasks(tasks: Sequence[Task]) -> list[list[dict[str, Any]]]:
         The rows of each task, in the order of ``tasks``.
     """
     trials: list[Any] = []
-    if len(tasks) == 2 and _pairable(tasks[0], tasks[1]):
+    if len(tasks) == 2 and _pairable(tasks[0], tasks[1]) and tasks[0].recording is None:
         try:
             scenario = tasks[0].scenario.load()
             trials = list(simulate_pair(scenario, (tasks[0].run, tasks[1].run), tasks[0].seed))
@@ -123,8 +146,10 @@ def _pairable(a: Task, b: Task) -> bool:
 
 
 def _simulate_task(task: Task) -> Any:
-    """The task's Trial, or the exception that stopped its simulation."""
+    """The task's Trial (simulated, or its recording), or the exception that stopped it."""
     try:
+        if task.recording is not None:
+            return task.recording.load()
         return simulate(task.scenario.load(), run=task.run, seed=task.seed)
     except Exception as exc:  # a broken scenario or plant must not stop the campaign
         return exc
@@ -141,6 +166,8 @@ class _Scoring:
     window: float
     payload: TrialPayload = TrialPayload((), 0)
     rows: list[dict[str, Any]] = field(default_factory=list)
+    #: A recording without a truth file: no estimation error to score.
+    truthless: bool = False
 
 
 def _score_tasks(tasks: Sequence[Task], trials: Sequence[Any]) -> list[list[dict[str, Any]]]:
@@ -187,16 +214,24 @@ def _start_scoring(task: Task, trial: Any) -> _Scoring:
     """The task's scoring context with its trial's payload, or with its error rows."""
     scenario = task.scenario.load()
     base = {"scenario": scenario.id, "run": task.run, "seed": task.seed, "fault_kind": scenario.fault.kind}
+    truthless = False
+    if task.recording is not None:
+        base.update(_recording_ids(task))
+        if not isinstance(trial, Exception):
+            base["fault_kind"] = trial.fault_kind
+            truthless = trial.truth_x is None
+            trial = trial.trial()
     merge_gap = scenario.scoring.merge_gap_s if task.merge_gap_s is None else task.merge_gap_s
     window = scenario.scoring.post_window_s if task.post_window_s is None else task.post_window_s
-    s = _Scoring(task, trial, base, merge_gap, window)
+    s = _Scoring(task, trial, base, merge_gap, window, truthless=truthless)
     try:
         if isinstance(trial, Exception):
             raise trial
         model = NominalModel.from_scenario(scenario, trial.observations)
         s.payload = trial_payload(trial.observations, model)
     except Exception as exc:  # a broken scenario or plant must not stop the campaign
-        message = f"simulation failed: {type(exc).__name__}: {exc}"
+        what = "recording" if task.recording is not None else "simulation"
+        message = f"{what} failed: {type(exc).__name__}: {exc}"
         s.rows = [{**base, **_ids(c), "status": "error", "message": message} for c in task.contenders]
     return s
 
@@ -220,6 +255,8 @@ def _row(s: _Scoring, c: Contender, box: Any, outcome: Any) -> dict[str, Any]:
         scored = trial if n == trial.observations.n_samples else trial.head(n)
         if outcome.status == "diverged":
             row["diverged_at_s"] = n * trial.observations.sample_period_s
+        if s.truthless:  # a recording with no truth: its estimate cannot be scored
+            out = dataclasses.replace(out, estimate=None, variance=None)
         if n >= 2:  # a sample period needs two samples
             row.update(score_run(scored, out, outcome.seconds, epsilon, s.merge_gap, s.window))
         bound = out.traces.get("estimate_at_bound")
@@ -236,6 +273,11 @@ def _ids(c: Contender) -> dict[str, Any]:
     return {"contender": c.name, "detector": c.detector, "tuning": c.tuning_name}
 
 
+def _recording_ids(task: Task) -> dict[str, Any]:
+    """A replayed recording's row identifiers: its own scenario label, run and seed."""
+    return {"scenario": task.label or task.scenario.id, "run": task.run, "seed": task.seed}
+
+
 def _crashed_rows(task: Task, message: str) -> list[dict[str, Any]]:
-    base = {"scenario": task.scenario.id, "run": task.run, "seed": task.seed}
+    base = {"scenario": task.label or task.scenario.id, "run": task.run, "seed": task.seed}
     return [{**base, **_ids(c), "status": "crashed", "message": message} for c in task.contenders]

@@ -77,6 +77,7 @@ def _identity(manifest: dict[str, Any]) -> dict[str, Any]:
         "scoring": manifest.get("scoring"),
         "first_run": manifest.get("first_run", 0),
         "schema": manifest.get("fddbench_schema_version"),
+        "recordings": [(r["scenario"], r["run"], r["sha256"]) for r in manifest.get("recordings", [])],
     }
 
 
@@ -124,11 +125,21 @@ def prepare_out(
                 str(mpath), "", f"corrupt manifest, cannot resume ({type(exc).__name__})"
             ) from None
         b = _identity(manifest)
-        for key in ("schema", "seed", "first_run", "scenarios", "contenders", "code", "scoring"):
+        for key in (
+            "schema",
+            "seed",
+            "first_run",
+            "scenarios",
+            "recordings",
+            "contenders",
+            "code",
+            "scoring",
+        ):
             if a[key] != b[key]:
                 what = {
                     "code": "contender code (a plugin file or package changed)",
                     "schema": "fddbench_schema_version (rows of another column set)",
+                    "recordings": "set of recordings (a file was added, removed or changed)",
                 }.get(key, key)
                 raise InputError(
                     str(mpath),
@@ -171,6 +182,11 @@ def _existing_keys(path: Path, manifest: dict[str, Any]) -> set[tuple[str, str, 
     columns = manifest["columns"]
     labels = {c["label"] for c in manifest["contenders"]}
     scenarios = {s["id"] for s in manifest["scenarios"]}
+    recordings = manifest.get("recordings")
+    seeds: dict[tuple[str, int], str] = {}
+    if recordings is not None:  # a replay: rows carry the recordings' own labels and seeds
+        scenarios = {r["scenario"] for r in recordings}
+        seeds = {(r["scenario"], int(r["run"])): str(r["seed"]) for r in recordings}
     at = {c: columns.index(c) for c in ("scenario", "contender", "run", "seed")}
     keys: set[tuple[str, str, int]] = set()
     if not path.exists():
@@ -194,11 +210,14 @@ def _existing_keys(path: Path, manifest: dict[str, Any]) -> set[tuple[str, str, 
                 ) from None
             if r["contender"] not in labels or r["scenario"] not in scenarios:
                 raise InputError(str(path), f"line {i}", "row of a contender or scenario not in the manifest")
-            if r["seed"] != str(manifest["seed"]):
+            expected = (
+                seeds.get((r["scenario"], run), "") if recordings is not None else str(manifest["seed"])
+            )
+            if r["seed"] != expected:
                 raise InputError(
                     str(path),
                     f"line {i}",
-                    f"row computed with seed {r['seed']}, the manifest says {manifest['seed']}",
+                    f"row computed with seed {r['seed']}, the manifest says {expected}",
                 )
             keys.add((r["scenario"], r["contender"], run))
     except (OSError, UnicodeDecodeError, csv.Error) as exc:

@@ -1,0 +1,70 @@
+"""``fddbench replay LOG_OR_DIR... -d aekf [-d ...] [--model SCENARIO]``."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import typer
+
+from .app import app
+from .options import Detectors, Force, Jobs, Labels, MergeGap, Out, Progress, Quiet, command_line, default_out
+
+
+@app.command("replay")
+def replay_command(
+    recordings: list[Path] = typer.Argument(..., help="Recordings (.csv, .parquet) or folders of them."),
+    detector: Detectors = ["aekf"],  # noqa: B006  (typer copies its defaults)
+    tuning: list[str] = typer.Option([], "--tuning", help="DETECTOR=NAME_OR_PATH (repeatable)."),
+    set_: list[str] = typer.Option([], "--set", help="DETECTOR.KEY=VALUE tuning override (repeatable)."),
+    label: Labels = [],  # noqa: B006
+    model: str | None = typer.Option(
+        None, "--model", "-m", help="Scenario (id or TOML) of the nominal model (default: each sidecar's)."
+    ),
+    out: Out = None,
+    jobs: Jobs = 0,
+    resume: bool = typer.Option(False, "--resume", help="Continue the replay in --out."),
+    force: Force = False,
+    scheduler: str | None = typer.Option(None, "--scheduler", help="Dask scheduler address."),
+    time_limit: float = typer.Option(60.0, "--time-limit", min=0.0, help="Per run and detector [s]."),
+    merge_gap: MergeGap = None,
+    fmt: str = typer.Option("table", "--format", help="Summary as a table or json."),
+    quiet: Quiet = False,
+) -> None:
+    """Score detectors on recorded data: the same sandbox, rows and summary as run."""
+    from ..errors import InputError
+    from ..study.campaign import build_contenders
+    from ..study.campaign.replay import replay
+    from ..study.terminal import summary_table
+    from .run_cmd import interrupted
+
+    if fmt not in ("table", "json"):
+        raise InputError("--format", "", f"unknown format {fmt!r}", "table, json")
+    if resume and out is None:
+        raise InputError("--resume", "", "needs --out FOLDER of the replay to continue")
+    contenders = build_contenders(detector, tuning, set_, label)
+    out = out or default_out(["replay", *[c.name for c in contenders]])
+    progress = Progress("recordings", quiet)
+    try:
+        result = replay(
+            [str(p) for p in recordings], contenders, model=model, out=out, jobs=jobs or os.cpu_count(),
+            scheduler=scheduler, resume=resume, force=force, time_limit_s=time_limit, progress=progress,
+            command_line=command_line(), merge_gap_s=merge_gap,
+        )  # fmt: skip
+    except KeyboardInterrupt:
+        progress.close()
+        interrupted(out, resume)
+    finally:
+        progress.close()
+    if fmt == "json":
+        typer.echo(json.dumps(json.loads(result.summary.to_json(orient="records")), indent=2))
+    else:
+        typer.echo(summary_table(result.summary))
+    unlabelled = int((result.runs["fault_kind"].astype(str) == "unlabelled").sum())
+    note = f", {unlabelled} rows of unlabelled recordings (alarms only)" if unlabelled else ""
+    done = f"{result.computed_tasks} recordings computed, {len(result.runs)} rows{note}"
+    typer.echo(f"results: {result.out}  ({done})", err=fmt == "json")
+    if result.failed:
+        typer.echo(f"{result.failed} run(s) failed: see status and message in runs.csv", err=True)
+        raise typer.Exit(1)
