@@ -72,7 +72,9 @@ def simulate_command(
         except OSError as exc:
             raise InputError(str(target), "", f"cannot write: {exc.strerror or exc}") from None
         n = trial.observations.n_samples
-        typer.echo(f"wrote {written[0]} ({n} samples), its truth {written[1].name} and labels {written[2].name}")
+        typer.echo(
+            f"wrote {written[0]} ({n} samples), its truth {written[1].name} and labels {written[2].name}"
+        )
         return
     o, x = trial.observations, trial.truth.x
     frame = pd.DataFrame(
