@@ -21,10 +21,12 @@ if TYPE_CHECKING:  # pragma: no cover - for type checkers and IDEs only
     from .plant.params import TruthDynamics
     from .score.load import export_results, load_results
     from .score.results import Results
+    from .sim.recording import Recording, read_recording
     from .sim.scenario import Scenario, draw, load_scenario
     from .sim.simulate import simulate
     from .sim.trial import Observations, Trial, Truth
     from .study.campaign import CampaignResult, Contender, run_campaign
+    from .study.campaign.replay import replay
     from .study.compare import compare
     from .study.comparison import compare_contenders, compare_folders
     from .study.robustness import run_scenario_grid
@@ -53,12 +55,16 @@ _EXPORTS: dict[str, str] = {
     "load_results": "fddbench.score.load",
     "export_results": "fddbench.score.load",
     "Results": "fddbench.score.results",
+    "replay": "fddbench.study.campaign.replay",
+    "Recording": "fddbench.sim.recording",
+    "read_recording": "fddbench.sim.recording",
 }
 
 __all__ = [
     "CampaignResult",
     "Contender",
     "Observations",
+    "Recording",
     "Results",
     "Scenario",
     "Trial",
@@ -74,6 +80,8 @@ __all__ = [
     "load_results",
     "load_scenario",
     "make_detector",
+    "read_recording",
+    "replay",
     "run_campaign",
     "run_checks",
     "run_scenario_grid",

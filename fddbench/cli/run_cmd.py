@@ -49,7 +49,8 @@ def interrupted(out: Path, resumed: bool) -> NoReturn:
 
 @app.command("run")
 def run_command(
-    detector: Detectors,
+    ctx: typer.Context,
+    detector: Detectors = [],  # noqa: B006  (typer copies its defaults)
     tuning: list[str] = typer.Option([], "--tuning", help="DETECTOR=NAME_OR_PATH (repeatable)."),
     set_: list[str] = typer.Option([], "--set", help="DETECTOR.KEY=VALUE tuning override (repeatable)."),
     label: Labels = [],  # noqa: B006  (typer copies its defaults)
@@ -70,6 +71,11 @@ def run_command(
     fmt: str = typer.Option("table", "--format", help="Summary format: table or json."),
     plot: bool = typer.Option(False, "--plot", help="Also write the campaign figures to OUT/figures."),
     merge_gap: MergeGap = None,
+    config: Path | None = typer.Option(
+        None,
+        "--config",
+        help="Campaign file (TOML) with the same keys as these options; the command line wins over it.",
+    ),
 ) -> None:
     """Run a Monte Carlo campaign and write runs.csv, summary.csv and manifest.json."""
     from ..detect.sandbox import prestart_sandbox
@@ -82,6 +88,37 @@ def run_command(
 
     if fmt not in ("table", "json"):
         raise InputError("--format", "", f"unknown format {fmt!r}", "table, json")
+    record = None
+    if config is not None:
+        from .config_file import read_campaign_file
+
+        values, record = read_campaign_file(config)
+        # By name: typer may bring its own copy of click, with its own ParameterSource enum.
+        given = {k for k in values if getattr(ctx.get_parameter_source(k), "name", "") == "COMMANDLINE"}
+        chosen = {k: v for k, v in values.items() if k not in given}
+        detector, tuning, set_ = (
+            chosen.get("detector", detector),
+            chosen.get("tuning", tuning),
+            chosen.get("set_", set_),
+        )
+        label, scenario, runs = (
+            chosen.get("label", label),
+            chosen.get("scenario", scenario),
+            chosen.get("runs", runs),
+        )
+        seed, out, jobs = chosen.get("seed", seed), chosen.get("out", out), chosen.get("jobs", jobs)
+        scheduler, time_limit = chosen.get("scheduler", scheduler), chosen.get("time_limit", time_limit)
+        merge_gap = chosen.get("merge_gap", merge_gap)
+        record["resolved"] = {
+            "detector": detector, "tuning": tuning, "set": set_, "label": label, "scenario": scenario,
+            "runs": runs, "seed": seed, "out": None if out is None else str(out), "jobs": jobs,
+            "scheduler": scheduler, "time_limit": time_limit, "merge_gap": merge_gap,
+            "from_command_line": sorted(given),
+        }  # fmt: skip
+    if not detector:
+        raise InputError(
+            "--detector", "", "no detector given", "--detector ID (repeatable), or detector in --config"
+        )
     if resume and out is None:
         raise InputError("--resume", "", "needs --out FOLDER of the campaign to continue")
     contenders = build_contenders(detector, tuning, set_, label)
@@ -108,6 +145,7 @@ def run_command(
             progress=progress,
             command_line=command_line(),
             merge_gap_s=merge_gap,
+            config=record,
         )
     except KeyboardInterrupt:
         progress.close()

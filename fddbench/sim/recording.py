@@ -390,15 +390,7 @@ def write_recording(trial: Trial, path: Path, scenario: Any) -> list[Path]:
     list of Path
         The files written.
     """
-    import pandas as pd
-
-    obs_frame = observations_frame(trial.observations)
-    x = trial.truth.x
-    truth = pd.DataFrame({"t_s": trial.observations.t, "x1_m": x[:, 0], "x2_mps": x[:, 1], "x3": x[:, 2],
-                          "x4": x[:, 3], "fault": trial.truth.fault.astype(np.int8),
-                          "alpha_true_rad": trial.truth.alpha})  # fmt: skip
-    if trial.truth.p is not None:
-        truth["p_true_rad_s"] = trial.truth.p
+    obs_frame, truth = trial.to_frame(), trial.truth_frame()
     truth_path = path.with_name(path.stem + ".truth" + path.suffix)
     path.parent.mkdir(parents=True, exist_ok=True)
     for frame, target in ((obs_frame, path), (truth, truth_path)):

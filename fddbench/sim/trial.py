@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -46,6 +47,33 @@ class Observations:
     def sample_period_s(self) -> float:
         """Sample period [s]."""
         return float(self.t[1] - self.t[0]) if self.n_samples > 1 else 0.0
+
+    @classmethod
+    def from_frame(cls, frame: Any, source: str = "frame") -> Observations:
+        """Observations from a table in the recording format (:mod:`fddbench.sim.recording`:
+        columns ``t_s``, ``x_cmd_m``, ``u``, ``y_m``, ``qbar_pa``, ``alpha_rad``, ``p_rad_s``,
+        ``v_mps``), checked as a recording is: one line naming the column and row of a problem.
+
+        Parameters
+        ----------
+        frame : DataFrame
+            One row per sample.
+        source : str
+            What to name in an error (a file name).
+
+        Raises
+        ------
+        fddbench.sim.recording.RecordingError
+        """
+        from .recording import observations_from_frame
+
+        return observations_from_frame(frame, source)
+
+    def to_frame(self) -> Any:
+        """These observations as a table in the recording format (see :meth:`from_frame`)."""
+        from .recording import observations_frame
+
+        return observations_frame(self)
 
     def head(self, n: int) -> Observations:
         """The first ``n`` samples (used to check that detectors are causal)."""
@@ -126,6 +154,24 @@ class Trial:
     truth: Truth
     fault_time: float | None
     parameters: dict[str, float | None] = field(default_factory=dict)
+
+    def to_frame(self) -> Any:
+        """What a detector may see of this trial, as a table in the recording format
+        (:meth:`Observations.to_frame`); the truth is :meth:`truth_frame`, kept apart."""
+        return self.observations.to_frame()
+
+    def truth_frame(self) -> Any:
+        """The truth at the sample times: ``t_s``, ``x1_m``, ``x2_mps``, ``x3``, ``x4``,
+        ``fault`` (0/1), ``alpha_true_rad`` and ``p_true_rad_s`` when known."""
+        import pandas as pd
+
+        x = self.truth.x
+        frame = pd.DataFrame({"t_s": self.observations.t, "x1_m": x[:, 0], "x2_mps": x[:, 1], "x3": x[:, 2],
+                              "x4": x[:, 3], "fault": self.truth.fault.astype(np.int8),
+                              "alpha_true_rad": self.truth.alpha})  # fmt: skip
+        if self.truth.p is not None:
+            frame["p_true_rad_s"] = self.truth.p
+        return frame
 
     def head(self, n: int) -> Trial:
         """The first ``n`` samples of the trial (a diverged run is scored on them)."""

@@ -25,7 +25,15 @@ from ...sim.scenario import Scenario, load_scenario
 from .contenders import Contender
 from .execute import RecordingRef, ScenarioRef, Task
 from .manifest import build_manifest, prepare_out
-from .run import CampaignResult, _check_arguments, _final_frame, _row_key, _stream_rows, _summarise
+from .run import (
+    CampaignResult,
+    _check_arguments,
+    _final_frame,
+    _row_key,
+    _stream_rows,
+    _summarise,
+    progress_callback,
+)
 
 
 def replay(
@@ -112,11 +120,8 @@ def replay(
             ref = RecordingRef(str(r.path), r.sha256, i)
             tasks.append(Task(ScenarioRef.of(models[r.path]), r.run, r.seed, missing, *settings,
                               recording=ref, label=r.scenario))  # fmt: skip
-    if progress is True:
-        from ...cli.options import Progress
-
-        progress = Progress("recordings")
-    kept, indicators = _stream_rows(tasks, jobs, scheduler, out_dir, progress or None, key)
+    bar = progress_callback(progress)
+    kept, indicators = _stream_rows(tasks, jobs, scheduler, out_dir, bar, key)
     labels = list(dict.fromkeys(r.scenario for r in recs))
     frame = _final_frame(out_dir, kept, _order(recs, labels, [c.name for c in contenders]))
     del kept

@@ -74,12 +74,13 @@ def run_campaign(
     resume: bool = False,
     force: bool = False,
     time_limit_s: float = DEFAULT_TIME_LIMIT_S,
-    progress: Callable[[int, int], None] | None = None,
+    progress: Callable[[int, int], None] | bool | None = None,
     command_line: str | None = None,
     first_run: int = 0,
     keep_indicators: bool = False,
     merge_gap_s: float | None = None,
     post_window_s: float | None = None,
+    config: dict[str, Any] | None = None,
 ) -> CampaignResult:
     """Run a Monte Carlo campaign and return its run rows (also written to ``out``).
 
@@ -106,8 +107,8 @@ def run_campaign(
         Overwrite a non-empty ``out``.
     time_limit_s : float
         Per-run, per-detector time limit [s]; a run past it is recorded as ``timeout``.
-    progress : callable, optional
-        Called as ``progress(done_tasks, total_tasks)``.
+    progress : callable or bool, optional
+        Called as ``progress(done_tasks, total_tasks)``; True: a progress bar on stderr.
     command_line : str, optional
         Recorded in the manifest (default: ``sys.argv``).
     first_run : int
@@ -120,6 +121,8 @@ def run_campaign(
         ``[scoring] merge_gap_s``, itself 1 s by default).
     post_window_s : float, optional
         Post-fault consistency window [s] for every scenario (default: each scenario's, 2 s).
+    config : dict, optional
+        The campaign file it came from (path, hash, text, resolved values), for the manifest.
 
     Returns
     -------
@@ -129,6 +132,7 @@ def run_campaign(
     """
     contenders = _check_arguments(detectors, runs, merge_gap_s, post_window_s)
     protect_self()  # this process will hold truths and rows: out of the detectors' reach
+    progress = progress_callback(progress)
     if not (isinstance(time_limit_s, int | float) and math.isfinite(time_limit_s) and time_limit_s >= 0):
         raise InputError("--time-limit", "", f"expected a finite number of seconds >= 0, got {time_limit_s}")
     scen = _load_scenarios(scenarios, contenders, jobs, scheduler)
@@ -143,6 +147,8 @@ def run_campaign(
         post_window_s=post_window_s,
         command_line=command_line,
     )
+    if config is not None:
+        manifest["config"] = config
     out_dir = Path(out) if out is not None else None
     done: set[tuple[str, str, int]] = set()
     from ...detect.sandbox import supervisor as sandbox_supervisor
@@ -163,6 +169,23 @@ def run_campaign(
     frame = _final_frame(out_dir, kept, order)
     del kept
     return _summarise(frame, scen, contenders, manifest, out_dir, len(tasks), indicators)
+
+
+def progress_callback(
+    progress: Callable[[int, int], None] | bool | None,
+) -> Callable[[int, int], None] | None:
+    """``progress`` as a callback: True is a progress bar on stderr, False or None none."""
+    if progress is True:
+        from ...cli.options import Progress
+
+        return Progress("runs")
+    if progress is False or progress is None:
+        return None
+    if not callable(progress):
+        raise InputError(
+            "progress", "", f"{type(progress).__name__} is not callable", "True, or progress(done, total)"
+        )
+    return progress
 
 
 def _check_arguments(
