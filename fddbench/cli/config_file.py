@@ -66,3 +66,18 @@ def read_campaign_file(path: Path) -> tuple[dict[str, Any], dict[str, Any]]:
         values[param] = Path(value) if kind == "path" else (float(value) if kind == "seconds" else value)
     record = {"path": str(path), "sha256": hashlib.sha256(text.encode()).hexdigest(), "text": text}
     return values, record
+
+
+def given_on_command_line(param: str) -> bool:
+    """Whether the running command's parameter ``param`` was typed on the command line."""
+    ctx = None
+    for module in ("typer._click.globals", "click.globals"):  # typer may bring its own click
+        try:
+            import importlib
+
+            ctx = importlib.import_module(module).get_current_context(silent=True)
+        except ImportError:
+            continue
+        if ctx is not None:
+            break
+    return ctx is not None and getattr(ctx.get_parameter_source(param), "name", "") == "COMMANDLINE"

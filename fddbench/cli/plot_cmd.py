@@ -38,13 +38,31 @@ def plot_run_command(
         None, "--out", "-o", help="Output folder (default results/figures/SCENARIO-runR-seedS)."
     ),
     svg: bool = typer.Option(False, "--svg", help="Also write SVG."),
+    recording: Path | None = typer.Option(
+        None,
+        "--recording",
+        help="A recorded run (see replay) instead of a simulated one; its model: "
+        "--scenario when given, else its sidecar's.",
+    ),
 ) -> None:
-    """Simulate one trial, run the detectors and write the figures with their data as CSV."""
+    """Simulate one trial (or read a recording), run the detectors, write the figures and their data."""
     from ..study.campaign import build_contenders
     from ..study.plots import plot_run
 
     notes: list[str] = []
-    paths = plot_run(scenario, run, seed, build_contenders(detector, tuning, set_), out, svg, aekf_q, notes)
+    if recording is not None:
+        from .config_file import given_on_command_line
+
+        model = scenario if given_on_command_line("scenario") else ""
+        if out is None:
+            out = Path("results") / "figures" / f"recording-{recording.stem}"
+        paths = plot_run(
+            model, 0, 0, build_contenders(detector, tuning, set_), out, svg, aekf_q, notes, recording
+        )
+    else:
+        paths = plot_run(
+            scenario, run, seed, build_contenders(detector, tuning, set_), out, svg, aekf_q, notes
+        )
     for p in paths:
         typer.echo(f"wrote {p}")
     for line in notes:

@@ -46,10 +46,25 @@ class RunOutputs:
     detectors: dict[str, str] = dataclasses.field(default_factory=dict)
 
 
-def run_detectors(scenario: str, run: int, seed: int, contenders: list[Contender]) -> RunOutputs:
-    """Simulate one trial and run each contender on it."""
-    sc = load_scenario(scenario)
-    trial = simulate(sc, run=run, seed=seed)
+def run_detectors(
+    scenario: str, run: int, seed: int, contenders: list[Contender], recording: str | Path | None = None
+) -> RunOutputs:
+    """Simulate one trial (or read ``recording``, with ``scenario`` as its nominal model, else
+    the one its sidecar names) and run each contender on it."""
+    if recording is not None:
+        from ...sim.recording import read_recording
+
+        rec = read_recording(recording)
+        model = scenario or rec.model
+        if not model:
+            raise InputError(
+                str(recording), "model", "no nominal model: the sidecar names none", "--scenario"
+            )
+        sc = load_scenario(model)
+        trial = rec.trial()
+    else:
+        sc = load_scenario(scenario)
+        trial = simulate(sc, run=run, seed=seed)
     model = NominalModel.from_scenario(sc, trial.observations)
     outputs, params, detectors = {}, {}, {}
     payload = trial_payload(trial.observations, model)
@@ -376,6 +391,7 @@ def plot_run(
     svg: bool = False,
     with_aekf_q: bool = True,
     notes: list[str] | None = None,
+    recording: str | Path | None = None,
 ) -> list[Path]:
     """The paper's Fig. 1-5 for one run, Fig. 6 for residual tests, Fig. 7 for the rest.
 
@@ -383,9 +399,11 @@ def plot_run(
     default) the EKF run with each plotted A-EKF's Q, and only when an adaptive filter is
     plotted; Fig. 5 the adaptive filters, Fig. 6 the contenders with a ``statistic`` trace and a
     threshold. A contender none of these draws gets its indicator and alarms in Fig. 7, and a
-    line in ``notes`` saying why. ``out`` defaults to :func:`default_run_figures_dir`.
+    line in ``notes`` saying why. ``out`` defaults to :func:`default_run_figures_dir`. With
+    ``recording``, the figures are of that recorded run (its truth, where it has none, is not
+    drawn) and ``scenario`` names its nominal model ("" for the one its sidecar names).
     """
-    r = run_detectors(scenario, run, seed, contenders)
+    r = run_detectors(scenario, run, seed, contenders, recording)
     out = Path(out) if out is not None else default_run_figures_dir(r.scenario_id, run, seed)
     paths = fig_rod_and_force(r, out, svg)
     estimators = _estimators(r)
@@ -393,7 +411,7 @@ def plot_run(
     if estimators:
         paths += fig_x4_estimates(r, out, svg)
     if with_aekf_q and adaptive:
-        extra = run_detectors(scenario, run, seed, ekf_with_aekf_q(r))
+        extra = run_detectors(scenario, run, seed, ekf_with_aekf_q(r), recording)
         r3 = RunOutputs(r.scenario_id, r.run, r.seed, r.trial, extra.outputs, extra.params, r.merge_gap_s)
         paths += fig_x4_estimates(
             r3, out, svg, stem="fig3_ekf_with_aekf_q", title="Estimate of x4 by the EKF with the A-EKF's Q"
