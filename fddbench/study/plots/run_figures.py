@@ -55,12 +55,12 @@ def run_detectors(
         from ...sim.recording import read_recording
 
         rec = read_recording(recording)
-        model = scenario or rec.model
-        if not model:
+        model_ref = scenario or rec.model
+        if not model_ref:
             raise InputError(
                 str(recording), "model", "no nominal model: the sidecar names none", "--scenario"
             )
-        sc = load_scenario(model)
+        sc = load_scenario(model_ref)
         trial = rec.trial()
     else:
         sc = load_scenario(scenario)
