@@ -148,7 +148,7 @@ def _read_table(path: Path) -> Any:
     try:
         if path.suffix == ".parquet":
             return pd.read_parquet(path)
-        return pd.read_csv(path, float_precision="round_trip")
+        return pd.read_csv(path)
     except ImportError:
         raise _fail(path, "", "reading Parquet needs pyarrow", "pip install 'fddbench[parquet]'") from None
     except (OSError, ValueError, UnicodeDecodeError, pd.errors.ParserError, pd.errors.EmptyDataError) as exc:

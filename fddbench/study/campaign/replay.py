@@ -92,8 +92,10 @@ def replay(
                 "one recording per scenario and run (set 'run' in the sidecars)",
             )  # fmt: skip
     scen = list({sc.sha256 + sc.id: sc for sc in models.values()}.values())
+    seeds = {r.seed for r in recs}
+    seed = seeds.pop() if len(seeds) == 1 else -1  # the recordings' common seed (compare pairs on it)
     manifest = build_manifest(
-        scen, contenders, seed=0, runs=len(recs), first_run=0, time_limit_s=time_limit_s,
+        scen, contenders, seed=seed, runs=len(recs), first_run=0, time_limit_s=time_limit_s,
         merge_gap_s=merge_gap_s, post_window_s=post_window_s, command_line=command_line,
     )  # fmt: skip
     manifest["recordings"] = [
