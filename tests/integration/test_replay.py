@@ -235,3 +235,21 @@ def test_plot_run_takes_a_recording(tmp_path: Path) -> None:
     assert res.returncode == 0, res.stderr
     f2 = pd.read_csv(tmp_path / "f" / "fig2_x4_estimates.csv")
     assert len(f2) == 2000 and f2["x4_true"].isna().all()  # a recording has no truth to draw
+
+
+EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
+
+
+def test_the_shipped_example_logs_replay(tmp_path: Path) -> None:
+    res = fddbench.replay([EXAMPLES / "replay" / "logs"], ["ekf"], out=tmp_path / "o", jobs=1)
+    assert len(res.runs) == 3 and set(res.runs["status"].astype(str)) == {"ok"}
+    assert res.runs["rmse_post_fault"].isna().all()  # no truth file shipped: nothing to compare with
+    assert int(res.summary["fault_runs"].sum()) == 2
+
+
+@pytest.mark.slow  # a 120-run campaign and a figure
+def test_the_notebook_style_example_runs(tmp_path: Path) -> None:
+    res = subprocess.run([sys.executable, str(EXAMPLES / "campaign_notebook.py")], cwd=tmp_path,
+                         capture_output=True, text=True, check=False, timeout=600)  # fmt: skip
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert (tmp_path / "results" / "notebook-example" / "notebook.png").stat().st_size > 10_000
