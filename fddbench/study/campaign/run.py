@@ -176,7 +176,7 @@ def progress_callback(
 ) -> Callable[[int, int], None] | None:
     """``progress`` as a callback: True is a progress bar on stderr, False or None none."""
     if progress is True:
-        from ...cli.options import Progress
+        from ..progress import Progress
 
         return Progress("runs")
     if progress is False or progress is None:
