@@ -58,6 +58,7 @@ def main() -> None:
         ("aekf", "aekf", {}),
         ("aekf R=1 (exact)", "aekf", {"prediction_restart": "1"}),
         ("linear-residual", "linear-residual", {}),
+        ("ukf", "ukf", {}),
     ):
         det = make_detector(did, None, overrides)
         det.run(obs, model)  # compile / load from cache
@@ -74,6 +75,7 @@ def main() -> None:
     dets = {
         "aekf": make_detector("aekf"),
         "aekf R=1 (exact)": make_detector("aekf", None, {"prediction_restart": "1"}),
+        "ukf": make_detector("ukf"),
     }
     ekf = make_detector("ekf")
     ratios: dict[str, list[float]] = {label: [] for label in dets}
@@ -84,8 +86,30 @@ def main() -> None:
             ratios[label].append(te / ta)
     for label, r in ratios.items():
         q = np.percentile(r, [25, 50, 75])
+        goal = "cost <= 3x the EKF's: >= 0.33" if label == "ukf" else ">= 0.5"
         print(f"{label} / ekf samples/s: {q[1]:.2f} (interquartile {q[0]:.2f}-{q[2]:.2f} over "
-              f"{ROUNDS} alternating rounds; goal >= 0.5)")  # fmt: skip
+              f"{ROUNDS} alternating rounds; goal {goal})")  # fmt: skip
+    ukf_filterpy()
+
+
+def ukf_filterpy() -> None:
+    """The contributor's filterpy UKF (examples/ukf-filterpy) on 300 samples, against ``ukf``."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "examples" / "ukf-filterpy"))
+    try:
+        from fddbench_ukf_example import UkfFilterpy
+    except ImportError as exc:  # filterpy is a dev dependency
+        print(f"ukf-filterpy: not measured ({exc})")
+        return
+    sc = load_scenario("addsafe-disconnection")
+    obs = simulate(sc, run=0, seed=0).observations.head(300)
+    model = NominalModel.from_scenario(sc, obs)
+    slow = best_of(lambda: UkfFilterpy().run(obs, model), repeat=1) / 300
+    fast = best_of(lambda: make_detector("ukf").run(obs, model), repeat=5) / 300
+    print(f"ukf-filterpy (filterpy, Python) {slow * 1e6:8.1f} us/sample; ukf compiled {fast * 1e6:.2f} "
+          f"us/sample: {slow / fast:.0f}x")  # fmt: skip
 
 
 #: Alternating EKF / A-EKF rounds behind the printed ratios.

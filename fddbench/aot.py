@@ -42,6 +42,7 @@ SOURCES = (
     "plant/params.py",
     "sim/kernels.py",
     "estimation/kernels.py",
+    "estimation/unscented.py",
     "estimation/bounds.py",
     "score/kernels.py",
     "score/layout.py",
@@ -101,6 +102,12 @@ EXTENSIONS: dict[str, tuple[str, tuple[Export, ...]]] = {
                 "fddbench.estimation.kernels:run_filter",
                 tuple(_FILTER_ARGS.split()),
                 "Tuple((f8[:,::1], f8[:,::1], f8[::1], f8[::1], f8[::1], f8[::1], f8[::1]))",
+            ),
+            Export(
+                "run_ukf",
+                "fddbench.estimation.unscented:run_ukf",
+                tuple("a1 a1 a1 a1 a1 f f i a2 f a1 a2 f f f".split()),
+                "Tuple((f8[:,::1], f8[:,::1], f8[::1], f8[::1]))",
             ),
         ),
     ),
@@ -228,8 +235,8 @@ def kernel(name: str) -> Callable[..., Any]:
     Parameters
     ----------
     name : str
-        ``run_filter``, ``simulate_closed_loop``, ``simulate_closed_loop_pair``, ``simulate_realistic``,
-        ``first_order_recursion``, ``spawned_seed_words`` or ``score_counts``.
+        ``run_filter``, ``run_ukf``, ``simulate_closed_loop``, ``simulate_closed_loop_pair``,
+        ``simulate_realistic``, ``first_order_recursion``, ``spawned_seed_words`` or ``score_counts``.
 
     Returns
     -------

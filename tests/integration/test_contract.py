@@ -19,4 +19,4 @@ def test_detector_passes_contract(detector: str, tuning: str) -> None:
 
 
 def test_builtins_are_registered() -> None:
-    assert {"ekf", "aekf", "linear-residual"} <= set(registered())
+    assert {"ekf", "aekf", "linear-residual", "ukf"} <= set(registered())

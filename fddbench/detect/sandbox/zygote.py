@@ -69,7 +69,7 @@ def _warm_builtin_kernels() -> None:
             V=np.full(n, fp.V),
         )
         model = NominalModel.from_scenario(sc, obs)
-        for ref in ("ekf", "aekf"):
+        for ref in ("ekf", "aekf", "ukf"):
             det = make_detector(ref)
             det.run(obs, model)
         code_identity(det)  # its distribution lookup, cached: the children inherit it
