@@ -107,7 +107,9 @@ def ukf_filterpy() -> None:
     obs = simulate(sc, run=0, seed=0).observations.head(300)
     model = NominalModel.from_scenario(sc, obs)
     slow = best_of(lambda: UkfFilterpy().run(obs, model), repeat=1) / 300
-    fast = best_of(lambda: make_detector("ukf").run(obs, model), repeat=5) / 300
+    ukf = make_detector("ukf")
+    ukf.run(obs, model)
+    fast = best_of(lambda: ukf.run(obs, model), repeat=5) / 300
     print(f"ukf-filterpy (filterpy, Python) {slow * 1e6:8.1f} us/sample; ukf compiled {fast * 1e6:.2f} "
           f"us/sample: {slow / fast:.0f}x")  # fmt: skip
 
