@@ -23,7 +23,7 @@ from fddbench.detector import (
     band_indicator,
     initial_state,
 )
-from fddbench.estimation.filters import QUnits, q_in_si
+from fddbench.estimation.filters import QUnits, q_in_si, run_unscented
 
 
 @dataclass(frozen=True)
@@ -92,11 +92,9 @@ class UKF(Detector):
 
     def run(self, observations: Observations, model: NominalModel) -> DetectorOutput:
         """Filter the whole trial (causal: sample k uses samples 0..k only)."""
-        from fddbench.aot import kernel
-
         t = self.tuning
         Ts = model.sample_period_s
-        X, Pd, innov, S = kernel("run_ukf")(
+        X, Pd, innov, S = run_unscented(
             np.ascontiguousarray(observations.y, dtype=float),
             np.ascontiguousarray(observations.u, dtype=float),
             np.ascontiguousarray(model.gain, dtype=float),

@@ -203,7 +203,12 @@ class DetectorOutput:
         Named extra per-sample signals for plots (``theta``, ``innovation``, ...).
     fault_class : str, optional
         The fault kind the detector names at its alarm (isolation), e.g. ``"runaway"``; one of
-        ``fddbench list faults``. None: the detector only detects.
+        ``fddbench list faults``. None: the detector only detects. Means "from the detection
+        on"; ``fault_labels`` says when.
+    fault_labels : ndarray of str, shape (n,), optional
+        The fault kind the detector names at each sample (``""``: none yet), a causal decision
+        like ``alarm``: the scorer takes the first label at or after the detection as the
+        isolation, and its time as the isolation time. Overrides ``fault_class``.
     threshold : float, optional
         The detector's native threshold on ``indicator``: its ``alarm`` is ``indicator >
         threshold`` held for its tuning's ``persistence_s`` (:func:`persistence_samples`).
@@ -220,6 +225,7 @@ class DetectorOutput:
     traces: dict[str, np.ndarray] = field(default_factory=dict)
     fault_class: str | None = None
     threshold: float | None = None
+    fault_labels: np.ndarray | None = None
 
     def arrays(self) -> dict[str, np.ndarray]:
         """Every per-sample array by name (traces prefixed ``trace.``)."""

@@ -82,6 +82,15 @@ def _describe_mismatch(a: DetectorOutput, b: DetectorOutput, n: int | None = Non
             bad = ~np.isclose(va, vb, rtol=1e-9, atol=1e-12, equal_nan=True)
             k = int(np.argmax(bad.reshape(bad.shape[0], -1).any(axis=1)))
             return f"{name} differs first at sample {k}"
+    # The per-sample fault labels are a decision like the alarm: held to the same causality.
+    la, lb = a.fault_labels, b.fault_labels
+    if (la is None) != (lb is None):
+        return "fault_labels given in one output only"
+    if la is not None and lb is not None:
+        ra, rb = np.asarray(la, dtype=object)[:n], np.asarray(lb, dtype=object)[:n]
+        if ra.shape != rb.shape or not np.array_equal(ra, rb):
+            k = int(np.argmax(ra != rb)) if ra.shape == rb.shape else 0
+            return f"fault_labels differs first at sample {k}"
     return None
 
 

@@ -45,6 +45,22 @@ def output_problem(out: object, n: int) -> str | None:
         problem = array_problem(name, arr, n)
         if problem is not None:
             return problem
+    if out.fault_labels is not None:
+        return labels_problem(out.fault_labels, n)
+    return None
+
+
+def labels_problem(labels: object, n: int) -> str | None:
+    """What is wrong with a ``fault_labels`` array: 1-D, ``n`` short strings (None: nothing)."""
+    if not isinstance(labels, np.ndarray | list | tuple):
+        return f"fault_labels is a {type(labels).__name__}, expected an array of {n} strings"
+    a = np.asarray(labels, dtype=object)
+    if a.ndim != 1 or a.shape[0] != n:
+        return f"fault_labels has shape {a.shape}, expected ({n},)"
+    kinds = set(a.tolist())
+    bad = next((k for k in kinds if not (isinstance(k, str) and len(k) <= 64)), None)
+    if bad is not None or len(kinds) > 64:
+        return f"fault_labels holds {bad!r}: expected short strings (a fault kind, or '' for none)"
     return None
 
 

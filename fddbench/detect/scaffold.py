@@ -71,11 +71,15 @@ class {cls}({base}):
         ends = np.arange(1, n + 1)
         lo = np.maximum(0, ends - window)
         statistic = (energy[ends] - energy[lo]) / (ends - lo)
+        alarm = statistic > self.tuning.threshold
         return DetectorOutput(
-            alarm=statistic > self.tuning.threshold,
+            alarm=alarm,
             indicator=statistic,
             threshold=self.tuning.threshold,
             traces={{"residual": residual}},
+            # To name the fault (isolation): a kind of `fddbench list faults` per sample, "" for
+            # none, decided causally like the alarm; e.g.
+            # fault_labels=np.where(alarm, "disconnection", ""),
         )
 '''
 

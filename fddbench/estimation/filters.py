@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import typing
 from dataclasses import dataclass
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 
@@ -206,3 +206,11 @@ def run_augmented_filter(
         state_variances=Pd,
         traces=traces,
     )
+
+
+def run_unscented(*args: Any) -> tuple[np.ndarray, ...]:
+    """The UKF kernel (:func:`fddbench.estimation.unscented.run_ukf`), its compiled copy when
+    usable: ``(X, Pd, innov, S)``."""
+    from ..aot import kernel
+
+    return kernel("run_ukf")(*args)

@@ -210,14 +210,41 @@ def consistency(
     return out
 
 
-def isolation(detected: bool, fault_class: str | None, fault_kind: str) -> dict[str, object]:
-    """The kind a detector named and whether it is the true one.
+def isolation(
+    detected: bool,
+    fault_class: str | None,
+    fault_kind: str,
+    t: np.ndarray | None = None,
+    labels: np.ndarray | None = None,
+    detection_time: float | None = None,
+    fault_time: float | None = None,
+) -> dict[str, object]:
+    """The kind a detector named, when, and whether it is the true one.
 
-    ``isolated_kind`` is the detector's ``fault_class`` when it detected the fault (empty when
-    it did not detect or names no kind); ``isolated_correctly`` is True when that kind equals
-    the scenario's, False when it names another, and empty when nothing was named or the run
-    is fault-free (no kind to isolate).
+    With per-sample ``labels`` (a causal decision, like the alarm) the isolation is the first
+    non-empty label at or after the detection time, and ``isolation_time_s`` that sample's time;
+    with a one-string ``fault_class`` it is that kind from the detection on (its time is the
+    detection's). ``isolated_kind`` is empty when the fault was not detected, nothing was named,
+    or the run is fault-free; ``isolated_correctly`` is True when the kind equals the scenario's,
+    False when it names another; ``isolation_delay_s`` counts from the onset.
     """
-    if not detected or fault_class is None or fault_kind == "none":
-        return {"isolated_kind": None, "isolated_correctly": None}
-    return {"isolated_kind": fault_class, "isolated_correctly": fault_class == fault_kind}
+    empty: dict[str, object] = {"isolated_kind": None, "isolated_correctly": None, "isolation_time_s": None,
+                                "isolation_delay_s": None}  # fmt: skip
+    if not detected or fault_kind == "none":
+        return empty
+    if labels is not None and t is not None:
+        if detection_time is None:
+            return empty
+        named = np.asarray([bool(x) for x in np.asarray(labels, dtype=object).tolist()])
+        at = np.flatnonzero(named & (np.asarray(t) >= float(detection_time) - _TOL))
+        if at.size == 0:
+            return empty
+        when: float | None = float(t[at[0]])
+        kind = str(labels[at[0]])
+    elif fault_class is not None:
+        kind, when = fault_class, (None if detection_time is None else float(detection_time))
+    else:
+        return empty
+    delay = None if when is None or fault_time is None else max(0.0, when - fault_time)
+    return {"isolated_kind": kind, "isolated_correctly": kind == fault_kind, "isolation_time_s": when,
+            "isolation_delay_s": delay}  # fmt: skip

@@ -25,7 +25,7 @@ Status = Literal["ok", "diverged", "error", "timeout", "crashed"]
 STATUSES: tuple[Status, ...] = typing.get_args(Status)
 
 #: Bump when columns are added, removed or change meaning.
-SCHEMA_VERSION = 6
+SCHEMA_VERSION = 7
 
 ID_COLUMNS = ("scenario", "contender", "detector", "tuning", "run", "seed", "status", "message")
 PARAMETER_COLUMNS = (
@@ -58,6 +58,8 @@ METRIC_COLUMNS = (
     "detection_delay_s",
     "isolated_kind",
     "isolated_correctly",
+    "isolation_time_s",
+    "isolation_delay_s",
     "false_alarm_episodes",
     "alarm_onsets_pre_fault",
     "false_alarm_fraction",

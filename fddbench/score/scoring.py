@@ -86,7 +86,8 @@ def score_run(
         "true_detection_fraction": None if t_f is None else _share(c[_F["alarm_post"]], n_post, None),
         "detector_s_per_sample": seconds / n,
     }
-    row.update(m.isolation(bool(row["detected"]), out.fault_class, trial.truth.fault_kind))
+    row.update(m.isolation(bool(row["detected"]), out.fault_class, trial.truth.fault_kind,
+                           trial.observations.t, out.fault_labels, row["detection_time_s"], t_f))  # fmt: skip
     if has_est:
         err = est - truth
         # For increasing t the pre-fault samples are the first n_pre, the post-fault the rest.
@@ -131,7 +132,8 @@ def score_run_reference(
         **m.detection_metrics(t, out.alarm, t_f, merge_gap_s),
         "detector_s_per_sample": seconds / n,
     }
-    row.update(m.isolation(bool(row["detected"]), out.fault_class, trial.truth.fault_kind))
+    row.update(m.isolation(bool(row["detected"]), out.fault_class, trial.truth.fault_kind,
+                           trial.observations.t, out.fault_labels, row["detection_time_s"], t_f))  # fmt: skip
     if out.estimate is not None:
         truth = trial.truth.x[:, 3]
         pre, post = m.estimate_rmse(t, out.estimate, truth, t_f)

@@ -40,6 +40,9 @@ SUMMARY_COLUMNS = (
     "isolation_rate",
     "isolation_rate_lo",
     "isolation_rate_hi",
+    "isolation_delay_median_s",
+    "isolation_delay_median_s_lo",
+    "isolation_delay_median_s_hi",
     "delay_median_s",
     "delay_median_s_lo",
     "delay_median_s_hi",
@@ -174,10 +177,16 @@ def summarise_group(g: pd.DataFrame) -> dict[str, Any]:
         )
     named = detected[_named(detected)]
     if len(named):
+        # Among the detected runs, named or not: naming a kind rarely must not look precise.
         right = int((named["isolated_correctly"].astype(str).str.lower() == "true").sum())
-        lo, hi = wilson_interval(right, len(named))
-        row.update(isolated_runs=len(named), isolation_rate=right / len(named), isolation_rate_lo=lo,
+        lo, hi = wilson_interval(right, len(detected))
+        row.update(isolated_runs=len(named), isolation_rate=right / len(detected), isolation_rate_lo=lo,
                    isolation_rate_hi=hi)  # fmt: skip
+        iso = _num(named, "isolation_delay_s").dropna().to_numpy()
+        if iso.size:
+            ((lo, hi),) = bootstrap_intervals(iso, [np.median])
+            row.update(isolation_delay_median_s=float(np.median(iso)), isolation_delay_median_s_lo=lo,
+                       isolation_delay_median_s_hi=hi)  # fmt: skip
     if delays.size:
         stats: tuple[tuple[str, Callable[..., Any]], ...] = (
             ("median", np.median),

@@ -39,7 +39,7 @@ def test_rows_do_not_depend_on_jobs_and_match_the_files(tmp_path: Path) -> None:
     assert (
         manifest["complete"]
         and manifest["seed"] == 3
-        and manifest["fddbench_schema_version"] == SCHEMA_VERSION == 6
+        and manifest["fddbench_schema_version"] == SCHEMA_VERSION == 7
     )
     assert {c["label"] for c in manifest["contenders"]} == {"ekf", "aekf"}
     assert set(manifest["kernels"]) == {"_aot_filters", "_aot_plant"}

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -94,3 +95,36 @@ def test_isolation_fields_are_empty_for_a_detector_that_names_no_kind(tmp_path: 
     with open(tmp_path / "o" / "summary.csv", newline="") as f:
         cells = next(csv.DictReader(f))
     assert cells["isolated_runs"] == "" and cells["isolation_rate"] == ""
+
+
+def test_per_sample_labels_through_the_sandbox_give_isolation_times(tmp_path: Path) -> None:
+    plugin = Path(__file__).resolve().parents[1] / "fixtures" / "isolating_detector.py"
+    res = run_campaign([f"{plugin}:LabelledTrackingLoss"], ["addsafe-runaway"], runs=4, seed=3, jobs=1,
+                                out=tmp_path / "o")  # fmt: skip
+    det = res.runs[res.runs["detected"].fillna(False)]
+    assert len(det) >= 2
+    named = det[det["isolated_kind"].notna()]
+    assert (named["isolated_kind"].astype(str) == "runaway").all() and named["isolated_correctly"].all()
+    # Named 0.2 s after an alarm starts: at the detection's onset + 0.2 s (20 samples at 100 Hz).
+    gap = (named["isolation_time_s"] - named["detection_time_s"]).to_numpy(float)
+    assert np.allclose(gap, 0.2, atol=1e-9), gap
+    assert ((named["isolation_delay_s"] - named["detection_delay_s"]).to_numpy(float) > 0).all()
+    s = res.summary.iloc[0]
+    assert s["isolation_rate"] == pytest.approx(len(named) / len(det))
+    assert s["isolation_delay_median_s"] == pytest.approx(float(np.median(named["isolation_delay_s"])))
+    assert (tmp_path / "o" / "confusion.csv").exists()
+
+
+def test_the_confusion_matrix_is_a_campaign_figure(tmp_path: Path) -> None:
+    from fddbench.study.plots import plot_campaign
+
+    plugin = Path(__file__).resolve().parents[1] / "fixtures" / "isolating_detector.py"
+    contenders = [f"{plugin}:TrackingLoss", f"{plugin}:LabelledTrackingLoss"]
+    run_campaign(
+        contenders, ["addsafe-runaway", "addsafe-jamming"], runs=3, seed=3, jobs=1, out=tmp_path / "o"
+    )
+    paths = plot_campaign(tmp_path / "o")
+    png = next(p for p in paths if p.name == "campaign_confusion.png")
+    assert png.stat().st_size > 10_000
+    conf = pd.read_csv(next(p for p in paths if p.name == "campaign_confusion.csv"))
+    assert set(conf["contender"]) == set(contenders)  # the API's labels: the references given

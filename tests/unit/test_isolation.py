@@ -54,8 +54,9 @@ def _rows(named: list[str | None], true_kind: str = "runaway") -> pd.DataFrame:
 def test_summary_isolation_rate_with_interval_and_confusion_counts() -> None:
     frame = _rows(["runaway", "runaway", "runaway", "jamming", None])
     row = summarise_group(frame)
-    assert row["isolated_runs"] == 4 and row["isolation_rate"] == pytest.approx(0.75)
-    assert row["isolation_rate_lo"] < 0.75 < row["isolation_rate_hi"]
+    # Right among the detected runs (3 of 5), named or not: naming rarely does not look precise.
+    assert row["isolated_runs"] == 4 and row["isolation_rate"] == pytest.approx(0.6)
+    assert row["isolation_rate_lo"] < 0.6 < row["isolation_rate_hi"]
     conf = confusion_matrix(frame)
     assert conf.to_dict("records") == [
         {"contender": "c", "true_kind": "runaway", "isolated_kind": "runaway", "runs": 3},
@@ -94,3 +95,77 @@ def test_finite_values_whose_sum_overflows_are_accepted() -> None:
     big = np.full(4, 1e308)  # the sum is inf; every value is finite
     out = DetectorOutput(alarm=np.zeros(4, bool), indicator=big, estimate=np.float32([3e38] * 4))
     assert output_problem(out, 4) is None and divergence(out, 4) is None
+
+
+T = np.arange(0, 20, 0.01)
+
+
+def _labels(spans: list[tuple[float, str]]) -> np.ndarray:
+    """Labels that take kind ``k`` from time ``t0`` on, for each (t0, k) in order."""
+    out = np.array([""] * T.size, dtype=object)
+    for t0, k in spans:
+        out[T >= t0 - 1e-9] = k
+    return out
+
+
+@pytest.mark.parametrize(
+    ("spans", "kind", "time", "correct"),
+    [
+        ([(10.8, "disconnection")], "disconnection", 10.8, True),  # after the detection at 10.5
+        ([(9.0, "runaway")], "runaway", 10.5, False),  # named before the onset: taken at the detection
+        ([(10.6, "jamming"), (11.5, "disconnection")], "jamming", 10.6, False),  # the first counts
+        ([], None, None, None),  # never names a kind
+    ],
+    ids=["after-detection", "before-onset", "changing", "empty"],
+)
+def test_isolation_over_time_from_per_sample_labels(spans, kind, time, correct) -> None:
+    row = isolation(True, None, "disconnection", T, _labels(spans), 10.5, 10.0)
+    assert row["isolated_kind"] == kind and row["isolated_correctly"] == correct
+    if time is None:
+        assert row["isolation_time_s"] is None and row["isolation_delay_s"] is None
+    else:
+        assert row["isolation_time_s"] == pytest.approx(time)
+        assert row["isolation_delay_s"] == pytest.approx(time - 10.0)
+
+
+def test_the_one_string_form_means_from_the_detection_on() -> None:
+    row = isolation(True, "leakage", "leakage", T, None, 12.25, 10.0)
+    assert row == {"isolated_kind": "leakage", "isolated_correctly": True, "isolation_time_s": 12.25,
+                   "isolation_delay_s": pytest.approx(2.25)}  # fmt: skip
+    assert (
+        isolation(False, "leakage", "leakage", T, _labels([(1.0, "leakage")]), None, 10.0)["isolated_kind"]
+        is None
+    )
+    assert isolation(True, "leakage", "none", T, None, 3.0, None)["isolated_kind"] is None  # fault-free
+
+
+def test_labels_are_checked_strictly() -> None:
+    ok = DetectorOutput(alarm=np.zeros(3, bool), indicator=np.zeros(3), fault_labels=np.array(["", "a", "a"]))
+    assert output_problem(ok, 3) is None
+    wrong = DetectorOutput(alarm=np.zeros(3, bool), indicator=np.zeros(3), fault_labels=np.array([1, 2, 3]))
+    assert "fault_labels holds 1" in output_problem(wrong, 3)
+    short = DetectorOutput(alarm=np.zeros(3, bool), indicator=np.zeros(3), fault_labels=np.array(["a"]))
+    assert "shape (1,)" in output_problem(short, 3)
+
+
+def test_labels_travel_through_the_wire() -> None:
+    from fddbench.detect.sandbox import wire
+
+    labels = np.array(["", "", "runaway", "runaway", "jamming"], dtype=object)
+    out = DetectorOutput(alarm=np.zeros(5, bool), indicator=np.zeros(5), fault_labels=labels)
+    back = wire.output_from_arrays(wire.output_arrays(out, True, 5), 5)
+    assert back.fault_labels.tolist() == labels.tolist()
+    assert (
+        wire.output_from_arrays(
+            wire.output_arrays(DetectorOutput(np.zeros(5, bool), np.zeros(5)), True, 5), 5
+        ).fault_labels
+        is None
+    )
+
+
+def test_summary_gives_the_isolation_delay_with_its_interval() -> None:
+    frame = _rows(["runaway", "runaway", "runaway", "jamming", None])
+    frame["isolation_delay_s"] = [0.5, 0.7, 0.9, 1.0, None]
+    row = summarise_group(frame)
+    assert row["isolation_delay_median_s"] == pytest.approx(0.8)
+    assert row["isolation_delay_median_s_lo"] <= 0.8 <= row["isolation_delay_median_s_hi"]

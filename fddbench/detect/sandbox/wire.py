@@ -155,7 +155,41 @@ def output_arrays(out: Any, scoring_only: bool, n: int | None = None) -> dict[st
     for k, v in out.traces.items():
         if not scoring_only or k in SCORED_TRACES:
             arrays[f"trace.{k}"] = np.asarray(v, dtype=float)
+    if out.fault_labels is not None:
+        codes, kinds = encode_labels(out.fault_labels)
+        arrays["labels"] = codes
+        arrays.update(
+            {f"label.{i}": np.frombuffer(k.encode(), np.uint8).astype(float) for i, k in enumerate(kinds)}
+        )
     return arrays
+
+
+def encode_labels(labels: Any) -> tuple[np.ndarray, list[str]]:
+    """Per-sample kind names as float codes (0: none, i + 1: ``kinds[i]``) and the kinds: only
+    bool and float arrays travel."""
+    a = np.asarray(labels, dtype=object)
+    kinds = sorted({str(k) for k in a.tolist()} - {""})
+    index = {k: i + 1.0 for i, k in enumerate(kinds)}
+    return np.array([index.get(str(k), 0.0) for k in a.tolist()], dtype=float), kinds
+
+
+def decode_labels(arrays: dict[str, np.ndarray]) -> np.ndarray | None:
+    """The per-sample kind names of :func:`encode_labels`' arrays (None: there were none)."""
+    codes = arrays.get("labels")
+    if codes is None:
+        return None
+    kinds = [""]
+    i = 0
+    while f"label.{i}" in arrays:
+        raw = arrays[f"label.{i}"]
+        if not (np.all(np.isfinite(raw)) and np.all((raw >= 0) & (raw < 256)) and raw.size <= 64):
+            raise ValueError("fault_labels: a kind name that is not text")
+        kinds.append(bytes(raw.astype(np.uint8)).decode("utf-8", errors="replace"))
+        i += 1
+    c = np.asarray(codes)
+    if not (np.all(np.isfinite(c)) and np.all(c == np.round(c)) and np.all((c >= 0) & (c < len(kinds)))):
+        raise ValueError("fault_labels: codes outside the kinds sent")
+    return np.array(kinds, dtype=object)[c.astype(int)]
 
 
 #: The traces a campaign's scorer reads (``estimate_at_bound_share``); the others travel only
@@ -183,6 +217,7 @@ def output_from_arrays(
     if "alarm" not in arrays or "indicator" not in arrays:
         raise ValueError("output lacks alarm or indicator")
     traces = {k[len("trace.") :]: v for k, v in arrays.items() if k.startswith("trace.")}
+    labels = decode_labels(arrays)
     out = DetectorOutput(
         alarm=arrays["alarm"],
         indicator=arrays["indicator"],
@@ -193,6 +228,7 @@ def output_from_arrays(
         traces=traces,
         fault_class=fault_class,
         threshold=threshold,
+        fault_labels=labels,
     )
     problem = output_problem(out, n)
     if problem:

@@ -165,7 +165,37 @@ def plot_campaign(
     paths += save(fig, rows3, out, f"campaign_delay_vs_{param}", svg)
     if param2 is not None:
         paths += _delay_map(ok, contenders, param, param2, out, svg)
+    if (results_dir / "confusion.csv").exists():
+        paths += _confusion(pd.read_csv(results_dir / "confusion.csv", dtype=str), out, svg)
     return paths
+
+
+def _confusion(conf: pd.DataFrame, out: Path, svg: bool) -> list[Path]:
+    """The isolating contenders' confusion matrices: true kind (rows) against the kind named
+    (columns), counts of detected fault runs; the diagonal is right."""
+    conf = conf.assign(runs=pd.to_numeric(conf["runs"]))
+    names = list(dict.fromkeys(conf["contender"]))
+    fig, axes = plt.subplots(1, len(names), figsize=(4.2 * len(names) + 1, 4), squeeze=False)
+    for ax, name in zip(axes[0], names, strict=True):
+        g = conf[conf["contender"] == name]
+        kinds = sorted(set(g["true_kind"]) | set(g["isolated_kind"]))
+        m = np.zeros((len(kinds), len(kinds)))
+        for r in g.itertuples():
+            m[kinds.index(r.true_kind), kinds.index(r.isolated_kind)] += r.runs
+        ax.imshow(m, cmap="Greens")
+        for i in range(len(kinds)):
+            for j in range(len(kinds)):
+                if m[i, j]:
+                    ink = "white" if m[i, j] > 0.5 * m.max() else "black"
+                    ax.text(j, i, f"{m[i, j]:.0f}", ha="center", va="center", fontsize=9, color=ink)
+        ax.set_xticks(range(len(kinds)), kinds, rotation=45, ha="right", fontsize=8)
+        ax.set_yticks(range(len(kinds)), kinds, fontsize=8)
+        ax.set_xlabel("kind named")
+        ax.set_ylabel("true kind")
+        ax.set_title(name, fontsize=10)
+    fig.suptitle("Isolation: detected fault runs by true and named kind")
+    fig.tight_layout()
+    return save(fig, conf, out, "campaign_confusion", svg)
 
 
 def _delay_map(ok: pd.DataFrame, contenders: list[str], p1: str, p2: str, out: Path, svg: bool) -> list[Path]:
