@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import dataclasses
 import inspect
+import time
 import typing
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
@@ -393,9 +394,15 @@ class StreamingDetector(Detector):
         indicator = np.zeros(n)
         estimate = variance = None
         o = observations
+        clock = time.perf_counter
+        # What each step cost: the harness reports its median and 99.9th percentile (the
+        # on-board load a flight computer would carry), not only the mean.
+        self.step_seconds_ = np.zeros(n)
         for k in range(n):
             flight = FlightSample(float(o.qbar[k]), float(o.alpha[k]), float(o.p[k]), float(o.V[k]))
+            began = clock()
             out = self.step(k, float(o.u[k]), float(o.y[k]), flight)
+            self.step_seconds_[k] = clock() - began
             alarm[k], indicator[k] = bool(out[0]), float(out[1])
             if len(out) >= 4:
                 if estimate is None or variance is None:

@@ -72,11 +72,13 @@ METRIC_COLUMNS = (
     "nees_x4_post_fault",
     "estimate_at_bound_share",
     "detector_s_per_sample",
+    "step_s_median",
+    "step_s_p999",
 )
 #: Last: the row's digest (:mod:`fddbench.score.digest`), keyed per campaign.
 RUN_COLUMNS = ID_COLUMNS + PARAMETER_COLUMNS + METRIC_COLUMNS + ("row_digest",)
 #: Wall-clock measurements: the only figures that differ between identical campaigns.
-TIMING_COLUMNS = ("detector_s_per_sample",)
+TIMING_COLUMNS = ("detector_s_per_sample", "step_s_median", "step_s_p999")
 #: The columns that differ between identical campaigns: the timings and the keyed digest.
 VOLATILE_COLUMNS = (*TIMING_COLUMNS, "row_digest")
 

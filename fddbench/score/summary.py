@@ -59,6 +59,8 @@ SUMMARY_COLUMNS = (
     "within_3sigma_post_fault_mean",
     "nees_x4_post_fault_mean",
     "detector_s_per_sample_mean",
+    "step_s_median",
+    "step_s_p999_max",
 )
 
 
@@ -86,6 +88,16 @@ def _col(g: pd.DataFrame, name: str) -> pd.Series:
 
 def _num(g: pd.DataFrame, name: str) -> pd.Series:
     return pd.to_numeric(_col(g, name), errors="coerce")
+
+
+def _median(values: Any) -> float:
+    v = pd.to_numeric(values, errors="coerce").dropna() if values is not None else []
+    return float(np.median(v)) if len(v) else math.nan
+
+
+def _max(values: Any) -> float:
+    v = pd.to_numeric(values, errors="coerce").dropna() if values is not None else []
+    return float(np.max(v)) if len(v) else math.nan
 
 
 def failure_counts(g: pd.DataFrame) -> pd.DataFrame:
@@ -209,6 +221,8 @@ def summarise_group(g: pd.DataFrame) -> dict[str, Any]:
         else math.nan,
         nees_x4_post_fault_mean=_mean(_col(fault, "nees_x4_post_fault")) if len(fault) else math.nan,
         detector_s_per_sample_mean=_mean(_col(ok, "detector_s_per_sample")),
+        step_s_median=_median(_col(ok, "step_s_median")),
+        step_s_p999_max=_max(_col(ok, "step_s_p999")),
     )
     return row
 

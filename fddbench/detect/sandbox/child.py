@@ -75,6 +75,16 @@ def watch_peer(fd: int) -> None:
     _start_watchdog(lambda: any(ev & (select.POLLRDHUP | select.POLLHUP) for _, ev in poller.poll(0)))
 
 
+def step_cost(det: Any, seconds: float, n: int) -> dict[str, float]:
+    """The cost per sample, measured here: the median and 99.9th percentile of a streaming
+    detector's steps, else the run time per sample for both."""
+    steps = getattr(det, "step_seconds_", None)
+    if isinstance(steps, np.ndarray) and steps.shape == (n,) and n > 0 and np.all(np.isfinite(steps)):
+        return {"step_s_median": float(np.median(steps)), "step_s_p999": float(np.quantile(steps, 0.999))}
+    per = seconds / n if n else float("nan")
+    return {"step_s_median": per, "step_s_p999": per}
+
+
 def serve(conn: Any, ref: wire.DetectorRef, slots_fd: int | None = None) -> None:
     """The child's main loop: build the detector, then answer requests until told to stop.
 
@@ -176,7 +186,7 @@ def serve(conn: Any, ref: wire.DetectorRef, slots_fd: int | None = None) -> None
                 if isinstance(threshold, np.floating | np.integer):  # JSON has no numpy types
                     threshold = float(threshold)
                 head = {"status": "ok", "seconds": seconds, "cpu_seconds": cpu, "fault_class": fault_class,
-                        "threshold": threshold}  # fmt: skip
+                        "threshold": threshold, **step_cost(det, seconds, len(obs.t))}  # fmt: skip
                 arrays = wire.output_arrays(out, kind in wire.SCORING_KINDS, len(obs.t))
                 now = time.process_time()  # everything but the send: it is counted next time
                 head["child_cpu_seconds"], replied = now - replied, now

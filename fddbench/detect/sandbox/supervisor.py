@@ -51,6 +51,9 @@ class Outcome:
     #: CPU time of the child process since its previous output [s]: ``run`` and the sandbox's
     #: own work around it (receiving, reading, checking, packing), for the campaign benchmark.
     child_cpu_seconds: float = float("nan")
+    #: Cost per sample measured in the child: a streaming step's median and 99.9th percentile,
+    #: else the run time per sample for both [s].
+    step_s: tuple[float, float] = (float("nan"), float("nan"))
 
 
 #: Where the children's stdout and stderr go: a folder (a campaign's ``logs/``, one file per
@@ -376,6 +379,10 @@ class Sandbox:
             seconds = float(header.get("seconds", elapsed))
             cpu = float(header.get("cpu_seconds", math.nan))
             child_cpu = float(header.get("child_cpu_seconds", math.nan))
+            step_s = (
+                float(header.get("step_s_median", math.nan)),
+                float(header.get("step_s_p999", math.nan)),
+            )
         except (ValueError, TypeError) as exc:
             return Outcome("error", None, wire.short(str(exc)), elapsed)
         if 0 < time_limit_s < seconds:
@@ -386,8 +393,8 @@ class Sandbox:
         if diverged is not None:
             k, what = diverged
             message = f"diverged at sample {k}: {what}; scored on the {k} samples before"
-            return Outcome("diverged", head_of(out, k), message, seconds, cpu, child_cpu)
-        return Outcome("ok", out, "", seconds, cpu, child_cpu)
+            return Outcome("diverged", head_of(out, k), message, seconds, cpu, child_cpu, step_s)
+        return Outcome("ok", out, "", seconds, cpu, child_cpu, step_s)
 
     def run(self, payload: wire.TrialPayload, n_samples: int, time_limit_s: float = 0.0) -> Outcome:
         """Send one trial and wait for its outcome; the plugin's faults are outcomes, not exceptions."""

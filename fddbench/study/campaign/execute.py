@@ -259,6 +259,7 @@ def _row(s: _Scoring, c: Contender, box: Any, outcome: Any) -> dict[str, Any]:
             out = dataclasses.replace(out, estimate=None, variance=None)
         if n >= 2:  # a sample period needs two samples
             row.update(score_run(scored, out, outcome.seconds, epsilon, s.merge_gap, s.window))
+            row["step_s_median"], row["step_s_p999"] = outcome.step_s
         bound = out.traces.get("estimate_at_bound")
         if bound is not None and n >= 2:
             row["estimate_at_bound_share"] = float(np.count_nonzero(bound)) / n
