@@ -12,11 +12,12 @@ import pandas as pd
 import pytest
 
 import fddbench
+from fddbench.score.results import TIMING_COLUMNS
 from fddbench.sim.recording import RecordingError, read_recording
 
 SCENARIOS = ["addsafe-disconnection", "addsafe-nominal"]
 #: Columns that depend on the machine (time) or the folder (its key), not on the trial.
-VOLATILE = ("detector_s_per_sample", "row_digest")
+VOLATILE = (*TIMING_COLUMNS, "row_digest")
 
 
 def _cli(*args: str, **kw) -> subprocess.CompletedProcess:
@@ -63,6 +64,8 @@ def test_simulate_then_replay_gives_the_rows_of_run(fmt: str, tmp_path: Path) ->
     assert other.returncode == 0, other.stderr
     cmp = _cli("compare", str(tmp_path / "rp"), str(tmp_path / "rp2"))
     assert cmp.returncode == 0 and "aekf=paper" in cmp.stdout, cmp.stderr
+    figs = _cli("plot", "campaign", str(tmp_path / "rp"))
+    assert figs.returncode == 0 and (tmp_path / "rp" / "figures" / "campaign_rates.png").exists(), figs.stderr
     rep = _cli("report", str(tmp_path / "rp"))
     assert rep.returncode == 0 and "fddbench replay" in (tmp_path / "rp" / "report.html").read_text()
 

@@ -18,6 +18,7 @@ import pytest
 
 from fddbench.detect.sandbox import DetectorRef, SandboxError, describe
 from fddbench.detect.sandbox.confine import FULL, isolation_level
+from fddbench.score.results import TIMING_COLUMNS
 from fddbench.study.campaign import Contender, run_campaign
 
 HOSTILE = Path(__file__).resolve().parents[1] / "fixtures" / "hostile_detectors.py"
@@ -366,7 +367,7 @@ def test_campaign_rows_are_the_same_through_shared_slots_or_the_socket(monkeypat
     from fddbench.detect import slots
 
     kw = {"runs": 5, "seed": 8}
-    cols = lambda f: f.drop(columns=["detector_s_per_sample"])  # noqa: E731 - wall-clock times
+    cols = lambda f: f.drop(columns=list(TIMING_COLUMNS))  # noqa: E731 - wall-clock times
     shared = [cols(run_campaign(["ekf", "aekf"], SCEN, jobs=j, **kw).runs) for j in (1, 2)]
     monkeypatch.setattr(slots.TrialSlots, "fits", staticmethod(lambda block: False))
     inline = cols(run_campaign(["ekf", "aekf"], SCEN, jobs=2, **kw).runs)
