@@ -22,14 +22,8 @@ from .html import Cell, definition_list, esc, num_cell, page, table
 GENERATOR = f"fddbench report {__version__}"
 
 
-def folder_kind(folder: Path) -> str:
-    """What made ``folder``: ``compare``, ``sweep``, ``replay`` or ``run``.
-
-    Raises
-    ------
-    InputError
-        When it is not a results folder (no ``manifest.json`` and ``summary.csv``).
-    """
+def _check_folder(folder: Path) -> None:
+    """One line for what is not a results folder (no ``manifest.json`` and ``summary.csv``)."""
     if not folder.is_dir():
         raise InputError(
             str(folder), "", "not a folder", "a results folder written by run, compare, sweep or replay"
@@ -41,11 +35,23 @@ def folder_kind(folder: Path) -> str:
             "not a results folder (no manifest.json and summary.csv)",
             "a folder written by fddbench run, compare, sweep or replay",
         )
+
+
+def folder_kind(folder: Path, manifest: dict[str, Any] | None = None) -> str:
+    """What made ``folder``: ``compare``, ``sweep``, ``replay`` or ``run`` (``manifest``: its
+    ``manifest.json`` when the caller has read it already).
+
+    Raises
+    ------
+    InputError
+        When it is not a results folder (no ``manifest.json`` and ``summary.csv``).
+    """
+    _check_folder(folder)
     if (folder / "compare.csv").exists():
         return "compare"
     if (folder / "sweep.csv").exists():
         return "sweep"
-    manifest = _manifest(folder)
+    manifest = _manifest(folder) if manifest is None else manifest
     return "replay" if "recordings" in manifest else "run"
 
 
@@ -105,56 +111,27 @@ def _summary_section(summary: pd.DataFrame) -> str:
     )
 
 
+def _interval_figure(frame: pd.DataFrame, base: str, title: str, axis: str, upper: float = 1.0) -> str:
+    """One row per (scenario, contender) of ``frame``: ``base`` with its ``_lo`` / ``_hi``."""
+    labels = [
+        f"{s.removeprefix('addsafe-')} / {c}"
+        for s, c in zip(frame["scenario"], frame["contender"], strict=True)
+    ]
+    value, lo, hi = (list(frame[base + suffix]) for suffix in ("", "_lo", "_hi"))
+    return svg.interval_chart(labels, value, lo, hi, title, axis, upper=upper)
+
+
 def _rate_figures(summary: pd.DataFrame) -> str:
     figs = []
     faults = summary[summary["fault_runs"].fillna(0) > 0] if "fault_runs" in summary else summary
     if len(faults):
-        labels = [
-            f"{s.removeprefix('addsafe-')} / {c}"
-            for s, c in zip(faults["scenario"], faults["contender"], strict=True)
-        ]
-        figs.append(
-            svg.interval_chart(
-                labels,
-                list(faults["detection_rate"]),
-                list(faults["detection_rate_lo"]),
-                list(faults["detection_rate_hi"]),
-                "Detection rate",
-                "share of fault runs",
-            )
-        )
-    labels = [
-        f"{s.removeprefix('addsafe-')} / {c}"
-        for s, c in zip(summary["scenario"], summary["contender"], strict=True)
-    ]
-    figs.append(
-        svg.interval_chart(
-            labels,
-            list(summary["false_alarm_rate"]),
-            list(summary["false_alarm_rate_lo"]),
-            list(summary["false_alarm_rate_hi"]),
-            "False-alarm runs",
-            "share of runs",
-        )
-    )
+        figs.append(_interval_figure(faults, "detection_rate", "Detection rate", "share of fault runs"))
+    figs.append(_interval_figure(summary, "false_alarm_rate", "False-alarm runs", "share of runs"))
     delays = summary.dropna(subset=["delay_median_s"]) if "delay_median_s" in summary else summary.iloc[:0]
     if len(delays):
-        labels = [
-            f"{s.removeprefix('addsafe-')} / {c}"
-            for s, c in zip(delays["scenario"], delays["contender"], strict=True)
-        ]
         top = float(pd.concat([delays["delay_median_s_hi"], delays["delay_median_s"]]).max())
-        top = max(top, 1e-3)
         figs.append(
-            svg.interval_chart(
-                labels,
-                list(delays["delay_median_s"]),
-                list(delays["delay_median_s_lo"]),
-                list(delays["delay_median_s_hi"]),
-                "Median detection delay",
-                "s",
-                upper=top,
-            )
+            _interval_figure(delays, "delay_median_s", "Median detection delay", "s", upper=max(top, 1e-3))
         )
     return (
         "<h2 id='figures'>Figures</h2><div class='figs'>"
@@ -373,8 +350,9 @@ def render_report(folder: Path) -> str:
     """The report page of results folder ``folder`` (see the module)."""
     from ..score.results import verify_runs
 
-    kind = folder_kind(folder)
+    _check_folder(folder)
     manifest = _manifest(folder)
+    kind = folder_kind(folder, manifest)
     verify_runs(folder, manifest)  # a folder with an edited row is refused, in one line
     ids = {c: str for c in ("scenario", "contender", "detector", "tuning")}
     try:
