@@ -19,19 +19,18 @@ from typing import Any
 from ...defaults import DEFAULT_TIME_LIMIT_S
 from ...detect.sandbox.confine import protect_self
 from ...errors import InputError
-from ...score.results import write_json_atomic
 from ...sim.recording import Recording, find_recordings, read_recording
 from ...sim.scenario import Scenario, load_scenario
 from .contenders import Contender
 from .execute import RecordingRef, ScenarioRef, Task
-from .manifest import build_manifest, prepare_out
+from .manifest import build_manifest
 from .run import (
     CampaignResult,
     _check_arguments,
     _final_frame,
-    _row_key,
     _stream_rows,
     _summarise,
+    open_results,
     progress_callback,
 )
 
@@ -105,15 +104,7 @@ def replay(
         for r in recs
     ]  # fmt: skip
     out_dir = Path(out) if out is not None else None
-    from ...detect.sandbox import supervisor as sandbox_supervisor
-
-    sandbox_supervisor.LOG_DIR = None if out_dir is None else out_dir / "logs"
-    done: set[tuple[str, str, int]] = set()
-    key = None
-    if out_dir is not None:
-        manifest["row_key_id"], key = _row_key(out_dir, resume)
-        done = prepare_out(out_dir, manifest, resume, force)
-        write_json_atomic(out_dir / "manifest.json", manifest)
+    done, key = open_results(out_dir, manifest, resume, force)
     settings = (time_limit_s, False, merge_gap_s, post_window_s)
     tasks = []
     for i, r in enumerate(recs):

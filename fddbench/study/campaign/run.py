@@ -150,17 +150,7 @@ def run_campaign(
     if config is not None:
         manifest["config"] = config
     out_dir = Path(out) if out is not None else None
-    done: set[tuple[str, str, int]] = set()
-    from ...detect.sandbox import supervisor as sandbox_supervisor
-
-    # Plugins' stdout and stderr: logs/<detector>.log in the results folder (workers forked
-    # from now on inherit it), never the terminal's stdout; without a folder, stderr, cut.
-    sandbox_supervisor.LOG_DIR = None if out_dir is None else out_dir / "logs"
-    key = None
-    if out_dir is not None:
-        manifest["row_key_id"], key = _row_key(out_dir, resume)
-        done = prepare_out(out_dir, manifest, resume, force)
-        write_json_atomic(out_dir / "manifest.json", manifest)
+    done, key = open_results(out_dir, manifest, resume, force)
     settings = (time_limit_s, keep_indicators, merge_gap_s, post_window_s)
     tasks = _plan_tasks(scen, contenders, range(first_run, first_run + runs), seed, done, settings)
     del done
@@ -250,6 +240,25 @@ def _plan_tasks(
             if missing:
                 tasks.append(Task(ref, run, seed, missing, *settings))
     return tasks
+
+
+def open_results(
+    out_dir: Path | None, manifest: dict[str, Any], resume: bool, force: bool
+) -> tuple[set[tuple[str, str, int]], bytes | None]:
+    """Ready the results folder of a campaign (or a replay) about to run: the plugins' logs go
+    there, its row key is made (or found, when resuming), the folder is checked and its manifest
+    written. Returns the (scenario, contender, run) of the rows already there and the row key."""
+    from ...detect.sandbox import supervisor as sandbox_supervisor
+
+    # Plugins' stdout and stderr: logs/<detector>.log in the results folder (workers forked
+    # from now on inherit it), never the terminal's stdout; without a folder, stderr, cut.
+    sandbox_supervisor.LOG_DIR = None if out_dir is None else out_dir / "logs"
+    if out_dir is None:
+        return set(), None
+    manifest["row_key_id"], key = _row_key(out_dir, resume)
+    done = prepare_out(out_dir, manifest, resume, force)
+    write_json_atomic(out_dir / "manifest.json", manifest)
+    return done, key
 
 
 def _row_key(out_dir: Path, resume: bool) -> tuple[str, bytes]:
