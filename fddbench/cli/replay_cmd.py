@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import os
 from pathlib import Path
 
@@ -36,8 +35,7 @@ def replay_command(
     from ..errors import InputError
     from ..study.campaign import build_contenders
     from ..study.campaign.replay import replay
-    from ..study.terminal import summary_table
-    from .run_cmd import interrupted
+    from .run_cmd import echo_summary, exit_if_failed, interrupted
 
     if fmt not in ("table", "json"):
         raise InputError("--format", "", f"unknown format {fmt!r}", "table, json")
@@ -57,14 +55,7 @@ def replay_command(
         interrupted(out, resume)
     finally:
         progress.close()
-    if fmt == "json":
-        typer.echo(json.dumps(json.loads(result.summary.to_json(orient="records")), indent=2))
-    else:
-        typer.echo(summary_table(result.summary))
     unlabelled = int((result.runs["fault_kind"].astype(str) == "unlabelled").sum())
     note = f", {unlabelled} rows of unlabelled recordings (alarms only)" if unlabelled else ""
-    done = f"{result.computed_tasks} recordings computed, {len(result.runs)} rows{note}"
-    typer.echo(f"results: {result.out}  ({done})", err=fmt == "json")
-    if result.failed:
-        typer.echo(f"{result.failed} run(s) failed: see status and message in runs.csv", err=True)
-        raise typer.Exit(1)
+    echo_summary(result, fmt, f"{result.computed_tasks} recordings computed, {len(result.runs)} rows{note}")
+    exit_if_failed(result)

@@ -6,7 +6,7 @@ import json
 import os
 import sys
 from pathlib import Path
-from typing import Annotated, NoReturn
+from typing import Annotated, Any, NoReturn
 
 import typer
 
@@ -84,7 +84,6 @@ def run_command(
     # (a no-op when one runs). Its ~1 s start-up overlaps the imports and checks below.
     prestart_sandbox()
     from ..study.campaign import build_contenders, run_campaign
-    from ..study.terminal import summary_table
 
     if fmt not in ("table", "json"):
         raise InputError("--format", "", f"unknown format {fmt!r}", "table, json")
@@ -152,19 +151,28 @@ def run_command(
         interrupted(out, resume)
     finally:
         progress.close()
-    if fmt == "json":
-        typer.echo(json.dumps(json.loads(result.summary.to_json(orient="records")), indent=2))
-    else:
-        typer.echo(summary_table(result.summary))
-    typer.echo(
-        f"results: {result.out}  ({result.computed_tasks} runs computed, {len(result.runs)} rows)",
-        err=fmt == "json",
-    )
+    echo_summary(result, fmt, f"{result.computed_tasks} runs computed, {len(result.runs)} rows")
     if plot:
         from ..study.plots import plot_campaign
 
         paths = plot_campaign(Path(result.out or out))
         typer.echo(f"figures: {paths[0].parent} ({len(paths)} files)", err=fmt == "json")
+    exit_if_failed(result)
+
+
+def echo_summary(result: Any, fmt: str, done: str) -> None:
+    """A campaign's summary (a table, or JSON on stdout) and where its results are."""
+    from ..study.terminal import summary_table
+
+    if fmt == "json":
+        typer.echo(json.dumps(json.loads(result.summary.to_json(orient="records")), indent=2))
+    else:
+        typer.echo(summary_table(result.summary))
+    typer.echo(f"results: {result.out}  ({done})", err=fmt == "json")
+
+
+def exit_if_failed(result: Any) -> None:
+    """Exit 1, saying where to look, when some run of the campaign failed."""
     if result.failed:
         typer.echo(f"{result.failed} run(s) failed: see status and message in runs.csv", err=True)
         raise typer.Exit(1)
