@@ -5,7 +5,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from fddbench.detector import Detector, DetectorOutput, NominalModel, Observations
-from fddbench.estimation.filters import AdaptiveSettings, Implementation, QUnits, run_augmented_filter
+from fddbench.estimation.filters import (
+    AdaptiveSettings,
+    Implementation,
+    QUnits,
+    filter_tuning_problem,
+    run_augmented_filter,
+)
 
 
 @dataclass(frozen=True)
@@ -47,17 +53,7 @@ class EKFTuning:
 
     def validate(self) -> tuple[str, str] | None:
         """Return (key, problem) for the first invalid value, or None."""
-        if len(self.q) != 4 or any(v < 0 for v in self.q):
-            return "q", "needs 4 non-negative entries"
-        if len(self.p0) != 4 or any(v <= 0 for v in self.p0):
-            return "p0", "needs 4 positive entries"
-        if self.r_scale <= 0:
-            return "r_scale", "must be > 0"
-        if self.substeps < 1:
-            return "substeps", "must be >= 1"
-        if self.epsilon < 0 or self.persistence_s < 0:
-            return "epsilon", "epsilon and persistence_s must be >= 0"
-        return None
+        return filter_tuning_problem(self)
 
 
 class EKF(Detector):

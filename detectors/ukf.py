@@ -23,7 +23,7 @@ from fddbench.detector import (
     band_indicator,
     initial_state,
 )
-from fddbench.estimation.filters import QUnits, q_in_si, run_unscented
+from fddbench.estimation.filters import QUnits, filter_tuning_problem, q_in_si, run_unscented
 
 
 @dataclass(frozen=True)
@@ -64,20 +64,13 @@ class UKFTuning:
 
     def validate(self) -> tuple[str, str] | None:
         """Return (key, problem) for the first invalid value, or None."""
-        if len(self.q) != 4 or any(v < 0 for v in self.q):
-            return "q", "needs 4 non-negative entries"
-        if len(self.p0) != 4 or any(v <= 0 for v in self.p0):
-            return "p0", "needs 4 positive entries"
-        if self.r_scale <= 0:
-            return "r_scale", "must be > 0"
+        problem = filter_tuning_problem(self)  # the EKF's noise, start and band settings
+        if problem:
+            return problem
         if self.alpha <= 0 or self.alpha > 1:
             return "alpha", "must be in (0, 1]"
         if 4 + self.kappa <= 0:
             return "kappa", "must be > -4 (n + kappa > 0)"
-        if self.substeps < 1:
-            return "substeps", "must be >= 1"
-        if self.epsilon < 0 or self.persistence_s < 0:
-            return "epsilon", "epsilon and persistence_s must be >= 0"
         return None
 
 

@@ -214,3 +214,19 @@ def run_unscented(*args: Any) -> tuple[np.ndarray, ...]:
     from ..aot import kernel
 
     return kernel("run_ukf")(*args)
+
+
+def filter_tuning_problem(t: Any) -> tuple[str, str] | None:
+    """The first invalid value, as ``(key, problem)``, of the settings the built-in filters
+    share (``q``, ``p0``, ``r_scale``, ``substeps``, ``epsilon``, ``persistence_s``), or None."""
+    if len(t.q) != 4 or any(v < 0 for v in t.q):
+        return "q", "needs 4 non-negative entries"
+    if len(t.p0) != 4 or any(v <= 0 for v in t.p0):
+        return "p0", "needs 4 positive entries"
+    if t.r_scale <= 0:
+        return "r_scale", "must be > 0"
+    if t.substeps < 1:
+        return "substeps", "must be >= 1"
+    if t.epsilon < 0 or t.persistence_s < 0:
+        return "epsilon", "epsilon and persistence_s must be >= 0"
+    return None
