@@ -71,7 +71,8 @@ def read_campaign_file(path: Path) -> tuple[dict[str, Any], dict[str, Any]]:
 def given_on_command_line(param: str) -> bool:
     """Whether the running command's parameter ``param`` was typed on the command line."""
     ctx = None
-    for module in ("typer._click.globals", "click.globals"):  # typer may bring its own click
+    # By name, from either click: typer may bring its own copy, with its own ParameterSource.
+    for module in ("typer._click.globals", "click.globals"):
         try:
             import importlib
 

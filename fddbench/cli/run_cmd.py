@@ -49,7 +49,6 @@ def interrupted(out: Path, resumed: bool) -> NoReturn:
 
 @app.command("run")
 def run_command(
-    ctx: typer.Context,
     detector: Detectors = [],  # noqa: B006  (typer copies its defaults)
     tuning: list[str] = typer.Option([], "--tuning", help="DETECTOR=NAME_OR_PATH (repeatable)."),
     set_: list[str] = typer.Option([], "--set", help="DETECTOR.KEY=VALUE tuning override (repeatable)."),
@@ -89,11 +88,10 @@ def run_command(
         raise InputError("--format", "", f"unknown format {fmt!r}", "table, json")
     record = None
     if config is not None:
-        from .config_file import read_campaign_file
+        from .config_file import given_on_command_line, read_campaign_file
 
         values, record = read_campaign_file(config)
-        # By name: typer may bring its own copy of click, with its own ParameterSource enum.
-        given = {k for k in values if getattr(ctx.get_parameter_source(k), "name", "") == "COMMANDLINE"}
+        given = {k for k in values if given_on_command_line(k)}
         chosen = {k: v for k, v in values.items() if k not in given}
         detector, tuning, set_ = (
             chosen.get("detector", detector),
