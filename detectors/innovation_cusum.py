@@ -97,24 +97,57 @@ class InnovationCusum(Detector):
 
     def run(self, observations: Observations, model: NominalModel) -> DetectorOutput:
         """Filter, normalise the innovations, accumulate (causal: sample k uses 0..k)."""
-        t = self.tuning
-        base = EKFTuning()  # the EKF's initial covariance and substeps
-        ekf = run_augmented_filter(
-            observations, model, q=t.q, q_units=t.q_units, r_scale=t.r_scale,
-            p0=base.p0, substeps=base.substeps, epsilon=0.0, persistence_s=0.0,
-            adaptive=AdaptiveSettings(enabled=False), allow_divergence=True,
-        )  # fmt: skip
-        z = ekf.traces["innovation"] / np.sqrt(np.maximum(ekf.traces["innovation_variance"], 1e-300))
-        # A filter that blows up has met a plant its model cannot explain (e.g. a rod at its end
-        # stop): from there on the innovation counts as a large shift.
-        z = np.where(ekf.traces["diverged"] > 0, DIVERGED_Z, z)
-        z[: min(z.size, round(t.warmup_s / model.sample_period_s))] = 0.0
-        up, down = page_cusum(z, t.drift)
-        stat = np.maximum(up, down)
-        alarm = persistent(stat > t.threshold, persistence_samples(t.persistence_s, model.sample_period_s))
+        c = cusum_on_innovations(observations, model, self.tuning)
         return DetectorOutput(
-            alarm=alarm,
-            indicator=stat,
-            threshold=t.threshold,
-            traces={"normalised_innovation": z, "cusum_up": up, "cusum_down": down, "statistic": stat},
-        )
+            alarm=c.alarm,
+            indicator=c.statistic,
+            threshold=self.tuning.threshold,
+            traces={"normalised_innovation": c.z, "cusum_up": c.up, "cusum_down": c.down,
+                    "statistic": c.statistic},
+        )  # fmt: skip
+
+
+@dataclass(frozen=True)
+class CusumRun:
+    """The EKF and the CUSUM of one trial (:func:`cusum_on_innovations`)."""
+
+    ekf: DetectorOutput
+    z: np.ndarray
+    up: np.ndarray
+    down: np.ndarray
+    statistic: np.ndarray
+    alarm: np.ndarray
+
+
+def cusum_on_innovations(observations: Observations, model: NominalModel, t: InnovationCusumTuning) -> CusumRun:
+    """Run the EKF of tuning ``t``, normalise its innovations and accumulate the two CUSUMs.
+
+    Parameters
+    ----------
+    observations : Observations
+        The trial's measurements.
+    model : NominalModel
+        The nominal model.
+    t : InnovationCusumTuning
+        The filter and CUSUM settings.
+
+    Returns
+    -------
+    CusumRun
+        The filter's output, the normalised innovations, both sums, their maximum and the alarm.
+    """
+    base = EKFTuning()  # the EKF's initial covariance and substeps
+    ekf = run_augmented_filter(
+        observations, model, q=t.q, q_units=t.q_units, r_scale=t.r_scale,
+        p0=base.p0, substeps=base.substeps, epsilon=0.0, persistence_s=0.0,
+        adaptive=AdaptiveSettings(enabled=False), allow_divergence=True,
+    )  # fmt: skip
+    z = ekf.traces["innovation"] / np.sqrt(np.maximum(ekf.traces["innovation_variance"], 1e-300))
+    # A filter that blows up has met a plant its model cannot explain (e.g. a rod at its end
+    # stop): from there on the innovation counts as a large shift.
+    z = np.where(ekf.traces["diverged"] > 0, DIVERGED_Z, z)
+    z[: min(z.size, round(t.warmup_s / model.sample_period_s))] = 0.0
+    up, down = page_cusum(z, t.drift)
+    stat = np.maximum(up, down)
+    alarm = persistent(stat > t.threshold, persistence_samples(t.persistence_s, model.sample_period_s))
+    return CusumRun(ekf=ekf, z=z, up=up, down=down, statistic=stat, alarm=alarm)

@@ -59,9 +59,13 @@ def rescore(
     threshold: float,
     samples: int,
     merge_gap_s: float = m.DEFAULT_MERGE_GAP_S,
+    isolation: tuple[Any, str | None] | None = None,
 ) -> dict[str, Any]:
     """A copy of ``row`` whose detection metrics use ``indicator > threshold`` (with persistence).
 
+    With ``isolation`` (the run's per-sample labels or None, and its one-string fault class or
+    None, as :attr:`CampaignResult.isolations` keeps them) the isolation columns are re-scored
+    from the new detection time too; without it they are the native decision's, as the row had.
     A failed row without an indicator (``error``, ``timeout``, ``crashed``) is returned as it
     is: the summary counts it as a miss and a false-alarm run at any threshold. A diverged row
     is re-scored on its prefix (the indicator it kept).
@@ -74,6 +78,10 @@ def rescore(
     alarm = persistent(np.asarray(indicator) > threshold, samples)
     out = dict(row)
     out.update(m.detection_metrics(t, alarm, t_f, merge_gap_s))
+    if isolation is not None:
+        labels, fault_class = isolation
+        kind = str(row.get("fault_kind") or "none")
+        out.update(m.isolation(bool(out["detected"]), fault_class, kind, t, labels, out["detection_time_s"], t_f))
     return out
 
 
@@ -204,9 +212,11 @@ def calibrate_contenders(
         runs = evaluation.runs
         empty = np.zeros(0)
         for r in runs[runs["contender"] == c.name].to_dict("records"):
-            x, ts = evaluation.indicators.get((r["scenario"], r["contender"], int(r["run"])), (empty, 0.0))
+            key = (r["scenario"], r["contender"], int(r["run"]))
+            x, ts = evaluation.indicators.get(key, (empty, 0.0))
             gap = gaps.get(r["scenario"], m.DEFAULT_MERGE_GAP_S)
-            rows.append({**rescore(r, x, ts, thr, samples, gap), "contender": label})
+            iso = getattr(evaluation, "isolations", {}).get(key)
+            rows.append({**rescore(r, x, ts, thr, samples, gap, iso), "contender": label})
         record[c.name] = {
             "threshold": thr,
             "persistence_samples": samples,

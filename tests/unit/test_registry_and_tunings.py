@@ -68,7 +68,7 @@ def test_choices_are_literal_types_checked_also_when_built_in_python() -> None:
 
 
 def test_unknown_detector_and_tuning_list_what_exists() -> None:
-    with pytest.raises(InputError, match="aekf, ekf, innovation-cusum, linear-residual"):
+    with pytest.raises(InputError, match="aekf, ekf, glr-bank, innovation-cusum, linear-residual"):
         make_detector("kalman9000")
     with pytest.raises(InputError, match="default"):
         make_detector("ekf", "fastest")

@@ -267,6 +267,8 @@ def _row(s: _Scoring, c: Contender, box: Any, outcome: Any) -> dict[str, Any]:
             # Not a CSV column: threshold calibration re-scores runs from the raw indicator.
             row["_indicator"] = outcome.output.indicator.astype(float)
             row["_sample_period_s"] = trial.observations.sample_period_s
+            # ... and its isolation at the new detection time from the labels (or the class).
+            row["_isolation"] = (out.fault_labels, out.fault_class)
     return row
 
 

@@ -114,12 +114,12 @@ def replay(
             tasks.append(Task(ScenarioRef.of(models[r.path]), r.run, r.seed, missing, *settings,
                               recording=ref, label=r.scenario))  # fmt: skip
     bar = progress_callback(progress)
-    kept, indicators = _stream_rows(tasks, jobs, scheduler, out_dir, bar, key)
+    kept, indicators, isolations = _stream_rows(tasks, jobs, scheduler, out_dir, bar, key)
     labels = list(dict.fromkeys(r.scenario for r in recs))
     frame = _final_frame(out_dir, kept, _order(recs, labels, [c.name for c in contenders]))
     del kept
     named = [SimpleNamespace(id=label) for label in labels]
-    return _summarise(frame, named, contenders, manifest, out_dir, len(tasks), indicators)  # type: ignore[arg-type]
+    return _summarise(frame, named, contenders, manifest, out_dir, len(tasks), indicators, isolations)  # type: ignore[arg-type]
 
 
 def _models(recs: list[Recording], model: str | None) -> dict[Path, Scenario]:

@@ -37,6 +37,8 @@ from .manifest import build_manifest, mark_complete, prepare_out, write_error
 
 #: Indicator series kept by ``keep_indicators``: (scenario, contender, run) -> (series, dt [s]).
 Indicators = dict[tuple[str, str, int], tuple[Any, float]]
+#: The isolation output kept with them: (scenario, contender, run) -> (labels, fault class).
+Isolations = dict[tuple[str, str, int], tuple[Any, "str | None"]]
 
 
 @dataclass(frozen=True)
@@ -51,11 +53,15 @@ class CampaignResult(Results):
         (scenario, run) tasks computed by this call (fewer than the rows when resuming).
     indicators : dict
         With ``keep_indicators``: (scenario, contender, run) -> (indicator, sample period [s]).
+    isolations : dict
+        With ``keep_indicators``: (scenario, contender, run) -> (per-sample labels or None, the
+        one-string fault class or None), to re-score the isolation at a calibrated threshold.
     """
 
     failed: int = 0
     computed_tasks: int = 0
     indicators: Indicators = field(default_factory=dict)
+    isolations: Isolations = field(default_factory=dict)
 
     @property
     def out(self) -> Path | None:
@@ -154,11 +160,11 @@ def run_campaign(
     settings = (time_limit_s, keep_indicators, merge_gap_s, post_window_s)
     tasks = _plan_tasks(scen, contenders, range(first_run, first_run + runs), seed, done, settings)
     del done
-    kept, indicators = _stream_rows(tasks, jobs, scheduler, out_dir, progress, key)
+    kept, indicators, isolations = _stream_rows(tasks, jobs, scheduler, out_dir, progress, key)
     order = _row_order([s.id for s in scen], [c.name for c in contenders], first_run, runs)
     frame = _final_frame(out_dir, kept, order)
     del kept
-    return _summarise(frame, scen, contenders, manifest, out_dir, len(tasks), indicators)
+    return _summarise(frame, scen, contenders, manifest, out_dir, len(tasks), indicators, isolations)
 
 
 def progress_callback(
@@ -291,11 +297,12 @@ def _stream_rows(
     out_dir: Path | None,
     progress: Callable[[int, int], None] | None,
     row_key: bytes | None = None,
-) -> tuple[list[dict[str, Any]], Indicators]:
+) -> tuple[list[dict[str, Any]], Indicators, Isolations]:
     """Compute the tasks; rows go to ``runs.csv`` as they come (memory flat in the number of
     runs) or, without a folder, are returned. Kept indicator series are returned apart."""
     kept: list[dict[str, Any]] = []
     indicators: Indicators = {}
+    isolations: Isolations = {}
     writer = RowWriter(out_dir / "runs.csv", key=row_key) if out_dir is not None else None
     try:
         for i, rows in enumerate(execute_all(tasks, jobs, scheduler), start=1):
@@ -303,6 +310,7 @@ def _stream_rows(
                 if "_indicator" in r:
                     key = (r["scenario"], r["contender"], int(r["run"]))
                     indicators[key] = (r.pop("_indicator"), r.pop("_sample_period_s"))
+                    isolations[key] = r.pop("_isolation", (None, None))
             if writer is not None:
                 try:
                     writer.write(rows)
@@ -318,7 +326,7 @@ def _stream_rows(
                 writer.close()
             except OSError as exc:  # the last flush on a full disk: the same one line
                 raise write_error(Path(out_dir or ".") / "runs.csv", exc) from None
-    return kept, indicators
+    return kept, indicators, isolations
 
 
 RowOrder = Callable[[str, str, "str | int"], "tuple[int, int, int] | None"]
@@ -362,6 +370,7 @@ def _summarise(
     out_dir: Path | None,
     computed: int,
     indicators: Indicators,
+    isolations: Isolations | None = None,
 ) -> CampaignResult:
     """The summary of ``frame``, written with the final manifest when there is a folder."""
     # Imported here: pandas' and scipy.stats' import time is not spent before the first run.
@@ -391,4 +400,5 @@ def _summarise(
         failed=failed,
         computed_tasks=computed,
         indicators=indicators,
+        isolations=isolations or {},
     )

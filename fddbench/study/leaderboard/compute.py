@@ -243,6 +243,7 @@ def _merged(a: Any, b: Any) -> Any:
         a,
         runs=pd.concat([a.runs, b.runs], ignore_index=True),
         indicators={**a.indicators, **b.indicators},
+        isolations={**a.isolations, **b.isolations},
         manifest={**a.manifest, "scoring": scoring},
     )
 
