@@ -105,9 +105,9 @@ class GLRBank(Detector):
         # alarm comes and goes); one after it re-anchors. The last label is latched until then:
         # an alarm that falls once the loop compensated a fault (a sensor bias) is no cure.
         anchors: list[int] = []
-        for ka in rising:
+        for ka in rising.tolist():
             if not anchors or ka > self._window(c, anchors[-1], model.sample_period_s)[2]:
-                anchors.append(int(ka))
+                anchors.append(ka)
         for ka, nxt in zip(anchors, [*anchors[1:], c.alarm.size][: len(anchors)], strict=True):
             self._label_episode(observations, model, c, ka, nxt, labels, decisions)
         return DetectorOutput(
@@ -146,8 +146,11 @@ class GLRBank(Detector):
         grid = BankGrid(
             leak_factors=tuple(t.leak_factors),
             supply_fractions=tuple(t.supply_fractions),
-            frequencies_hz=tuple(np.arange(t.frequency_min_hz, t.frequency_max_hz + 1e-9, t.frequency_step_hz)),
+            frequencies_hz=tuple(
+                np.arange(t.frequency_min_hz, t.frequency_max_hz + 1e-9, t.frequency_step_hz)
+            ),
         )
+        assert c.ekf.states is not None  # the augmented filter always returns its states
         x0 = c.ekf.states[start]
         act = model.plant.actuator
         label = labels[ka - 1] if ka > 0 else ""

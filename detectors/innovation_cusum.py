@@ -119,7 +119,9 @@ class CusumRun:
     alarm: np.ndarray
 
 
-def cusum_on_innovations(observations: Observations, model: NominalModel, t: InnovationCusumTuning) -> CusumRun:
+def cusum_on_innovations(
+    observations: Observations, model: NominalModel, t: InnovationCusumTuning
+) -> CusumRun:
     """Run the EKF of tuning ``t``, normalise its innovations and accumulate the two CUSUMs.
 
     Parameters

@@ -8,6 +8,8 @@ DEFAULT_SCENARIOS = ("addsafe-disconnection", "addsafe-nominal")
 DEFAULT_RUNS = 50
 #: Most runs per scenario a campaign takes: a million 20 s runs is ~5 CPU-days; more is a typo.
 MAX_RUNS = 1_000_000
+#: Fault-free training runs per flight condition for detectors that learn (``fit``).
+DEFAULT_TRAIN_RUNS = 20
 #: Master seed of every command (run, compare, simulate, plot, sweep).
 DEFAULT_SEED = 2026
 #: Per-run detector time limit [s].

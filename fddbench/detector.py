@@ -22,6 +22,7 @@ import inspect
 import time
 import typing
 from abc import ABC, abstractmethod
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any, ClassVar, Literal
 
@@ -277,6 +278,9 @@ class Detector(ABC):
     id: ClassVar[str] = ""
     summary: ClassVar[str] = ""
     Tuning: ClassVar[type] = type(None)
+    #: True for a detector that learns from fault-free training trials before it runs
+    #: (:meth:`fit`); the harness then fits it once per campaign, in its sandbox.
+    learns: ClassVar[bool] = False
 
     def __init_subclass__(cls, **kwargs: Any) -> None:
         super().__init_subclass__(**kwargs)
@@ -303,6 +307,24 @@ class Detector(ABC):
     @abstractmethod
     def run(self, observations: Observations, model: NominalModel) -> DetectorOutput:
         """Process a whole trial; causal."""
+
+    def fit(self, observations: Sequence[Observations], models: Sequence[NominalModel]) -> None:
+        """Learn from fault-free training trials (only called when ``learns`` is True).
+
+        The harness calls it once per campaign, in the detector's sandbox, with trials whose
+        run indices are disjoint from every evaluation and calibration run (the manifest records
+        them); what it stores on ``self`` is the fitted state, pickled and given to every run's
+        instance. It must not keep references to the arrays (they are the harness's buffers):
+        copy what it keeps.
+
+        Parameters
+        ----------
+        observations : sequence of Observations
+            One per training trial.
+        models : sequence of NominalModel
+            The nominal model of each, fed with its measured flight data.
+        """
+        raise NotImplementedError(f"{type(self).__name__} sets learns = True but has no fit()")
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}({self.tuning!r})"

@@ -3,7 +3,8 @@
 A campaign file holds the same keys as the command line, named as its long options (``-`` as
 ``_``): ``detector``, ``tuning``, ``set`` and ``label`` (lists of strings, as the repeated
 options), ``scenario`` (a list), ``runs``, ``seed``, ``jobs`` (integers), ``out`` and
-``scheduler`` (strings), ``time_limit`` and ``merge_gap`` (seconds). An option given on the
+``scheduler`` (strings), ``time_limit`` and ``merge_gap`` (seconds), ``train_runs`` (an
+integer). An option given on the
 command line wins over the file. Every problem is one line naming the file and the key.
 
 Example::
@@ -31,7 +32,7 @@ KEYS: dict[str, tuple[str, str]] = {
     "label": ("label", "strings"), "scenario": ("scenario", "strings"), "runs": ("runs", "int"),
     "seed": ("seed", "int"), "jobs": ("jobs", "int"), "out": ("out", "path"),
     "scheduler": ("scheduler", "string"), "time_limit": ("time_limit", "seconds"),
-    "merge_gap": ("merge_gap", "seconds"),
+    "merge_gap": ("merge_gap", "seconds"), "train_runs": ("train_runs", "int"),
 }  # fmt: skip
 _ALLOWED = {"strings": "a list of strings", "int": "an integer >= 0", "path": "a folder name",
             "string": "a string", "seconds": "a number of seconds >= 0"}  # fmt: skip

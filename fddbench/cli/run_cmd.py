@@ -10,7 +10,7 @@ from typing import Annotated, Any, NoReturn
 
 import typer
 
-from ..defaults import DEFAULT_RUNS, DEFAULT_SEED
+from ..defaults import DEFAULT_RUNS, DEFAULT_SEED, DEFAULT_TRAIN_RUNS
 from ..errors import InputError
 from .app import app
 from .options import (
@@ -70,6 +70,12 @@ def run_command(
     fmt: str = typer.Option("table", "--format", help="Summary format: table or json."),
     plot: bool = typer.Option(False, "--plot", help="Also write the campaign figures to OUT/figures."),
     merge_gap: MergeGap = None,
+    train_runs: int = typer.Option(
+        DEFAULT_TRAIN_RUNS,
+        "--train-runs",
+        min=1,
+        help="Fault-free training runs per flight condition, for detectors that learn (fit).",
+    ),
     config: Path | None = typer.Option(
         None,
         "--config",
@@ -105,12 +111,12 @@ def run_command(
         )
         seed, out, jobs = chosen.get("seed", seed), chosen.get("out", out), chosen.get("jobs", jobs)
         scheduler, time_limit = chosen.get("scheduler", scheduler), chosen.get("time_limit", time_limit)
-        merge_gap = chosen.get("merge_gap", merge_gap)
+        merge_gap, train_runs = chosen.get("merge_gap", merge_gap), chosen.get("train_runs", train_runs)
         record["resolved"] = {
             "detector": detector, "tuning": tuning, "set": set_, "label": label, "scenario": scenario,
             "runs": runs, "seed": seed, "out": None if out is None else str(out), "jobs": jobs,
             "scheduler": scheduler, "time_limit": time_limit, "merge_gap": merge_gap,
-            "from_command_line": sorted(given),
+            "train_runs": train_runs, "from_command_line": sorted(given),
         }  # fmt: skip
     if not detector:
         raise InputError(
@@ -143,6 +149,7 @@ def run_command(
             command_line=command_line(),
             merge_gap_s=merge_gap,
             config=record,
+            train_runs=train_runs,
         )
     except KeyboardInterrupt:
         progress.close()

@@ -160,7 +160,9 @@ def bank_rss(
 
     def pred(uu: np.ndarray = u, m: float = mass, x4: float = 1.0, leak: float = 1.0, sup: float = 1.0,
              sub: int = ns) -> np.ndarray:  # fmt: skip
-        return predict_rod(x1, x2, x3, uu, gain, ch_const, plant, m, x4, leak, sup, sub, sample_period_s / sub)
+        return predict_rod(
+            x1, x2, x3, uu, gain, ch_const, plant, m, x4, leak, sup, sub, sample_period_s / sub
+        )
 
     def off(p: np.ndarray) -> float:
         e = y - p
@@ -198,9 +200,7 @@ def _stuck_rss(y: np.ndarray, r: np.ndarray) -> float:
     return float(r[:s] @ r[:s])
 
 
-def bank_scores(
-    rss: dict[str, tuple[float, int]], n: int, measurement_variance: float
-) -> dict[str, float]:
+def bank_scores(rss: dict[str, tuple[float, int]], n: int, measurement_variance: float) -> dict[str, float]:
     """BIC of each hypothesis: ``n log(max(RSS, floor)) + p log n`` (lower is better).
 
     ``floor`` (a thousandth of the sensor's noise energy over the window) keeps an exact fit (a

@@ -21,8 +21,16 @@ from .results import (
 #: Columns holding true / false / empty.
 BOOL_COLUMNS = ("detected", "isolated_correctly")
 #: Columns holding a few repeated labels.
-CATEGORY_COLUMNS = ("scenario", "contender", "detector", "tuning", "status", "fault_kind", "isolated_kind",
-                    "true_kind")
+CATEGORY_COLUMNS = (
+    "scenario",
+    "contender",
+    "detector",
+    "tuning",
+    "status",
+    "fault_kind",
+    "isolated_kind",
+    "true_kind",
+)
 #: Columns holding free text.
 TEXT_COLUMNS = ("message", "row_digest")
 

@@ -81,7 +81,9 @@ def rescore(
     if isolation is not None:
         labels, fault_class = isolation
         kind = str(row.get("fault_kind") or "none")
-        out.update(m.isolation(bool(out["detected"]), fault_class, kind, t, labels, out["detection_time_s"], t_f))
+        out.update(
+            m.isolation(bool(out["detected"]), fault_class, kind, t, labels, out["detection_time_s"], t_f)
+        )
     return out
 
 

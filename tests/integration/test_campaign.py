@@ -169,7 +169,9 @@ def test_cli_failed_runs_exit_1_unknown_detector_exit_2(tmp_path: Path) -> None:
     assert "failed" in res.stderr
     res = _cli("run", "--detector", "kalman9000", "--out", str(tmp_path / "b"))
     assert res.returncode == 2
-    assert res.stderr.count("\n") == 1 and "aekf, ekf, glr-bank, innovation-cusum, linear-residual" in res.stderr
+    assert (
+        res.stderr.count("\n") == 1 and "aekf, ekf, glr-bank, innovation-cusum, linear-residual" in res.stderr
+    )
     res = _cli("run", "--detector", "ekf", "--tuning", "ekf=fastest", "--out", str(tmp_path / "c"))
     assert res.returncode == 2 and "aekf-q" in res.stderr and "Traceback" not in res.stderr
 

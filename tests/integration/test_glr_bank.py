@@ -46,5 +46,7 @@ def test_isolates_at_least_six_of_the_nine_kinds() -> None:
     least 6 of the 9 kinds (12 runs each, native threshold)."""
     res = fddbench.run_campaign(["glr-bank"], FAULT_SCENARIOS, runs=12, seed=20261213, jobs=2)
     s: pd.DataFrame = res.summary.set_index("scenario")
-    rates = {sid: float(s.loc[sid, "isolation_rate"]) for sid in FAULT_SCENARIOS if s.loc[sid, "detected_runs"] > 0}
+    rates = {
+        sid: float(s.loc[sid, "isolation_rate"]) for sid in FAULT_SCENARIOS if s.loc[sid, "detected_runs"] > 0
+    }
     assert sum(r >= 0.8 for r in rates.values()) >= 6, rates

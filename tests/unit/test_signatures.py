@@ -46,8 +46,8 @@ def test_the_bank_has_one_hypothesis_per_catalogue_kind() -> None:
 def test_nominal_prediction_is_the_plant_kernels_open_loop(window: dict) -> None:
     m = window["model"]
     x0 = np.array([*window["x0"], 1.0])
-    ref = open_loop(x0, 4, m.sample_period_s / 4, window["u"], m.plant.actuator.M, window["gain"], window["ch"],
-                    m.vector)  # fmt: skip
+    ts, mass = m.sample_period_s, m.plant.actuator.M
+    ref = open_loop(x0, 4, ts / 4, window["u"], mass, window["gain"], window["ch"], m.vector)
     np.testing.assert_allclose(_predict(window), ref[:, 0], rtol=0, atol=1e-15)
 
 

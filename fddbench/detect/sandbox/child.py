@@ -9,6 +9,8 @@ detector that changes them in place gets an error row), and answers with the out
 
 from __future__ import annotations
 
+import base64
+import copy
 import dataclasses
 import os
 import pickle
@@ -103,7 +105,14 @@ def serve(conn: Any, ref: wire.DetectorRef, slots_fd: int | None = None) -> None
     from ..registry import load_detector_class, make_detector, resolve_tuning
 
     def build() -> Any:
-        return make_detector(ref.detector, ref.tuning, dict(ref.overrides), source=ref.source)
+        det = make_detector(ref.detector, ref.tuning, dict(ref.overrides), source=ref.source)
+        if ref.fitted is None:
+            return det
+        # The fitted state this detector's own sandbox pickled: unpickled only here, confined.
+        fitted = pickle.loads(ref.fitted)
+        if type(fitted) is not type(det) or fitted.params() != det.params():
+            raise TypeError("the fitted state is not an instance of this detector with this tuning")
+        return fitted
 
     # Confined before the plugin is imported: its import and constructor run restricted too.
     extra = [ref.detector.rsplit(":", 1)[0], ref.tuning or ""]
@@ -134,6 +143,7 @@ def serve(conn: Any, ref: wire.DetectorRef, slots_fd: int | None = None) -> None
             "id": str(getattr(cls, "id", "")),
             "params_match_tuning": matches,
             "isolation": isolation,
+            "learns": bool(getattr(cls, "learns", False)),
         }
     except InputError as exc:
         info = {"ok": False, "error": [exc.source, exc.key, exc.problem, exc.allowed]}
@@ -153,6 +163,7 @@ def serve(conn: Any, ref: wire.DetectorRef, slots_fd: int | None = None) -> None
     if not info["ok"]:
         return
     replied = time.process_time()
+    training: list[tuple[Any, Any]] = []
     while True:
         try:
             request = memoryview(conn.recv(wire.MAX_MESSAGE_BYTES))
@@ -197,6 +208,19 @@ def serve(conn: Any, ref: wire.DetectorRef, slots_fd: int | None = None) -> None
             elif kind is wire.Kind.PICKLED:
                 det = pickle.loads(pickle.dumps(det))
                 reply = wire.pack({"status": "ok"})
+            elif kind is wire.Kind.TRAIN:  # copies: the views die with this receive buffer
+                obs, model = copy.deepcopy(wire.read_trial(request))
+                training.append((obs, model))
+                obs = model = None  # type: ignore[assignment]
+                reply = wire.pack({"status": "ok"})
+            elif kind is wire.Kind.FIT:
+                c0, t0 = time.process_time(), time.perf_counter()
+                det.fit([o for o, _ in training], [m for _, m in training])
+                state = pickle.dumps(det, protocol=pickle.HIGHEST_PROTOCOL)
+                training.clear()
+                reply = wire.pack({"status": "ok", "state": base64.b64encode(state).decode("ascii"),
+                                   "seconds": time.perf_counter() - t0,
+                                   "cpu_seconds": time.process_time() - c0})  # fmt: skip
             else:
                 return
         except BaseException as exc:  # SystemExit and KeyboardInterrupt included: the run's error

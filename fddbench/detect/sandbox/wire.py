@@ -14,7 +14,7 @@ import json
 import math
 import pickle
 import struct
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from enum import IntEnum
 from typing import Any
 
@@ -43,6 +43,10 @@ class Kind(IntEnum):
     FRESH = ord("f")
     #: Replace the instance by a pickled and unpickled copy of itself.
     PICKLED = ord("p")
+    #: A training trial inline, kept by the child for :attr:`FIT`.
+    TRAIN = ord("t")
+    #: Fit on the training trials received; the reply carries the fitted instance, pickled.
+    FIT = ord("F")
 
     @property
     def byte(self) -> bytes:
@@ -71,6 +75,8 @@ class DetectorRef:
     tuning: str | None = None
     overrides: tuple[tuple[str, Any], ...] = ()
     source: str = "--set"  # where the overrides came from, for error messages
+    #: A learning detector's fitted instance, pickled by its sandbox; only a child unpickles it.
+    fitted: bytes | None = field(default=None, repr=False)
 
 
 _DTYPES = {"bool": np.dtype(np.bool_), "float64": np.dtype(np.float64)}

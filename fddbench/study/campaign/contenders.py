@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from collections import Counter
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 from ...detect.sandbox import DetectorRef, describe
@@ -24,6 +24,8 @@ class Contender:
     tuning: str | None = None
     overrides: tuple[tuple[str, str], ...] = ()
     label: str = ""
+    #: A learning detector's fitted instance, pickled in its sandbox (:mod:`.training`).
+    fitted: bytes | None = field(default=None, repr=False)
 
     @classmethod
     def parse(cls, spec: str, label: str | None = None) -> Contender:
@@ -81,7 +83,7 @@ class Contender:
     @property
     def ref(self) -> DetectorRef:
         """What a sandbox builds for this contender."""
-        return DetectorRef(self.detector, self.tuning, self.overrides)
+        return DetectorRef(self.detector, self.tuning, self.overrides, fitted=self.fitted)
 
     def describe(self) -> dict[str, Any]:
         """Parameters, tuning source and code identity, reported by the contender's sandbox.

@@ -24,6 +24,7 @@ from ...score.results import RUN_COLUMNS, SCHEMA_VERSION, iter_records, parse_re
 from ...sim.scenario import Scenario
 from ...sim.toml_tables import read_text_file
 from .contenders import Contender
+from .training import training_identity
 
 
 def _git_commit() -> str | None:
@@ -78,6 +79,7 @@ def _identity(manifest: dict[str, Any]) -> dict[str, Any]:
         "first_run": manifest.get("first_run", 0),
         "schema": manifest.get("fddbench_schema_version"),
         "recordings": [(r["scenario"], r["run"], r["sha256"]) for r in manifest.get("recordings", [])],
+        "training": training_identity(manifest.get("training")),
     }
 
 
@@ -134,12 +136,14 @@ def prepare_out(
             "contenders",
             "code",
             "scoring",
+            "training",
         ):
             if a[key] != b[key]:
                 what = {
                     "code": "contender code (a plugin file or package changed)",
                     "schema": "fddbench_schema_version (rows of another column set)",
                     "recordings": "set of recordings (a file was added, removed or changed)",
+                    "training": "training set or fitted state (--train-runs, scenarios or the fit changed)",
                 }.get(key, key)
                 raise InputError(
                     str(mpath),

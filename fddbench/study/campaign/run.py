@@ -15,7 +15,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ...defaults import DEFAULT_RUNS, DEFAULT_SCENARIOS, DEFAULT_SEED, DEFAULT_TIME_LIMIT_S, MAX_RUNS
+from ...defaults import (
+    DEFAULT_RUNS,
+    DEFAULT_SCENARIOS,
+    DEFAULT_SEED,
+    DEFAULT_TIME_LIMIT_S,
+    DEFAULT_TRAIN_RUNS,
+    MAX_RUNS,
+)
 from ...detect.sandbox.confine import protect_self
 from ...errors import InputError
 from ...score.results import (
@@ -34,6 +41,7 @@ from .contenders import Contender
 from .execute import ScenarioRef, Task
 from .executors import execute_all
 from .manifest import build_manifest, mark_complete, prepare_out, write_error
+from .training import check_disjoint, fit_contenders
 
 #: Indicator series kept by ``keep_indicators``: (scenario, contender, run) -> (series, dt [s]).
 Indicators = dict[tuple[str, str, int], tuple[Any, float]]
@@ -87,6 +95,7 @@ def run_campaign(
     merge_gap_s: float | None = None,
     post_window_s: float | None = None,
     config: dict[str, Any] | None = None,
+    train_runs: int = DEFAULT_TRAIN_RUNS,
 ) -> CampaignResult:
     """Run a Monte Carlo campaign and return its run rows (also written to ``out``).
 
@@ -129,6 +138,8 @@ def run_campaign(
         Post-fault consistency window [s] for every scenario (default: each scenario's, 2 s).
     config : dict, optional
         The campaign file it came from (path, hash, text, resolved values), for the manifest.
+    train_runs : int
+        Fault-free training runs per flight condition for contenders that learn (:mod:`.training`).
 
     Returns
     -------
@@ -142,6 +153,9 @@ def run_campaign(
     if not (isinstance(time_limit_s, int | float) and math.isfinite(time_limit_s) and time_limit_s >= 0):
         raise InputError("--time-limit", "", f"expected a finite number of seconds >= 0, got {time_limit_s}")
     scen = _load_scenarios(scenarios, contenders, jobs, scheduler)
+    contenders, training = fit_contenders(contenders, scen, seed, train_runs, time_limit_s)
+    if training is not None:
+        check_disjoint(first_run, runs)
     manifest = build_manifest(
         scen,
         contenders,
@@ -155,6 +169,8 @@ def run_campaign(
     )
     if config is not None:
         manifest["config"] = config
+    if training is not None:
+        manifest["training"] = training
     out_dir = Path(out) if out is not None else None
     done, key = open_results(out_dir, manifest, resume, force)
     settings = (time_limit_s, keep_indicators, merge_gap_s, post_window_s)
