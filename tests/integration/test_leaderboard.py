@@ -293,5 +293,46 @@ def test_a_custom_suite_never_overwrites_a_file_it_did_not_write(suite_dir: Path
     )  # fmt: skip
     assert res.returncode == 0, res.stderr
     assert (suite_dir / "README.md").read_text() == mine
-    assert {p.name for p in out.iterdir()} == {"results.csv", "results.json", "README.md", "index.html"}
+    assert {p.name for p in out.iterdir()} == {
+        "results.csv",
+        "results.json",
+        "README.md",
+        "index.html",
+        "cost.md",
+    }
     assert f"from {suite_dir.name}/suite.toml" in (out / "README.md").read_text().splitlines()[0]
+
+
+ISOLATING_SUITE = """
+description = "isolation and cost"
+scenarios = ["addsafe-runaway", "addsafe-sensor-stuck", "addsafe-nominal"]
+runs = 4
+seed = 3
+calibration_runs = 40
+false_alarm_budget = 0.25
+tradeoff_budgets = [0.25]
+contenders = [{ detector = "glr-bank" }, { detector = "innovation-cusum" }, { detector = "pca-t2spe" }]
+"""
+
+
+def test_the_board_ranks_isolating_contenders_and_writes_their_cost(tmp_path: Path) -> None:
+    (tmp_path / "suite.toml").write_text(ISOLATING_SUITE)
+    suite = load_suite(tmp_path / "suite.toml")
+    generate(suite, tmp_path, jobs=2)
+    frame = pd.read_csv(tmp_path / "results.csv")
+    overall = frame[frame["scenario"] == "overall"].set_index("contender")
+    # Only the contender that names kinds has an isolation rate, at the budget's detections.
+    assert overall.loc["glr-bank", "isolation_rate_at_budget"] >= 0.5
+    assert pd.isna(overall.loc["innovation-cusum", "isolation_rate_at_budget"])
+    readme = (tmp_path / "README.md").read_text()
+    section = readme.split("## Isolation", 1)[1].split("\n## ", 1)[0]
+    assert "glr-bank" in section and "innovation-cusum" not in section and "runaway" in section
+    assert 'id="isolation-table"' in (tmp_path / "index.html").read_text()
+    # The cost: one row per contender, positive, in a file --check does not compare.
+    cost = (tmp_path / "cost.md").read_text()
+    assert GENERATED_BY in cost.splitlines()[0] and "(cost.md)" in readme
+    rows = [line.split("|") for line in cost.splitlines() if line.startswith("| `")]
+    assert {r[1].strip().strip("`") for r in rows} == {"glr-bank", "innovation-cusum", "pca-t2spe"}
+    assert all(float(r[2]) > 0 and float(r[3]) >= float(r[2]) for r in rows)
+    (tmp_path / "cost.md").write_text(cost.replace(rows[0][2], " 9999.99 "))
+    assert check(suite, tmp_path, jobs=2) == []

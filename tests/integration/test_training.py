@@ -9,9 +9,9 @@ import pytest
 
 import fddbench
 from fddbench.detect.sandbox.confine import FULL, isolation_level
-from fddbench.errors import InputError
 from fddbench.detect.sandbox.supervisor import SandboxedFactory
 from fddbench.detector import NominalModel
+from fddbench.errors import InputError
 from fddbench.study.campaign import Contender
 from fddbench.study.campaign.training import TRAIN_FIRST_RUN, fit_contenders
 

@@ -72,6 +72,10 @@ def _warm_builtin_kernels() -> None:
         for ref in ("ekf", "aekf", "ukf"):
             det = make_detector(ref)
             det.run(obs, model)
+        from ...estimation.signatures import predict_rod  # glr-bank's, only run after an alarm
+
+        predict_rod(0.0, 0.0, 0.0, obs.u, model.gain, model.ch_const, model.vector, 421.0, 1.0, 1.0, 1.0, 4,
+                    sc.sample_period_s / 4)  # fmt: skip
         code_identity(det)  # its distribution lookup, cached: the children inherit it
         del obs, model, sc
     except Exception:  # warming is an optimisation; a child loads what it needs anyway

@@ -9,6 +9,7 @@ import json
 import tempfile
 from datetime import date
 from pathlib import Path
+from typing import Any
 
 from ..._version import __version__
 from .compute import compute
@@ -28,6 +29,7 @@ def generate(
     unchanged; a hash no commit has yet is today's.
     """
     rows, record = compute(suite, jobs, progress)
+    cost = record.pop("_cost", [])
     digest = inputs_hash(suite)
     board = (date_from.parent if date_from is not None else out_dir) / "results.json"
     known, from_history = hash_date(board, digest)
@@ -57,6 +59,39 @@ def generate(
     (out_dir / "README.md").write_text(render_readme(suite, rows, digest, changed))
     page = render_page(suite, rows, digest, changed, suite.generated_by())
     (out_dir / "index.html").write_text(page)
+    (out_dir / COST_FILE).write_text(render_cost(suite, cost))
+
+
+#: Per-sample cost, measured where the leaderboard was generated: written, never checked.
+COST_FILE = "cost.md"
+
+
+def render_cost(suite: Suite, cost: list[dict[str, Any]]) -> str:
+    """``cost.md``: each contender's per-sample cost on this machine (not compared by --check)."""
+    import os
+    import platform
+
+    lines = [
+        f"<!-- {suite.generated_by()}; measured, so it differs between machines: "
+        "`fddbench leaderboard --check` does not compare it. -->",
+        "# Per-sample cost of each contender",
+        "",
+        "ADDSAFE judged methods on their on-board computational load too. Measured in each "
+        "contender's sandbox child over the leaderboard's evaluation runs: the median over runs of "
+        "a run's median per-sample cost (a streaming step, or the run's time per sample for a "
+        "detector that takes the whole trial), and the largest 99.9th percentile. On "
+        f"{platform.machine()}, {os.cpu_count()} logical CPUs, Python {platform.python_version()}, "
+        "at the leaderboard's `--jobs`; relative figures travel better than absolute ones.",
+        "",
+        "| contender | median, us/sample | worst p99.9, us/sample | x the fastest | runs |",
+        "|---|---|---|---|---|",
+    ]
+    for r in cost:
+        name = f"`{r['contender']}`" + (f" (= {r['aliases']})" if r.get("aliases") else "")
+        lines.append(
+            f"| {name} | {r['median_us']:.2f} | {r['p999_max_us']:.2f} | {r['ratio']:.1f} | {r['runs']} |"
+        )
+    return "\n".join(lines) + "\n"
 
 
 #: The files the leaderboard writes.
@@ -84,7 +119,7 @@ def refuse_foreign_files(out_dir: Path) -> None:
     """
     from ...errors import InputError
 
-    for name in FILES:
+    for name in (*FILES, COST_FILE):
         path = out_dir / name
         if path.exists() and not _generated(path):
             raise InputError(

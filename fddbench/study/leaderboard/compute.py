@@ -200,6 +200,12 @@ def compute(
                 agg["delay_median_at_budget_s_hi"] = at_b.get("delay_median_s_hi")
                 agg["threshold_at_budget"] = thresholds[c.name].get(f"{budget:g}")
                 agg["false_alarm_runs_at_budget"] = at_b.get("false_alarm_runs")
+                agg["detected_runs_at_budget"] = at_b.get("detected_runs")
+                if at_b.get("isolated_runs"):  # only contenders that name fault kinds
+                    agg["isolated_runs_at_budget"] = at_b.get("isolated_runs")
+                    for suffix in ("", "_lo", "_hi"):
+                        agg[f"isolation_rate_at_budget{suffix}"] = at_b.get(f"isolation_rate{suffix}")
+                    agg["isolation_delay_median_at_budget_s"] = at_b.get("isolation_delay_median_s")
             for tb in suite.tradeoff_budgets:
                 t_rows = at(tb, pools.get(sid, sid), c.name)
                 if len(t_rows):
@@ -230,8 +236,30 @@ def compute(
         "held_out_run_indices": [0, suite.runs - 1],
         "thresholds": thresholds,
         "binding_scenario": binding,
+        # Measured, so machine-dependent: written apart (cost.md), never in the checked files.
+        "_cost": cost_table(res.runs, [c.name for c in contenders], aliases),
     }
     return out_rows, record
+
+
+def cost_table(runs: pd.DataFrame, names: list[str], aliases: dict[str, str]) -> list[dict[str, Any]]:
+    """Per contender: the median and the worst 99.9th percentile of the per-sample cost, in us.
+
+    From the evaluation runs' ``step_s_median`` / ``step_s_p999`` (measured in the sandbox
+    child: a streaming step, or the run's time per sample), and the ratio to the fastest median.
+    """
+    out: list[dict[str, Any]] = []
+    for n in names:
+        g = runs[(runs["contender"] == n) & (runs["status"] == "ok")]
+        med = pd.to_numeric(g.get("step_s_median"), errors="coerce").dropna()
+        p999 = pd.to_numeric(g.get("step_s_p999"), errors="coerce").dropna()
+        out.append({"contender": n, "aliases": aliases.get(n, ""), "runs": len(g),
+                    "median_us": float(med.median() * 1e6) if len(med) else math.nan,
+                    "p999_max_us": float(p999.max() * 1e6) if len(p999) else math.nan})  # fmt: skip
+    fastest = min((r["median_us"] for r in out if r["median_us"] == r["median_us"]), default=math.nan)
+    for r in out:
+        r["ratio"] = r["median_us"] / fastest if fastest == fastest and fastest > 0 else math.nan
+    return sorted(out, key=lambda r: (r["median_us"] != r["median_us"], r["median_us"]))
 
 
 def _merged(a: Any, b: Any) -> Any:

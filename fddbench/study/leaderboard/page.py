@@ -90,6 +90,62 @@ def headline_markdown(suite: Suite, rows: list[dict[str, str]]) -> list[str]:
     return out
 
 
+def isolation_table(suite: Suite, rows: list[dict[str, str]]) -> tuple[list[str], list[list[H.Cell]]]:
+    """The isolating contenders, ranked by isolation rate at the budget (higher first).
+
+    The rate is over the fault runs detected at the budget: the share whose first label at or
+    after the detection names the scenario's kind. Equal rates share a rank (marked ``=``).
+    """
+    b = f"{suite.false_alarm_budget:g}"
+    faults = [load_scenario(s) for s in suite.scenarios]
+    kinds = {sc.id: sc.fault.kind for sc in faults if sc.fault.kind != "none"}
+    overall = [r for r in rows if r["scenario"] == "overall" and r.get("isolation_rate_at_budget")]
+    overall.sort(key=lambda r: (-float(r["isolation_rate_at_budget"]), r["contender"]))
+    rates = [r["isolation_rate_at_budget"] for r in overall]
+    head = ["rank", "contender", f"isolated @ FA {b} [95 %]", "isolated / detected runs",
+            "isolation delay median, s", "kinds isolated >= 0.8", "per kind"]  # fmt: skip
+    cells = []
+    for r in overall:
+        rank = str(rates.index(r["isolation_rate_at_budget"]) + 1)
+        rank += "=" if rates.count(r["isolation_rate_at_budget"]) > 1 else ""
+        per: dict[str, tuple[int, int]] = {}
+        for x in rows:
+            if (
+                x["contender"] == r["contender"]
+                and x["scenario"] in kinds
+                and x.get("detected_runs_at_budget")
+            ):
+                right = round(
+                    float(x.get("isolation_rate_at_budget") or 0) * int(x["detected_runs_at_budget"])
+                )
+                n_right, n_det = per.get(kinds[x["scenario"]], (0, 0))
+                per[kinds[x["scenario"]]] = (n_right + right, n_det + int(x["detected_runs_at_budget"]))
+        good = sorted(k for k, (a, n) in per.items() if n and a / n >= 0.8)
+        detail = ", ".join(f"{k} {a}/{n}" for k, (a, n) in sorted(per.items()))
+        cells.append([
+            H.Cell(rank, _num(rank.rstrip("=")), left=True),
+            H.Cell(contender_label(r), left=True),
+            H.Cell(_interval(r, "isolation_rate_at_budget"), _num(r["isolation_rate_at_budget"])),
+            H.Cell(f"{r.get('isolated_runs_at_budget') or 0} / {r.get('detected_runs_at_budget') or 0}",
+                   _num(r.get("isolated_runs_at_budget"))),
+            H.num_cell(r.get("isolation_delay_median_at_budget_s"), ".2f"),
+            H.Cell(f"{len(good)} of {len(set(kinds.values()))}: " + (", ".join(good) or "-"),
+                   float(len(good)), left=True),
+            H.Cell(detail, None, left=True),
+        ])  # fmt: skip
+    return head, cells
+
+
+def isolation_markdown(suite: Suite, rows: list[dict[str, str]]) -> list[str]:
+    """The isolation table in Markdown (the README's); empty when no contender isolates."""
+    head, cells = isolation_table(suite, rows)
+    if not cells:
+        return []
+    out = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    out += ["| " + " | ".join(c.text for c in row) + " |" for row in cells]
+    return out
+
+
 def _scenario_table(suite: Suite, rows: list[dict[str, str]], fault: bool, ident: str) -> str:
     b = f"{suite.false_alarm_budget:g}"
     others = [x for x in suite.tradeoff_budgets if x != suite.false_alarm_budget]
@@ -187,6 +243,16 @@ def render_page(suite: Suite, rows: list[dict[str, str]], digest: str, changed: 
         "counts; a failed run is a miss and a false-alarm run. Click a header to sort.</p>"
     )
     parts = [intro, how, H.table(head, cells, sortable=True, ident="headline-table", row_classes=classes)]
+    iso_head, iso_cells = isolation_table(suite, rows)
+    if iso_cells:
+        parts.append(
+            "<h2 id='isolation'>Isolation: naming the fault</h2>"
+            f"<p class='note'>Contenders that name a fault kind, ranked by the share of their fault "
+            f"runs detected at false-alarm budget {b} whose first label at or after the detection is "
+            "the scenario's kind (Wilson interval); the delay counts from the fault's onset to that "
+            "label. Per kind: right / detected runs.</p>"
+        )
+        parts.append(H.table(iso_head, iso_cells, sortable=True, ident="isolation-table"))
     parts.append(_figures(suite, rows, faults))
     held = [r for r in rows if r["scenario"] == HELD_OUT]
     parts.append(

@@ -63,7 +63,7 @@ tuning = "plugins/my_tuning.toml"
 
 def render_readme(suite: Suite, rows: list[dict[str, str]], digest: str, changed: str) -> str:
     """``README.md`` text: the headline table, a link to the page, the suite format."""
-    from .page import headline_markdown
+    from .page import headline_markdown, isolation_markdown
 
     b = f"{suite.false_alarm_budget:g}"
     twins = suite.twins()
@@ -96,14 +96,33 @@ def render_readme(suite: Suite, rows: list[dict[str, str]], digest: str, changed
         "- Intervals are 95 % (Wilson for rates). Definitions: `docs/results.md`; how the "
         "leaderboard is made: `docs/leaderboard.md`. Scores are computed by CI from the code; "
         "contributors submit detectors, not numbers.",
+        "- Per-sample cost of each contender (measured, so machine-dependent and not checked): "
+        "[cost.md](cost.md).",
         "",
         f"## Headline: all fault scenarios, at false-alarm budget {b}",
         "",
         *headline_markdown(suite, rows),
         "",
+        *_isolation_section(suite, rows, isolation_markdown(suite, rows)),
         SUITE_FORMAT,
     ]
     return "\n".join(lines)
+
+
+def _isolation_section(suite: Suite, rows: list[dict[str, str]], table: list[str]) -> list[str]:
+    if not table:
+        return []
+    b = f"{suite.false_alarm_budget:g}"
+    return [
+        f"## Isolation: naming the fault, at false-alarm budget {b}",
+        "",
+        "Contenders that name a fault kind, ranked by the share of their fault runs detected at the "
+        "budget whose first label at or after the detection is the scenario's kind; per kind: right "
+        "/ detected runs.",
+        "",
+        *table,
+        "",
+    ]
 
 
 def _previous_date(readme: Path, digest: str) -> str | None:
