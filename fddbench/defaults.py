@@ -10,6 +10,8 @@ DEFAULT_RUNS = 50
 MAX_RUNS = 1_000_000
 #: Fault-free training runs per flight condition for detectors that learn (``fit``).
 DEFAULT_TRAIN_RUNS = 20
+#: First run index of training trials: far past any evaluation or calibration index.
+TRAIN_FIRST_RUN = 1_000_000_000
 #: Master seed of every command (run, compare, simulate, plot, sweep).
 DEFAULT_SEED = 2026
 #: Per-run detector time limit [s].

@@ -55,5 +55,12 @@ def leaderboard_command(
         for p in problems[:200]:
             typer.echo(f"  {p}")
         raise typer.Exit(1)
-    verb = "up to date" if check_only else "regenerated"
-    typer.echo(f"{board / 'results.csv'}, results.json, README.md and index.html {verb} ({elapsed:.0f} s)")
+    if check_only:
+        typer.echo(
+            f"{board / 'results.csv'}, results.json, README.md and index.html up to date ({elapsed:.0f} s)"
+        )
+    else:
+        typer.echo(
+            f"{board / 'results.csv'}, results.json, README.md and index.html regenerated, and cost.md "
+            f"measured ({elapsed:.0f} s)"
+        )

@@ -253,6 +253,27 @@ CHECKS: dict[str, Callable[[Callable[[], Detector]], str]] = {
 }
 
 
+#: Training runs of ``addsafe-nominal`` a learning detector is fitted on before its checks.
+CHECK_TRAIN_RUNS = 10
+
+
+def _fitted(ref: DetectorRef) -> DetectorRef:
+    """``ref`` fitted in its sandbox on fault-free training runs, when its detector learns."""
+    import dataclasses
+
+    from ..defaults import TRAIN_FIRST_RUN
+    from .sandbox import describe, wire
+    from .sandbox.supervisor import sandbox_for
+
+    if ref.fitted is not None or not describe(ref).get("learns"):
+        return ref
+    payloads = [
+        wire.trial_payload(*_trial("addsafe-nominal", TRAIN_FIRST_RUN + i)) for i in range(CHECK_TRAIN_RUNS)
+    ]
+    state, _ = sandbox_for(ref).fit(payloads)
+    return dataclasses.replace(ref, fitted=state)
+
+
 def run_checks(
     target: Callable[[], Detector] | DetectorRef,
     names: list[str] | None = None,
@@ -262,10 +283,13 @@ def run_checks(
     """Run the named checks (all by default); a check that raises fails with its message.
 
     ``target`` is a :class:`DetectorRef` (the detector runs in its sandbox, as in a campaign:
-    what ``check-detector`` does) or a factory of detectors run in this process (a plugin's own
-    unit tests). ``fault_free_runs`` and ``progress`` go to the fault-free-alarms check.
+    what ``check-detector`` does; a detector that learns is fitted first, in its sandbox, on
+    ``CHECK_TRAIN_RUNS`` fault-free runs at the training indices) or a factory of detectors run
+    in this process (a plugin's own unit tests). ``fault_free_runs`` and ``progress`` go to the
+    fault-free-alarms check.
     """
     if isinstance(target, DetectorRef):
+        target = _fitted(target)
         boxed = SandboxedFactory(target)
         try:
             return run_checks(typing.cast(Callable[[], Detector], boxed), names, fault_free_runs, progress)

@@ -57,6 +57,9 @@ class {cls}({base}):
     id = "{id}"
     summary = "{summary}"
     Tuning = {cls}Tuning
+    # A detector that learns from fault-free training trials sets `learns = True` and defines
+    # `fit(self, observations, models)`: the campaign calls it once, in the sandbox, on runs
+    # disjoint from evaluation and calibration, and every run gets the fitted instance.
 
     def run(self, observations: Observations, model: NominalModel) -> DetectorOutput:
         """Residual, its windowed energy, and the alarm (causal: sample k uses 0..k)."""

@@ -17,8 +17,10 @@ def test_per_sample_cost_columns_are_present_and_positive() -> None:
     res = fddbench.run_campaign(["ekf", "aekf"], ["addsafe-nominal"], runs=2, seed=1, jobs=1)
     for col in ("step_s_median", "step_s_p999"):
         assert (res.runs[col] > 0).all() and (res.runs[col] < 1e-3).all(), col
-    # A whole-trial detector's cost is its run time per sample, for both figures.
-    assert np.allclose(res.runs["step_s_median"], res.runs["detector_s_per_sample"])
+    # A whole-trial detector's cost is its run's CPU time per sample, for both figures: at most
+    # its wall time (which counts other processes' turns on a loaded machine).
+    assert (res.runs["step_s_median"] == res.runs["step_s_p999"]).all()
+    assert (res.runs["step_s_median"] <= res.runs["detector_s_per_sample"] * 1.05 + 1e-7).all()
     assert (res.summary["step_s_median"] > 0).all() and (res.summary["step_s_p999_max"] > 0).all()
 
     det = SimpleNamespace(step_seconds_=np.r_[np.full(999, 1e-6), 1e-3])  # as StreamingDetector.run keeps

@@ -79,7 +79,8 @@ def watch_peer(fd: int) -> None:
 
 def step_cost(det: Any, seconds: float, n: int) -> dict[str, float]:
     """The cost per sample, measured here: the median and 99.9th percentile of a streaming
-    detector's steps, else the run time per sample for both."""
+    detector's steps, else ``seconds`` (the run's CPU time: a campaign runs many children on
+    few cores, and the wall time would count the others' turns) per sample for both."""
     steps = getattr(det, "step_seconds_", None)
     if isinstance(steps, np.ndarray) and steps.shape == (n,) and n > 0 and np.all(np.isfinite(steps)):
         return {"step_s_median": float(np.median(steps)), "step_s_p999": float(np.quantile(steps, 0.999))}
@@ -197,7 +198,7 @@ def serve(conn: Any, ref: wire.DetectorRef, slots_fd: int | None = None) -> None
                 if isinstance(threshold, np.floating | np.integer):  # JSON has no numpy types
                     threshold = float(threshold)
                 head = {"status": "ok", "seconds": seconds, "cpu_seconds": cpu, "fault_class": fault_class,
-                        "threshold": threshold, **step_cost(det, seconds, len(obs.t))}  # fmt: skip
+                        "threshold": threshold, **step_cost(det, cpu, len(obs.t))}  # fmt: skip
                 arrays = wire.output_arrays(out, kind in wire.SCORING_KINDS, len(obs.t))
                 now = time.process_time()  # everything but the send: it is counted next time
                 head["child_cpu_seconds"], replied = now - replied, now

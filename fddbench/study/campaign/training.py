@@ -18,7 +18,7 @@ import hashlib
 from collections.abc import Sequence
 from typing import Any
 
-from ...defaults import DEFAULT_TRAIN_RUNS
+from ...defaults import DEFAULT_TRAIN_RUNS, TRAIN_FIRST_RUN
 from ...detect.sandbox import wire
 from ...detect.sandbox.supervisor import sandbox_for
 from ...detector import NominalModel
@@ -27,9 +27,6 @@ from ...sim.scenario import Scenario
 from ...sim.simulate import simulate
 from ...sim.twins import condition_key, fault_free_twin
 from .contenders import Contender
-
-#: First run index of the training trials: far past any evaluation or calibration index.
-TRAIN_FIRST_RUN = 1_000_000_000
 
 
 def training_scenarios(scenarios: Sequence[Scenario]) -> list[Scenario]:

@@ -78,12 +78,14 @@ def render_cost(suite: Suite, cost: list[dict[str, Any]]) -> str:
         "",
         "ADDSAFE judged methods on their on-board computational load too. Measured in each "
         "contender's sandbox child over the leaderboard's evaluation runs: the median over runs of "
-        "a run's median per-sample cost (a streaming step, or the run's time per sample for a "
-        "detector that takes the whole trial), and the largest 99.9th percentile. On "
+        "a run's median per-sample cost, and the largest 99.9th percentile. For a streaming "
+        "detector (`step` per sample) that is the wall time of one step; for one that takes the "
+        "whole trial, its CPU time per sample, so its set-up (Python, arrays) is spread over the "
+        "samples and its 99.9th percentile is its median: the two kinds compare only roughly. On "
         f"{platform.machine()}, {os.cpu_count()} logical CPUs, Python {platform.python_version()}, "
         "at the leaderboard's `--jobs`; relative figures travel better than absolute ones.",
         "",
-        "| contender | median, us/sample | worst p99.9, us/sample | x the fastest | runs |",
+        "| contender | median, us/sample | worst p99.9, us/sample | x `ekf`'s median | runs |",
         "|---|---|---|---|---|",
     ]
     for r in cost:

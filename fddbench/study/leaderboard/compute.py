@@ -246,7 +246,7 @@ def cost_table(runs: pd.DataFrame, names: list[str], aliases: dict[str, str]) ->
     """Per contender: the median and the worst 99.9th percentile of the per-sample cost, in us.
 
     From the evaluation runs' ``step_s_median`` / ``step_s_p999`` (measured in the sandbox
-    child: a streaming step, or the run's time per sample), and the ratio to the fastest median.
+    child: a streaming step, or the run's CPU time per sample), and the ratio to ``ekf``'s median.
     """
     out: list[dict[str, Any]] = []
     for n in names:
@@ -256,9 +256,9 @@ def cost_table(runs: pd.DataFrame, names: list[str], aliases: dict[str, str]) ->
         out.append({"contender": n, "aliases": aliases.get(n, ""), "runs": len(g),
                     "median_us": float(med.median() * 1e6) if len(med) else math.nan,
                     "p999_max_us": float(p999.max() * 1e6) if len(p999) else math.nan})  # fmt: skip
-    fastest = min((r["median_us"] for r in out if r["median_us"] == r["median_us"]), default=math.nan)
+    ref = next((r["median_us"] for r in out if r["contender"] == "ekf"), math.nan)
     for r in out:
-        r["ratio"] = r["median_us"] / fastest if fastest == fastest and fastest > 0 else math.nan
+        r["ratio"] = r["median_us"] / ref if ref == ref and ref > 0 else math.nan
     return sorted(out, key=lambda r: (r["median_us"] != r["median_us"], r["median_us"]))
 
 
