@@ -23,11 +23,14 @@ Every decision uses samples up to its own, so the labels are causal like the ala
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from fddbench.detector import Detector, DetectorOutput, NominalModel, Observations
-from fddbench.estimation.signatures import BankGrid, bank_rss, bank_scores
+
+if TYPE_CHECKING:  # imported when it runs: listing or building a detector must not load numba
+    from fddbench.estimation.signatures import BankGrid
 
 from .innovation_cusum import CusumRun, InnovationCusumTuning, cusum_on_innovations
 
@@ -143,6 +146,8 @@ class GLRBank(Detector):
         ts = model.sample_period_s
         start, first, last = self._window(c, ka, ts)
         every = max(1, round(t.decision_every_s / ts))
+        from fddbench.estimation.signatures import BankGrid
+
         grid = BankGrid(
             leak_factors=tuple(t.leak_factors),
             supply_fractions=tuple(t.supply_fractions),
@@ -171,6 +176,8 @@ class GLRBank(Detector):
         mass: float,
         rod_mass: float,
     ) -> str:
+        from fddbench.estimation.signatures import bank_rss, bank_scores
+
         w = slice(start, k + 1)
         rss, osc_offset = bank_rss(
             obs.y[w], obs.t[w] - obs.t[start], obs.u[w], model.gain[w], model.ch_const[w],

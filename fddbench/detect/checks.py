@@ -263,6 +263,7 @@ def _fitted(ref: DetectorRef) -> DetectorRef:
 
     from ..defaults import TRAIN_FIRST_RUN
     from .sandbox import describe, wire
+    from .sandbox.fitting import fit_in_sandbox
     from .sandbox.supervisor import sandbox_for
 
     if ref.fitted is not None or not describe(ref).get("learns"):
@@ -270,8 +271,23 @@ def _fitted(ref: DetectorRef) -> DetectorRef:
     payloads = [
         wire.trial_payload(*_trial("addsafe-nominal", TRAIN_FIRST_RUN + i)) for i in range(CHECK_TRAIN_RUNS)
     ]
-    state, _ = sandbox_for(ref).fit(payloads)
+    state, _ = fit_in_sandbox(sandbox_for(ref), payloads)
     return dataclasses.replace(ref, fitted=state)
+
+
+def _fitted_factory(factory: Callable[[], Detector]) -> Callable[[], Detector]:
+    """``factory``, or, for a detector that learns, copies of one instance fitted in-process."""
+    import pickle
+
+    from ..defaults import TRAIN_FIRST_RUN
+
+    probe = factory()
+    if not getattr(probe, "learns", False) or not callable(getattr(probe, "fit", None)):
+        return factory
+    trials = [_trial("addsafe-nominal", TRAIN_FIRST_RUN + i) for i in range(CHECK_TRAIN_RUNS)]
+    probe.fit([o for o, _ in trials], [m for _, m in trials])
+    state = pickle.dumps(probe)
+    return lambda: pickle.loads(state)
 
 
 def run_checks(
@@ -295,7 +311,7 @@ def run_checks(
             return run_checks(typing.cast(Callable[[], Detector], boxed), names, fault_free_runs, progress)
         finally:
             boxed.close()
-    factory = target
+    factory = _fitted_factory(target)
     results = []
     for name in names or list(CHECKS):
         fn = CHECKS[name]

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import os
 import re
+import sys
+import types
 from pathlib import Path
 
 import pytest
@@ -30,7 +32,11 @@ def test_there_are_python_blocks() -> None:
 def test_python_block_runs(name: str, line: int, code: str, tmp_path: Path) -> None:
     cwd = os.getcwd()
     os.chdir(tmp_path)
+    # A module of its own, as a plugin file is: dataclasses look their class's module up.
+    module = types.ModuleType("__readme__")
+    sys.modules[module.__name__] = module
     try:
-        exec(compile(code, f"{name}:{line}", "exec"), {"__name__": "__readme__"})
+        exec(compile(code, f"{name}:{line}", "exec"), module.__dict__)
     finally:
         os.chdir(cwd)
+        del sys.modules[module.__name__]

@@ -9,7 +9,6 @@ next run starts a new child.
 
 from __future__ import annotations
 
-import base64
 import math
 import os
 import signal
@@ -400,57 +399,6 @@ class Sandbox:
     def run(self, payload: wire.TrialPayload, n_samples: int, time_limit_s: float = 0.0) -> Outcome:
         """Send one trial and wait for its outcome; the plugin's faults are outcomes, not exceptions."""
         return self.submit(payload) or self.collect(n_samples, time_limit_s)
-
-    def fit(self, payloads: list[wire.TrialPayload], time_limit_s: float = 0.0) -> tuple[bytes, float]:
-        """Send the training trials, ask the child to fit, and return its fitted instance pickled.
-
-        The bytes are opaque here (never unpickled outside a sandbox); with them in
-        :attr:`~.wire.DetectorRef.fitted`, a child builds the fitted instance. ``time_limit_s``
-        (0: none) bounds the whole fit.
-
-        Returns
-        -------
-        (bytes, float)
-            The pickled fitted instance, and the seconds the child spent in ``fit``.
-
-        Raises
-        ------
-        SandboxError
-            One line naming the detector when its fit fails, crashes or runs past the limit.
-        """
-        if self._pending:
-            raise RuntimeError("trials sent to this detector are still waiting to be collected")
-        self.start()
-        begin = time.perf_counter()
-        name = self.ref.detector
-        try:
-            for p in payloads:
-                self._conn.send(wire.Kind.TRAIN.byte, *p.parts)
-                got = self._receive(None)
-                if got is None or got[0].get("status") != "ok":
-                    break
-            else:
-                self._conn.send(wire.Kind.FIT.byte)
-                remaining = (
-                    None if time_limit_s <= 0 else max(0.0, time_limit_s - (time.perf_counter() - begin))
-                )
-                got = self._receive(remaining)
-        except TimeoutError:
-            self._stop()
-            raise SandboxError(name, "fit", _past_limit(time_limit_s)) from None
-        except (OSError, ValueError):
-            got = None
-        if got is None:
-            code = self._stop(grace_s=1.0)
-            raise SandboxError(name, "fit", f"detector process {_describe_exit(code)} during fit")
-        header = got[0]
-        if header.get("status") != "ok" or "state" not in header:
-            raise SandboxError(name, "fit", wire.short(str(header.get("message", "unknown error"))))
-        try:
-            state = base64.b64decode(str(header["state"]), validate=True)
-        except ValueError:
-            raise SandboxError(name, "fit", "the fitted state is not base64") from None
-        return state, float(header.get("seconds", math.nan))
 
     def request(self, kind: wire.Kind) -> None:
         """Ask the child for :attr:`~.wire.Kind.FRESH` (a fresh instance) or

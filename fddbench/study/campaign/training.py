@@ -20,6 +20,7 @@ from typing import Any
 
 from ...defaults import DEFAULT_TRAIN_RUNS, TRAIN_FIRST_RUN
 from ...detect.sandbox import wire
+from ...detect.sandbox.fitting import fit_in_sandbox
 from ...detect.sandbox.supervisor import sandbox_for
 from ...detector import NominalModel
 from ...errors import InputError
@@ -106,7 +107,7 @@ def fit_contenders(
         if c not in learning:
             out.append(c)
             continue
-        state, seconds = sandbox_for(dataclasses.replace(c, fitted=None).ref).fit(payloads, limit)
+        state, seconds = fit_in_sandbox(sandbox_for(dataclasses.replace(c, fitted=None).ref), payloads, limit)
         out.append(dataclasses.replace(c, fitted=state))
         fitted[c.name] = {
             "sha256": hashlib.sha256(state).hexdigest(),
