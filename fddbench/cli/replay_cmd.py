@@ -7,6 +7,7 @@ from pathlib import Path
 
 import typer
 
+from ..defaults import DEFAULT_TRAIN_RUNS
 from .app import app
 from .options import Detectors, Force, Jobs, Labels, MergeGap, Out, Progress, Quiet, command_line, default_out
 
@@ -28,6 +29,12 @@ def replay_command(
     scheduler: str | None = typer.Option(None, "--scheduler", help="Dask scheduler address."),
     time_limit: float = typer.Option(60.0, "--time-limit", min=0.0, help="Per run and detector [s]."),
     merge_gap: MergeGap = None,
+    train_runs: int = typer.Option(
+        DEFAULT_TRAIN_RUNS,
+        "--train-runs",
+        min=1,
+        help="Simulated fault-free training runs per model scenario, for detectors that learn.",
+    ),
     fmt: str = typer.Option("table", "--format", help="Summary as a table or json."),
     quiet: Quiet = False,
 ) -> None:
@@ -48,7 +55,7 @@ def replay_command(
         result = replay(
             [str(p) for p in recordings], contenders, model=model, out=out, jobs=jobs or os.cpu_count(),
             scheduler=scheduler, resume=resume, force=force, time_limit_s=time_limit, progress=progress,
-            command_line=command_line(), merge_gap_s=merge_gap,
+            command_line=command_line(), merge_gap_s=merge_gap, train_runs=train_runs,
         )  # fmt: skip
     except KeyboardInterrupt:
         progress.close()

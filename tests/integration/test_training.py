@@ -80,3 +80,11 @@ def test_rows_of_a_fitted_contender_do_not_depend_on_jobs() -> None:
 def test_a_failing_fit_is_one_line_naming_the_detector() -> None:
     with pytest.raises(InputError, match="FailingFit: fit: ValueError: cannot learn from this"):
         fddbench.run_campaign([f"{FIXTURE}:FailingFit"], ["addsafe-runaway"], runs=1, jobs=1, train_runs=2)
+
+
+def test_replay_fits_a_learning_detector_on_the_models_scenario(tmp_path: Path) -> None:
+    logs = Path(__file__).resolve().parents[2] / "examples" / "replay" / "logs"
+    res = fddbench.replay([logs], [LEVEL], out=tmp_path / "r", jobs=1, train_runs=2)
+    assert (res.runs["status"] == "ok").all()
+    m = fddbench.load_results(tmp_path / "r").manifest
+    assert m["training"]["runs"] == 2 and min(_training_runs(m)) == TRAIN_FIRST_RUN

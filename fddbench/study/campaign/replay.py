@@ -16,7 +16,7 @@ from pathlib import Path
 from types import SimpleNamespace
 from typing import Any
 
-from ...defaults import DEFAULT_TIME_LIMIT_S
+from ...defaults import DEFAULT_SEED, DEFAULT_TIME_LIMIT_S, DEFAULT_TRAIN_RUNS
 from ...detect.sandbox.confine import protect_self
 from ...errors import InputError
 from ...sim.recording import Recording, find_recordings, read_recording
@@ -33,6 +33,7 @@ from .run import (
     open_results,
     progress_callback,
 )
+from .training import fit_contenders
 
 
 def replay(
@@ -49,6 +50,7 @@ def replay(
     command_line: str | None = None,
     merge_gap_s: float | None = None,
     post_window_s: float | None = None,
+    train_runs: int = DEFAULT_TRAIN_RUNS,
 ) -> CampaignResult:
     """Score detectors on recorded data (see :mod:`fddbench.sim.recording` for the format).
 
@@ -63,6 +65,9 @@ def replay(
         each recording's sidecar names.
     out, jobs, scheduler, resume, force, time_limit_s, progress, command_line, merge_gap_s, post_window_s
         As :func:`~fddbench.run_campaign`.
+    train_runs : int
+        For a detector that learns: simulated fault-free training runs of each model's scenario
+        (its twins), at the training indices, with the recordings' seed (else the default).
 
     Returns
     -------
@@ -93,10 +98,15 @@ def replay(
     scen = list({sc.sha256 + sc.id: sc for sc in models.values()}.values())
     seeds = {r.seed for r in recs}
     seed = seeds.pop() if len(seeds) == 1 else -1  # the recordings' common seed (compare pairs on it)
+    # A detector that learns is fitted on simulated fault-free runs of the models' scenarios.
+    contenders, training = fit_contenders(contenders, scen, seed if seed >= 0 else DEFAULT_SEED, train_runs,
+                                          time_limit_s)  # fmt: skip
     manifest = build_manifest(
         scen, contenders, seed=seed, runs=len(recs), first_run=0, time_limit_s=time_limit_s,
         merge_gap_s=merge_gap_s, post_window_s=post_window_s, command_line=command_line,
     )  # fmt: skip
+    if training is not None:
+        manifest["training"] = training
     manifest["recordings"] = [
         {"path": str(r.path), "sha256": r.sha256, "scenario": r.scenario, "run": r.run, "seed": r.seed,
          "fault_kind": r.fault_kind, "fault_time_s": r.fault_time, "truth": r.truth_x is not None,
