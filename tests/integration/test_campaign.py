@@ -213,6 +213,17 @@ def test_dask_cluster_gives_the_local_rows(tmp_path: Path) -> None:
                               out=tmp_path / "d")  # fmt: skip
     _same_rows(local.runs, remote.runs)
     assert (tmp_path / "d" / "summary.csv").exists()
+    # A detector that learns: its fitted state travels to the workers; the same rows and hash.
+    scen = ["addsafe-sensor-bias"]
+    fitted_local = run_campaign(["pca-t2spe"], scen, runs=3, seed=11, jobs=1, train_runs=4)
+    with distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+    ) as cluster:
+        fitted_remote = run_campaign(["pca-t2spe"], scen, runs=3, seed=11, train_runs=4,
+                                     scheduler=cluster.scheduler_address)  # fmt: skip
+    _same_rows(fitted_local.runs, fitted_remote.runs)
+    sha = [r.manifest["training"]["fitted"]["pca-t2spe"]["sha256"] for r in (fitted_local, fitted_remote)]
+    assert sha[0] == sha[1]
 
 
 def test_merge_gap_is_a_scoring_setting_recorded_and_checked_on_resume(tmp_path: Path) -> None:
