@@ -116,8 +116,11 @@ def summary_table(summary: Any) -> str:
             return "-"
         return f"{_fmt(r[key], digits)} [{_fmt(r[lo], digits)}, {_fmt(r[hi], digits)}]"
 
+    records = summary.to_dict("records")
+    # The isolation column only when a contender names kinds: most campaigns detect only.
+    isolates = any(not is_missing(r.get("isolation_rate")) for r in records)
     rows = []
-    for r in summary.to_dict("records"):
+    for r in records:
         fails = f" ({int(r['failed_runs'])} failed)" if r["failed_runs"] else ""
         rows.append(
             [
@@ -130,12 +133,15 @@ def summary_table(summary: Any) -> str:
                 iv(r, "delay_median_s", "delay_median_s_lo", "delay_median_s_hi"),
                 _fmt(r["delay_p95_s"]),
             ]
+            + ([iv(r, "isolation_rate", "isolation_rate_lo", "isolation_rate_hi")] if isolates else [])
         )
     columns = ["scenario", "contender", "runs", "detection rate", "FA-run rate", "FA episodes/h",
-               "delay median [s]", "p95 [s]"]  # fmt: skip
+               "delay median [s]", "p95 [s]"] + (["isolated right"] if isolates else [])  # fmt: skip
     caption = (
         "rates: share of runs, Wilson 95 % interval; FA episodes per pre-fault flight hour, 95 % "
         "interval resampling whole runs; delay: median over detected runs, bootstrap 95 %"
+        + ("; isolated right: share of the detected runs whose named kind is the fault's" if isolates else "")
     )
-    # Narrow terminals lose the tail percentile first, then the episode rate.
-    return render_table(columns, rows, caption, right=(2, 3, 4, 5, 6, 7), drop=(7, 5))
+    # Narrow terminals lose the tail percentile first, then the episode rate (then isolation).
+    right = (2, 3, 4, 5, 6, 7, 8) if isolates else (2, 3, 4, 5, 6, 7)
+    return render_table(columns, rows, caption, right=right, drop=(7, 5, 8) if isolates else (7, 5))

@@ -91,6 +91,15 @@ def test_the_summary_table_fits_80_and_200_columns() -> None:
     assert sum("aekf" in line for line in text200.splitlines()) == 1  # one line per row: no wrap
 
 
+def test_the_summary_table_shows_isolation_only_when_a_contender_isolates() -> None:
+    summary = _summary()
+    assert "isolated right" not in _summary_at(summary, 200)
+    named = summary.assign(isolation_rate=0.75, isolation_rate_lo=0.4, isolation_rate_hi=0.9)
+    text = _summary_at(named, 200)
+    assert "isolated right" in text and "0.75 [0.40, 0.90]" in text
+    assert "isolated right" in " ".join(_summary_at(named, 80).split())  # left out, and said so
+
+
 def _summary_at(summary: pd.DataFrame, width: int) -> str:
     import os
 
