@@ -38,7 +38,7 @@ def test_bad_name_is_refused() -> None:
     assert res.returncode == 2 and "invalid detector id" in res.stderr
 
 
-@pytest.mark.parametrize("streaming", [False, True])
+@pytest.mark.parametrize("streaming", [False, pytest.param(True, marks=pytest.mark.slow)])
 def test_the_package_skeleton_passes_mypy_strict_and_imports_only_public_names(tmp_path, streaming) -> None:
     root = tmp_path / "pkg"
     res = fddbench(

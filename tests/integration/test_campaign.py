@@ -253,7 +253,8 @@ def _processes_mentioning(text: str) -> list[int]:
     return found
 
 
-@pytest.mark.parametrize("jobs", [1, 2])
+# --jobs 1 (the slower variant) runs with the slow tests, so the default suite stays near 5 min.
+@pytest.mark.parametrize("jobs", [pytest.param(1, marks=pytest.mark.slow), 2])
 def test_ctrl_c_is_one_line_leaves_no_process_and_resume_completes(jobs: int, tmp_path: Path) -> None:
     out = tmp_path / "out"
     args = [

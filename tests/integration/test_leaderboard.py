@@ -242,6 +242,7 @@ def test_check_is_byte_exact_on_the_three_files(suite_dir: Path, tmp_path: Path)
     assert quoted and "not byte for byte" in quoted[0], quoted
 
 
+@pytest.mark.slow  # a git history and two boards (~13 s)
 def test_a_hand_edited_date_is_caught_from_the_history(suite_dir: Path) -> None:
     import json
     import os

@@ -36,7 +36,7 @@ def _metrics(frame: pd.DataFrame) -> pd.DataFrame:
     return frame[[c for c in frame.columns if c not in VOLATILE]].reset_index(drop=True)
 
 
-@pytest.mark.parametrize("fmt", ["csv", "parquet"])
+@pytest.mark.parametrize("fmt", ["csv", pytest.param("parquet", marks=pytest.mark.slow)])
 def test_simulate_then_replay_gives_the_rows_of_run(fmt: str, tmp_path: Path) -> None:
     logs = tmp_path / "logs"
     for sid in SCENARIOS:
@@ -200,6 +200,7 @@ def test_observations_from_frame_round_trip_and_errors() -> None:
         )
 
 
+@pytest.mark.slow  # two CLI campaigns (~15 s)
 def test_a_campaign_file_equals_the_same_command_line(tmp_path: Path) -> None:
     cfg = tmp_path / "campaign.toml"
     cfg.write_text('detector = ["ekf", "aekf=paper"]\nscenario = ["addsafe-nominal"]\nruns = 3\nseed = 11\n'
