@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -328,7 +329,13 @@ def test_the_board_ranks_isolating_contenders_and_writes_their_cost(tmp_path: Pa
     readme = (tmp_path / "README.md").read_text()
     section = readme.split("## Isolation", 1)[1].split("\n## ", 1)[0]
     assert "glr-bank" in section and "innovation-cusum" not in section and "runaway" in section
-    assert 'id="isolation-table"' in (tmp_path / "index.html").read_text()
+    page = (tmp_path / "index.html").read_text()
+    assert 'id="isolation-table"' in page and "glr-bank: kind named, share of the detected runs" in page
+    confusion = json.loads((tmp_path / "results.json").read_text())["calibration"]["confusion_at_budget"]
+    assert set(confusion) == {"glr-bank"} and {t for t, _, _ in confusion["glr-bank"]} == {
+        "runaway",
+        "sensor-stuck",
+    }
     # The cost: one row per contender, positive, in a file --check does not compare.
     cost = (tmp_path / "cost.md").read_text()
     assert GENERATED_BY in cost.splitlines()[0] and "(cost.md)" in readme

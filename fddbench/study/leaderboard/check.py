@@ -57,7 +57,7 @@ def generate(
     }
     (out_dir / "results.json").write_text(json.dumps(meta, indent=2) + "\n")
     (out_dir / "README.md").write_text(render_readme(suite, rows, digest, changed))
-    page = render_page(suite, rows, digest, changed, suite.generated_by())
+    page = render_page(suite, rows, digest, changed, suite.generated_by(), record.get("confusion_at_budget"))
     (out_dir / "index.html").write_text(page)
     (out_dir / COST_FILE).write_text(render_cost(suite, cost))
 

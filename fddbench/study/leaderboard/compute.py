@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from ...score.results import is_missing
 from ...score.stats import mcnemar_exact
 from ...score.summary import failure_counts, summarise_group
 from ...sim.scenario import load_scenario
@@ -236,10 +237,27 @@ def compute(
         "held_out_run_indices": [0, suite.runs - 1],
         "thresholds": thresholds,
         "binding_scenario": binding,
+        "confusion_at_budget": confusion_at_budget(rescored[budget], [c.name for c in contenders]),
         # Measured, so machine-dependent: written apart (cost.md), never in the checked files.
         "_cost": cost_table(res.runs, [c.name for c in contenders], aliases),
     }
     return out_rows, record
+
+
+def confusion_at_budget(rows: pd.DataFrame, names: list[str]) -> dict[str, list[list[Any]]]:
+    """Per contender that names kinds: ``[true kind, named kind, runs]`` over its fault runs
+    detected at the budget (``""``: detected, no kind named), in a stable order."""
+    out: dict[str, list[list[Any]]] = {}
+    if rows.empty or "isolated_kind" not in rows:
+        return out
+    for n in names:
+        g = rows[(rows["contender"] == n) & rows["detected"].map(lambda v: v is True or v == True)]  # noqa: E712
+        kinds = g["isolated_kind"].map(lambda v: "" if v is None or is_missing(v) else str(v))
+        if not (kinds != "").any():
+            continue
+        counts = pd.DataFrame({"true": g["fault_kind"].astype(str), "named": kinds}).value_counts()
+        out[n] = [[t, k, int(v)] for (t, k), v in sorted(counts.items())]
+    return out
 
 
 def cost_table(runs: pd.DataFrame, names: list[str], aliases: dict[str, str]) -> list[dict[str, Any]]:

@@ -9,6 +9,7 @@ false alarms, and every per-scenario table, each sortable by any column.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 from ..._version import __version__
 from ...report import html as H
@@ -136,6 +137,26 @@ def isolation_table(suite: Suite, rows: list[dict[str, str]]) -> tuple[list[str]
     return head, cells
 
 
+def _confusion_figures(confusion: dict[str, list[list[Any]]], b: str) -> str:
+    """One matrix per isolating contender: per true kind, the share of its detected runs that
+    named each kind (``none``: detected, nothing named)."""
+    figs = []
+    for name, cells in confusion.items():
+        true = sorted({t for t, _, _ in cells})
+        named = sorted({k for _, k, _ in cells if k}) + (["none"] if any(not k for _, k, _ in cells) else [])
+        total = {t: sum(n for tt, _, n in cells if tt == t) for t in true}
+        grid: list[list[float | None]] = [[None] * len(named) for _ in true]
+        for t, k, n in cells:
+            grid[true.index(t)][named.index(k or "none")] = n / total[t]
+        title = f"{name}: kind named, share of the detected runs @ FA {b}"
+        figs.append(f"<div class='fig'>{svg.heatmap(true, named, grid, title)}</div>")
+    if not figs:
+        return ""
+    return ("<p class='note'>Rows: the fault's kind; columns: the kind named (its first label at or "
+            "after the detection at the budget). A perfect isolator has its shares on the diagonal.</p>"
+            + "".join(figs))  # fmt: skip
+
+
 def isolation_markdown(suite: Suite, rows: list[dict[str, str]]) -> list[str]:
     """The isolation table in Markdown (the README's); empty when no contender isolates."""
     head, cells = isolation_table(suite, rows)
@@ -217,8 +238,19 @@ def _figures(suite: Suite, rows: list[dict[str, str]], faults: list[str]) -> str
     return "".join(parts)
 
 
-def render_page(suite: Suite, rows: list[dict[str, str]], digest: str, changed: str, generator: str) -> str:
-    """``index.html``: the whole leaderboard as one self-contained page."""
+def render_page(
+    suite: Suite,
+    rows: list[dict[str, str]],
+    digest: str,
+    changed: str,
+    generator: str,
+    confusion: dict[str, list[list[Any]]] | None = None,
+) -> str:
+    """``index.html``: the whole leaderboard as one self-contained page.
+
+    ``confusion``: per isolating contender, ``[true kind, named kind, runs]`` at the budget
+    (``results.json``'s ``calibration.confusion_at_budget``), drawn as one matrix each.
+    """
     from .compute import HELD_OUT
 
     b = f"{suite.false_alarm_budget:g}"
@@ -253,6 +285,7 @@ def render_page(suite: Suite, rows: list[dict[str, str]], digest: str, changed: 
             "label. Per kind: right / detected runs.</p>"
         )
         parts.append(H.table(iso_head, iso_cells, sortable=True, ident="isolation-table"))
+        parts.append(_confusion_figures(confusion or {}, b))
     parts.append(_figures(suite, rows, faults))
     held = [r for r in rows if r["scenario"] == HELD_OUT]
     parts.append(
