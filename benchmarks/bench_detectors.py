@@ -90,6 +90,27 @@ def main() -> None:
         print(f"{label} / ekf samples/s: {q[1]:.2f} (interquartile {q[0]:.2f}-{q[2]:.2f} over "
               f"{ROUNDS} alternating rounds; goal {goal})")  # fmt: skip
     ukf_filterpy()
+    bank_and_pca()
+
+
+def bank_and_pca() -> None:
+    """The CUSUM, the GLR bank (on a fault run, where it decides, and a fault-free one) and the
+    PCA monitor (fitted on 10 fault-free runs), in-process, us/sample."""
+    cases = []
+    for sid in ("addsafe-runaway", "addsafe-nominal"):
+        sc = load_scenario(sid)
+        obs = simulate(sc, run=0, seed=0).observations
+        cases.append((sid, obs, NominalModel.from_scenario(sc, obs)))
+    nominal = load_scenario("addsafe-nominal")
+    train = [simulate(nominal, run=1000 + i, seed=0).observations for i in range(10)]
+    pca = make_detector("pca-t2spe")
+    pca.fit(train, [NominalModel.from_scenario(nominal, o) for o in train])
+    for sid, obs, model in cases:
+        for label, det in (("innovation-cusum", make_detector("innovation-cusum")),
+                           ("glr-bank", make_detector("glr-bank")), ("pca-t2spe", pca)):  # fmt: skip
+            det.run(obs, model)
+            t = best_of(lambda det=det, obs=obs, model=model: det.run(obs, model), repeat=5)
+            print(f"{label:<18} on {sid:<16} {t / obs.n_samples * 1e6:6.2f} us/sample")
 
 
 def ukf_filterpy() -> None:
