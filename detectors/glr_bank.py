@@ -118,9 +118,8 @@ class GLRBank(Detector):
             indicator=c.statistic,
             threshold=t.threshold,
             fault_labels=labels,
-            traces={"normalised_innovation": c.z, "cusum_up": c.up, "cusum_down": c.down,
-                    "statistic": c.statistic, "isolation_decision": decisions},
-        )  # fmt: skip
+            traces={**c.traces, "isolation_decision": decisions},
+        )
 
     def _window(self, c: CusumRun, ka: int, ts: float) -> tuple[int, int, int]:
         """Change time, first decision and last decision of the alarm starting at ``ka``."""

@@ -99,12 +99,8 @@ class InnovationCusum(Detector):
         """Filter, normalise the innovations, accumulate (causal: sample k uses 0..k)."""
         c = cusum_on_innovations(observations, model, self.tuning)
         return DetectorOutput(
-            alarm=c.alarm,
-            indicator=c.statistic,
-            threshold=self.tuning.threshold,
-            traces={"normalised_innovation": c.z, "cusum_up": c.up, "cusum_down": c.down,
-                    "statistic": c.statistic},
-        )  # fmt: skip
+            alarm=c.alarm, indicator=c.statistic, threshold=self.tuning.threshold, traces=c.traces
+        )
 
 
 @dataclass(frozen=True)
@@ -117,6 +113,12 @@ class CusumRun:
     down: np.ndarray
     statistic: np.ndarray
     alarm: np.ndarray
+
+    @property
+    def traces(self) -> dict[str, np.ndarray]:
+        """The detector's traces: the normalised innovation, both sums and their maximum."""
+        return {"normalised_innovation": self.z, "cusum_up": self.up, "cusum_down": self.down,
+                "statistic": self.statistic}  # fmt: skip
 
 
 def cusum_on_innovations(
