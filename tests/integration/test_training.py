@@ -88,3 +88,10 @@ def test_replay_fits_a_learning_detector_on_the_models_scenario(tmp_path: Path) 
     assert (res.runs["status"] == "ok").all()
     m = fddbench.load_results(tmp_path / "r").manifest
     assert m["training"]["runs"] == 2 and min(_training_runs(m)) == TRAIN_FIRST_RUN
+
+
+def test_plot_run_fits_a_learning_detector_first() -> None:
+    from fddbench.study.plots.run_figures import run_detectors
+
+    out = run_detectors("addsafe-runaway", 0, 4, [Contender(LEVEL)])
+    assert out.outputs[LEVEL].alarm.any() and out.outputs[LEVEL].traces["fit"][2] == 20  # default runs

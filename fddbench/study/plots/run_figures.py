@@ -50,7 +50,8 @@ def run_detectors(
     scenario: str, run: int, seed: int, contenders: list[Contender], recording: str | Path | None = None
 ) -> RunOutputs:
     """Simulate one trial (or read ``recording``, with ``scenario`` as its nominal model, else
-    the one its sidecar names) and run each contender on it."""
+    the one its sidecar names) and run each contender on it (fitting those that learn first,
+    on the default number of training runs)."""
     if recording is not None:
         from ...sim.recording import read_recording
 
@@ -68,6 +69,11 @@ def run_detectors(
     model = NominalModel.from_scenario(sc, trial.observations)
     outputs, params, detectors = {}, {}, {}
     payload = trial_payload(trial.observations, model)
+    # A detector that learns is fitted as a campaign fits it: the scenario's fault-free twin,
+    # at the training run indices, in its sandbox.
+    from ..campaign.training import fit_contenders
+
+    contenders = list(fit_contenders(contenders, [sc], seed)[0])
     for c in contenders:
         # In the sandbox, like a campaign: the plugin never shares a process with the truth.
         params[c.name] = c.describe()["params"]
