@@ -365,6 +365,7 @@ def small_disk(tmp_path: Path):
         subprocess.run(["umount", "-l", str(disk)], check=False)
 
 
+@pytest.mark.slow  # two CLI campaigns on a tmpfs (~13 s)
 def test_a_full_disk_is_one_line_and_resume_completes_the_rows(small_disk: Path) -> None:
     out = small_disk / "out"
     args = ("run", "-d", "ekf", "-s", "addsafe-nominal", "--runs", "60", "--out", str(out), "--quiet")

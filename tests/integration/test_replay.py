@@ -163,6 +163,7 @@ def test_an_unlabelled_log_gives_alarms_and_no_detection_metrics(tmp_path: Path)
     assert bool(again.runs["detected"].iloc[0]) and again.runs["fault_kind"].iloc[0] == "disconnection"
 
 
+@pytest.mark.slow  # an interrupted replay and its resume (~11 s)
 def test_a_folder_of_logs_resumes_after_an_interruption(tmp_path: Path) -> None:
     logs = tmp_path / "logs"
     for run in range(4):

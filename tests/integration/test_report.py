@@ -30,9 +30,10 @@ def _self_contained(page: str) -> None:
             ["run", "-d", "ekf", "-d", "tests/fixtures/broken_detectors.py:Raises"],
             ["summary-table", "failures-table"],
         ),
-        (
+        pytest.param(
             ["compare", "-d", "ekf", "-d", "aekf", "--calibrate-far", "0.2", "--calibration-runs", "10"],
             ["compare-table", "Trade-off curves", "calibrated threshold"],
+            marks=pytest.mark.slow,  # a calibrated comparison (~12 s)
         ),
         (["sweep", "-d", "aekf", "--grid", "gamma0=4,6"], ["sweep-table", "2 grid points"]),
     ],
