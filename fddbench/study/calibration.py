@@ -140,6 +140,33 @@ class CalibrationError(ValueError):
     """A contender's threshold cannot be calibrated (no successful fault-free run)."""
 
 
+def check_same_fit(contenders: Sequence[Any], *manifests: dict[str, Any]) -> None:
+    """Refuse a learning contender whose campaigns hold different fitted states.
+
+    Each campaign fits a learning detector on the same training set; a threshold set on one
+    fitted state and applied to another's indicator would mean nothing. So a fit must give the
+    same state from the same trials, and this says in one line when it did not.
+
+    Raises
+    ------
+    InputError
+        Naming the contender whose fitted states differ.
+    """
+    from ..errors import InputError
+
+    for c in contenders:
+        hashes = {
+            m["training"]["fitted"][c.name]["sha256"]
+            for m in manifests
+            if c.name in (m.get("training") or {}).get("fitted", {})
+        }
+        if len(hashes) > 1:
+            raise InputError(
+                c.name, "fit", "its fit gave different states on the same training runs, so a threshold "
+                "calibrated on one cannot score the other", "a deterministic fit (seed any randomness)",
+            )  # fmt: skip
+
+
 def calibrate_contenders(
     contenders: Sequence[Any],
     evaluation: Any,
@@ -179,6 +206,7 @@ def calibrate_contenders(
         When a contender has no successful calibration run.
     """
     suffix = f"@far={far:g}" if suffix is None else suffix
+    check_same_fit(contenders, evaluation.manifest, calibration.manifest)
     gaps = {sid: v["merge_gap_s"] for sid, v in evaluation.manifest.get("scoring", {}).items()}
     rows: list[dict[str, Any]] = []
     record: dict[str, dict[str, Any]] = {}

@@ -95,3 +95,19 @@ def test_plot_run_fits_a_learning_detector_first() -> None:
 
     out = run_detectors("addsafe-runaway", 0, 4, [Contender(LEVEL)])
     assert out.outputs[LEVEL].alarm.any() and out.outputs[LEVEL].traces["fit"][2] == 20  # default runs
+
+
+def test_calibration_refuses_a_fit_that_is_not_deterministic() -> None:
+    from fddbench.study.calibration import calibrate_contenders
+
+    random = f"{FIXTURE}:RandomFit"
+    common = dict(seed=4, jobs=1, train_runs=2, keep_indicators=True)
+    ev = fddbench.run_campaign([random], ["addsafe-runaway"], runs=2, **common)
+    cal = fddbench.run_campaign([random], ["addsafe-runaway:fault-free"], runs=20, first_run=2, **common)
+    with pytest.raises(InputError, match="different states on the same training runs"):
+        calibrate_contenders([Contender(random)], ev, cal, 0.1)
+    # A deterministic fit calibrates.
+    ev = fddbench.run_campaign([LEVEL], ["addsafe-runaway"], runs=2, **common)
+    cal = fddbench.run_campaign([LEVEL], ["addsafe-runaway:fault-free"], runs=20, first_run=2, **common)
+    rows, _ = calibrate_contenders([Contender(LEVEL)], ev, cal, 0.1)
+    assert len(rows) == 2
