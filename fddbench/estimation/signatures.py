@@ -93,28 +93,26 @@ class BankGrid:
     substeps: int = 4
 
 
-def _rss(r: np.ndarray, cols: list[np.ndarray]) -> float:
-    if not cols:
-        return float(r @ r)
-    a = np.column_stack(cols)
-    coef, *_ = np.linalg.lstsq(a, r, rcond=None)
-    e = r - a @ coef
-    return float(e @ e)
+def _sinusoid_rss(r: np.ndarray, t: np.ndarray, freqs: np.ndarray) -> tuple[float, float]:
+    """Smallest residual of ``r`` minus one sinusoid over ``freqs``: alone, and with a constant.
 
+    The sines and cosines of the grid are computed once for both fits.
+    """
+    s0 = np.sin(2.0 * np.pi * np.outer(t, freqs))
+    c0 = np.cos(2.0 * np.pi * np.outer(t, freqs))
 
-def _sinusoid_rss(r: np.ndarray, t: np.ndarray, freqs: np.ndarray, offset: bool) -> float:
-    """Smallest residual of ``r`` minus one sinusoid (and a constant) over ``freqs``."""
-    s = np.sin(2.0 * np.pi * np.outer(t, freqs))
-    c = np.cos(2.0 * np.pi * np.outer(t, freqs))
-    rr = r
-    if offset:  # the constant projected out of every column: a 2 x 2 solve per frequency
-        rr, s, c = r - r.mean(), s - s.mean(axis=0), c - c.mean(axis=0)
-    ss, cc, sc = (s * s).sum(axis=0), (c * c).sum(axis=0), (s * c).sum(axis=0)
-    sr, cr = s.T @ rr, c.T @ rr
-    det = ss * cc - sc * sc
-    ok = det > 1e-12 * np.maximum(ss * cc, 1e-300)
-    explained = np.where(ok, (cc * sr * sr - 2.0 * sc * sr * cr + ss * cr * cr) / np.where(ok, det, 1.0), 0.0)
-    return float(max(rr @ rr - explained.max(), 0.0))
+    def fit(rr: np.ndarray, s: np.ndarray, c: np.ndarray) -> float:  # a 2 x 2 solve per frequency
+        ss, cc, sc = (s * s).sum(axis=0), (c * c).sum(axis=0), (s * c).sum(axis=0)
+        sr, cr = s.T @ rr, c.T @ rr
+        det = ss * cc - sc * sc
+        ok = det > 1e-12 * np.maximum(ss * cc, 1e-300)
+        explained = np.where(
+            ok, (cc * sr * sr - 2.0 * sc * sr * cr + ss * cr * cr) / np.where(ok, det, 1.0), 0.0
+        )
+        return float(max(rr @ rr - explained.max(), 0.0))
+
+    # With the constant: the constant projected out of the residual and of every column.
+    return fit(r, s0, c0), fit(r - r.mean(), s0 - s0.mean(axis=0), c0 - c0.mean(axis=0))
 
 
 def bank_rss(
@@ -170,20 +168,22 @@ def bank_rss(
 
     base = pred()
     r = y - base
-    freqs = np.asarray(grid.frequencies_hz, dtype=float)
+    oscillation, oscillation_with_offset = _sinusoid_rss(r, t, np.asarray(grid.frequencies_hz, dtype=float))
+    bias = r - r.mean()  # the least-squares offset and rate (t starts at 0) in closed form
+    drift = r - (r @ t) / (t @ t) * t
     out: dict[str, tuple[float, int]] = {
         "none": (off(base), 0),
-        "sensor-bias": (_rss(r, [np.ones(n)]), 1),
-        "sensor-drift": (_rss(r, [t]), 1),
+        "sensor-bias": (float(bias @ bias), 1),
+        "sensor-drift": (float(drift @ drift), 1),
         "sensor-stuck": (_stuck_rss(y, r), 1),
         "jamming": (float(((y - y.mean()) ** 2).sum()), 1),
         "runaway": (min(off(pred(uu=np.full(n, s))) for s in (-1.0, 1.0)), 1),
-        "oscillation": (_sinusoid_rss(r, t, freqs, offset=False), 3),
+        "oscillation": (oscillation, 3),
         "leakage": (min(off(pred(leak=f)) for f in grid.leak_factors), 1),
         "pressure-loss": (min(off(pred(sup=f)) for f in grid.supply_fractions), 1),
         "disconnection": (off(pred(m=rod_mass, x4=0.0, sub=8 * ns)), 0),
     }
-    return out, _sinusoid_rss(r, t, freqs, offset=True)
+    return out, oscillation_with_offset
 
 
 def _stuck_rss(y: np.ndarray, r: np.ndarray) -> float:
