@@ -107,18 +107,33 @@ class GLRBank(Detector):
         # An alarm that starts while a window is still open belongs to it (an oscillation's
         # alarm comes and goes); one after it re-anchors. The last label is latched until then:
         # an alarm that falls once the loop compensated a fault (a sensor bias) is no cure.
-        anchors: list[int] = []
+        windows: list[tuple[int, int, int, int]] = []  # (alarm start, change, first, last)
         for ka in rising.tolist():
-            if not anchors or ka > self._window(c, anchors[-1], model.sample_period_s)[2]:
-                anchors.append(ka)
-        for ka, nxt in zip(anchors, [*anchors[1:], c.alarm.size][: len(anchors)], strict=True):
-            self._label_episode(observations, model, c, ka, nxt, labels, decisions)
+            if not windows or ka > windows[-1][3]:
+                windows.append((ka, *self._window(c, ka, model.sample_period_s)))
+        grid = self._grid()
+        for i, window in enumerate(windows):
+            until = windows[i + 1][0] if i + 1 < len(windows) else c.alarm.size
+            self._label_episode(observations, model, c, window, until, grid, labels, decisions)
         return DetectorOutput(
             alarm=c.alarm,
             indicator=c.statistic,
             threshold=t.threshold,
             fault_labels=labels,
             traces={**c.traces, "isolation_decision": decisions},
+        )
+
+    def _grid(self) -> BankGrid:
+        """The searched parameters' grids, from the tuning."""
+        from fddbench.estimation.signatures import BankGrid
+
+        t = self.tuning
+        return BankGrid(
+            leak_factors=tuple(t.leak_factors),
+            supply_fractions=tuple(t.supply_fractions),
+            frequencies_hz=tuple(
+                np.arange(t.frequency_min_hz, t.frequency_max_hz + 1e-9, t.frequency_step_hz)
+            ),
         )
 
     def _window(self, c: CusumRun, ka: int, ts: float) -> tuple[int, int, int]:
@@ -136,24 +151,14 @@ class GLRBank(Detector):
         obs: Observations,
         model: NominalModel,
         c: CusumRun,
-        ka: int,
+        window: tuple[int, int, int, int],
         until: int,
+        grid: BankGrid,
         labels: np.ndarray,
         decisions: np.ndarray,
     ) -> None:
-        t = self.tuning
-        ts = model.sample_period_s
-        start, first, last = self._window(c, ka, ts)
-        every = max(1, round(t.decision_every_s / ts))
-        from fddbench.estimation.signatures import BankGrid
-
-        grid = BankGrid(
-            leak_factors=tuple(t.leak_factors),
-            supply_fractions=tuple(t.supply_fractions),
-            frequencies_hz=tuple(
-                np.arange(t.frequency_min_hz, t.frequency_max_hz + 1e-9, t.frequency_step_hz)
-            ),
-        )
+        ka, start, first, last = window
+        every = max(1, round(self.tuning.decision_every_s / model.sample_period_s))
         assert c.ekf.states is not None  # the augmented filter always returns its states
         x0 = c.ekf.states[start]
         act = model.plant.actuator
