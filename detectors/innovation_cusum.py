@@ -121,6 +121,41 @@ class CusumRun:
                 "statistic": self.statistic}  # fmt: skip
 
 
+def normalised_innovations(
+    observations: Observations,
+    model: NominalModel,
+    q: tuple[float, float, float, float],
+    q_units: QUnits,
+    r_scale: float,
+) -> tuple[DetectorOutput, np.ndarray]:
+    """The EKF (rigid x4, the ``ekf`` defaults' P0 and substeps) and its normalised innovations.
+
+    Parameters
+    ----------
+    observations : Observations
+        The trial's measurements.
+    model : NominalModel
+        The nominal model.
+    q, q_units, r_scale
+        The filter's Q diagonal, its units and R as a multiple of the nominal sensor variance.
+
+    Returns
+    -------
+    (DetectorOutput, ndarray)
+        The filter's output, and ``z_k = e_k / sqrt(S_k)`` (``DIVERGED_Z`` from a divergence on).
+    """
+    base = EKFTuning()  # the EKF's initial covariance and substeps
+    ekf = run_augmented_filter(
+        observations, model, q=q, q_units=q_units, r_scale=r_scale,
+        p0=base.p0, substeps=base.substeps, epsilon=0.0, persistence_s=0.0,
+        adaptive=AdaptiveSettings(enabled=False), allow_divergence=True,
+    )  # fmt: skip
+    z = ekf.traces["innovation"] / np.sqrt(np.maximum(ekf.traces["innovation_variance"], 1e-300))
+    # A filter that blows up has met a plant its model cannot explain (e.g. a rod at its end
+    # stop): from there on the innovation counts as a large shift.
+    return ekf, np.where(ekf.traces["diverged"] > 0, DIVERGED_Z, z)
+
+
 def cusum_on_innovations(
     observations: Observations, model: NominalModel, t: InnovationCusumTuning
 ) -> CusumRun:
@@ -140,16 +175,7 @@ def cusum_on_innovations(
     CusumRun
         The filter's output, the normalised innovations, both sums, their maximum and the alarm.
     """
-    base = EKFTuning()  # the EKF's initial covariance and substeps
-    ekf = run_augmented_filter(
-        observations, model, q=t.q, q_units=t.q_units, r_scale=t.r_scale,
-        p0=base.p0, substeps=base.substeps, epsilon=0.0, persistence_s=0.0,
-        adaptive=AdaptiveSettings(enabled=False), allow_divergence=True,
-    )  # fmt: skip
-    z = ekf.traces["innovation"] / np.sqrt(np.maximum(ekf.traces["innovation_variance"], 1e-300))
-    # A filter that blows up has met a plant its model cannot explain (e.g. a rod at its end
-    # stop): from there on the innovation counts as a large shift.
-    z = np.where(ekf.traces["diverged"] > 0, DIVERGED_Z, z)
+    ekf, z = normalised_innovations(observations, model, t.q, t.q_units, t.r_scale)
     z[: min(z.size, round(t.warmup_s / model.sample_period_s))] = 0.0
     up, down = page_cusum(z, t.drift)
     stat = np.maximum(up, down)

@@ -39,7 +39,7 @@ from fddbench.detector import (
 )
 from fddbench.estimation.filters import QUnits
 
-from .innovation_cusum import InnovationCusumTuning, cusum_on_innovations
+from .innovation_cusum import normalised_innovations
 
 
 @dataclass(frozen=True)
@@ -117,8 +117,7 @@ class PCAMonitor(Detector):
 
     def _features(self, observations: Observations, model: NominalModel) -> tuple[np.ndarray, int]:
         t = self.tuning
-        ekf_tuning = InnovationCusumTuning(q=t.q, q_units=t.q_units, r_scale=t.r_scale, warmup_s=0.0)
-        z = cusum_on_innovations(observations, model, ekf_tuning).z
+        _, z = normalised_innovations(observations, model, t.q, t.q_units, t.r_scale)
         ts = model.sample_period_s
         y = observations.y
         velocity = np.concatenate(([0.0], np.diff(y) / ts))
@@ -138,7 +137,8 @@ class PCAMonitor(Detector):
         if x.shape[0] < 2 * x.shape[1]:
             raise ValueError(f"{x.shape[0]} training samples for {x.shape[1]} features: too few to fit")
         self.mean_ = x.mean(axis=0)
-        self.scale_ = np.where(x.std(axis=0) > 0, x.std(axis=0), 1.0)
+        spread = x.std(axis=0)
+        self.scale_ = np.where(spread > 0, spread, 1.0)
         xs = (x - self.mean_) / self.scale_
         lam, vec = np.linalg.eigh(np.cov(xs, rowvar=False))
         order = np.argsort(lam)[::-1]
