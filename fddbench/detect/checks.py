@@ -257,21 +257,24 @@ CHECKS: dict[str, Callable[[Callable[[], Detector]], str]] = {
 CHECK_TRAIN_RUNS = 10
 
 
+def _training_trials() -> list[tuple[Observations, NominalModel]]:
+    """The fault-free runs a learning detector is fitted on before its checks."""
+    from ..defaults import TRAIN_FIRST_RUN
+
+    return [_trial("addsafe-nominal", TRAIN_FIRST_RUN + i) for i in range(CHECK_TRAIN_RUNS)]
+
+
 def _fitted(ref: DetectorRef) -> DetectorRef:
     """``ref`` fitted in its sandbox on fault-free training runs, when its detector learns."""
     import dataclasses
 
-    from ..defaults import TRAIN_FIRST_RUN
     from .sandbox import describe, wire
     from .sandbox.fitting import fit_in_sandbox
     from .sandbox.supervisor import sandbox_for
 
     if ref.fitted is not None or not describe(ref).get("learns"):
         return ref
-    payloads = [
-        wire.trial_payload(*_trial("addsafe-nominal", TRAIN_FIRST_RUN + i)) for i in range(CHECK_TRAIN_RUNS)
-    ]
-    state, _ = fit_in_sandbox(sandbox_for(ref), payloads)
+    state, _ = fit_in_sandbox(sandbox_for(ref), [wire.trial_payload(o, m) for o, m in _training_trials()])
     return dataclasses.replace(ref, fitted=state)
 
 
@@ -279,12 +282,10 @@ def _fitted_factory(factory: Callable[[], Detector]) -> Callable[[], Detector]:
     """``factory``, or, for a detector that learns, copies of one instance fitted in-process."""
     import pickle
 
-    from ..defaults import TRAIN_FIRST_RUN
-
     probe = factory()
     if not getattr(probe, "learns", False) or not callable(getattr(probe, "fit", None)):
         return factory
-    trials = [_trial("addsafe-nominal", TRAIN_FIRST_RUN + i) for i in range(CHECK_TRAIN_RUNS)]
+    trials = _training_trials()
     probe.fit([o for o, _ in trials], [m for _, m in trials])
     state = pickle.dumps(probe)
     return lambda: pickle.loads(state)

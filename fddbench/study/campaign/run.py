@@ -154,8 +154,6 @@ def run_campaign(
         raise InputError("--time-limit", "", f"expected a finite number of seconds >= 0, got {time_limit_s}")
     scen = _load_scenarios(scenarios, contenders, jobs, scheduler)
     contenders, training = fit_contenders(contenders, scen, seed, train_runs, time_limit_s)
-    if training is not None:
-        check_disjoint(first_run, runs)
     manifest = build_manifest(
         scen,
         contenders,
@@ -170,6 +168,7 @@ def run_campaign(
     if config is not None:
         manifest["config"] = config
     if training is not None:
+        check_disjoint(first_run, runs)
         manifest["training"] = training
     out_dir = Path(out) if out is not None else None
     done, key = open_results(out_dir, manifest, resume, force)
