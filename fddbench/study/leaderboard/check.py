@@ -56,8 +56,9 @@ def generate(
         "columns": [n for n, _ in suite.columns()],
     }
     (out_dir / "results.json").write_text(json.dumps(meta, indent=2) + "\n")
-    (out_dir / "README.md").write_text(render_readme(suite, rows, digest, changed))
-    page = render_page(suite, rows, digest, changed, suite.generated_by(), record.get("confusion_at_budget"))
+    confusion = record.get("confusion_at_budget")
+    (out_dir / "README.md").write_text(render_readme(suite, rows, digest, changed, confusion))
+    page = render_page(suite, rows, digest, changed, suite.generated_by(), confusion)
     (out_dir / "index.html").write_text(page)
     (out_dir / COST_FILE).write_text(render_cost(suite, cost))
 

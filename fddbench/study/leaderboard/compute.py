@@ -251,7 +251,7 @@ def confusion_at_budget(rows: pd.DataFrame, names: list[str]) -> dict[str, list[
     if rows.empty or "isolated_kind" not in rows:
         return out
     for n in names:
-        g = rows[(rows["contender"] == n) & rows["detected"].map(lambda v: v is True or v == True)]  # noqa: E712
+        g = rows[(rows["contender"] == n) & rows["detected"].eq(True)]
         kinds = g["isolated_kind"].map(lambda v: "" if v is None or is_missing(v) else str(v))
         if not (kinds != "").any():
             continue

@@ -91,15 +91,17 @@ def headline_markdown(suite: Suite, rows: list[dict[str, str]]) -> list[str]:
     return out
 
 
-def isolation_table(suite: Suite, rows: list[dict[str, str]]) -> tuple[list[str], list[list[H.Cell]]]:
+def isolation_table(
+    suite: Suite, rows: list[dict[str, str]], confusion: dict[str, list[list[Any]]]
+) -> tuple[list[str], list[list[H.Cell]]]:
     """The isolating contenders, ranked by isolation rate at the budget (higher first).
 
     The rate is over the fault runs detected at the budget: the share whose first label at or
-    after the detection names the scenario's kind. Equal rates share a rank (marked ``=``).
+    after the detection names the scenario's kind. Equal rates share a rank (marked ``=``). The
+    per-kind counts are the confusion matrix's (:func:`.compute.confusion_at_budget`).
     """
     b = f"{suite.false_alarm_budget:g}"
-    faults = [load_scenario(s) for s in suite.scenarios]
-    kinds = {sc.id: sc.fault.kind for sc in faults if sc.fault.kind != "none"}
+    kinds = {k for k in (load_scenario(s).fault.kind for s in suite.scenarios) if k != "none"}
     overall = [r for r in rows if r["scenario"] == "overall" and r.get("isolation_rate_at_budget")]
     overall.sort(key=lambda r: (-float(r["isolation_rate_at_budget"]), r["contender"]))
     rates = [r["isolation_rate_at_budget"] for r in overall]
@@ -109,18 +111,10 @@ def isolation_table(suite: Suite, rows: list[dict[str, str]]) -> tuple[list[str]
     for r in overall:
         rank = str(rates.index(r["isolation_rate_at_budget"]) + 1)
         rank += "=" if rates.count(r["isolation_rate_at_budget"]) > 1 else ""
-        per: dict[str, tuple[int, int]] = {}
-        for x in rows:
-            if (
-                x["contender"] == r["contender"]
-                and x["scenario"] in kinds
-                and x.get("detected_runs_at_budget")
-            ):
-                right = round(
-                    float(x.get("isolation_rate_at_budget") or 0) * int(x["detected_runs_at_budget"])
-                )
-                n_right, n_det = per.get(kinds[x["scenario"]], (0, 0))
-                per[kinds[x["scenario"]]] = (n_right + right, n_det + int(x["detected_runs_at_budget"]))
+        per: dict[str, tuple[int, int]] = {}  # true kind -> (named right, detected)
+        for true, named, n in confusion.get(r["contender"], []):
+            right, detected = per.get(true, (0, 0))
+            per[true] = (right + (n if named == true else 0), detected + n)
         good = sorted(k for k, (a, n) in per.items() if n and a / n >= 0.8)
         detail = ", ".join(f"{k} {a}/{n}" for k, (a, n) in sorted(per.items()))
         cells.append([
@@ -130,7 +124,7 @@ def isolation_table(suite: Suite, rows: list[dict[str, str]]) -> tuple[list[str]
             H.Cell(f"{r.get('isolated_runs_at_budget') or 0} / {r.get('detected_runs_at_budget') or 0}",
                    _num(r.get("isolated_runs_at_budget"))),
             H.num_cell(r.get("isolation_delay_median_at_budget_s"), ".2f"),
-            H.Cell(f"{len(good)} of {len(set(kinds.values()))}: " + (", ".join(good) or "-"),
+            H.Cell(f"{len(good)} of {len(kinds)}: " + (", ".join(good) or "-"),
                    float(len(good)), left=True),
             H.Cell(detail, None, left=True),
         ])  # fmt: skip
@@ -157,9 +151,11 @@ def _confusion_figures(confusion: dict[str, list[list[Any]]], b: str) -> str:
             + "".join(figs))  # fmt: skip
 
 
-def isolation_markdown(suite: Suite, rows: list[dict[str, str]]) -> list[str]:
+def isolation_markdown(
+    suite: Suite, rows: list[dict[str, str]], confusion: dict[str, list[list[Any]]]
+) -> list[str]:
     """The isolation table in Markdown (the README's); empty when no contender isolates."""
-    head, cells = isolation_table(suite, rows)
+    head, cells = isolation_table(suite, rows, confusion)
     if not cells:
         return []
     out = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
@@ -275,7 +271,7 @@ def render_page(
         "counts; a failed run is a miss and a false-alarm run. Click a header to sort.</p>"
     )
     parts = [intro, how, H.table(head, cells, sortable=True, ident="headline-table", row_classes=classes)]
-    iso_head, iso_cells = isolation_table(suite, rows)
+    iso_head, iso_cells = isolation_table(suite, rows, confusion or {})
     if iso_cells:
         parts.append(
             "<h2 id='isolation'>Isolation: naming the fault</h2>"

@@ -7,6 +7,7 @@ import io
 import math
 import re
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -61,7 +62,13 @@ tuning = "plugins/my_tuning.toml"
 """
 
 
-def render_readme(suite: Suite, rows: list[dict[str, str]], digest: str, changed: str) -> str:
+def render_readme(
+    suite: Suite,
+    rows: list[dict[str, str]],
+    digest: str,
+    changed: str,
+    confusion: dict[str, list[list[Any]]] | None = None,
+) -> str:
     """``README.md`` text: the headline table, a link to the page, the suite format."""
     from .page import headline_markdown, isolation_markdown
 
@@ -103,13 +110,13 @@ def render_readme(suite: Suite, rows: list[dict[str, str]], digest: str, changed
         "",
         *headline_markdown(suite, rows),
         "",
-        *_isolation_section(suite, rows, isolation_markdown(suite, rows)),
+        *_isolation_section(suite, isolation_markdown(suite, rows, confusion or {})),
         SUITE_FORMAT,
     ]
     return "\n".join(lines)
 
 
-def _isolation_section(suite: Suite, rows: list[dict[str, str]], table: list[str]) -> list[str]:
+def _isolation_section(suite: Suite, table: list[str]) -> list[str]:
     if not table:
         return []
     b = f"{suite.false_alarm_budget:g}"
