@@ -18,9 +18,9 @@ keeps ~1.2 cores busy, its two detectors running side by side in their sandboxes
 subprocess): N jobs on N cores.
 
 Harness share: the machine's busy CPU time during a campaign that is not *work*. Work is what
-a run needs even without fddbench around it: the compiled plant (``simulate_closed_loop_pair``,
-as campaigns integrate their runs two at a time) and each detector's ``run`` (its own code, in
-its sandbox process). Everything else is harness: the
+a run needs even without fddbench around it: the compiled plant (``simulate_closed_loop_lanes``,
+as campaigns integrate their runs 8 at a time in lockstep) and each detector's ``run`` (its own
+code, in its sandbox process). Everything else is harness: the
 simulation's Python set-up, the sandbox messages, checks of the outputs, scoring, the CSV, the
 pool. The work is counted inside each campaign (the plant kernels' CPU time in the workers, the
 CPU time of each ``run`` as its sandbox reports it), so that the share does not move with the
@@ -36,6 +36,12 @@ scoring, CSV) and are printed as such; the children and the rest are the price o
 The anchor's formula (its README): seconds per run = 200 000 / (10 P) + 2 x 20 000 / E,
 with P the C plant's samples/s (10 RK4 steps each) and E its EKF steps/s; runs/s on c cores =
 c / that.
+
+Lockstep on and off: each round also runs the ``--jobs 2`` campaign with every run's plant
+integrated alone (``execute.LOCKSTEP = False``; the same rows), so the gain of the lockstep
+batches is measured in the same sitting. The last lines give the fault-free runs one core
+computes in an hour and the false-alarm rate they can bound: with no false alarm in N runs,
+the one-sided 95 % Clopper-Pearson bound is ``1 - 0.05^(1/N)``.
 """
 
 from __future__ import annotations
@@ -57,7 +63,8 @@ from fddbench.detect.registry import make_detector
 from fddbench.detect.sandbox import supervisor as sandbox_module
 from fddbench.detect.sandbox import wire as wire_module
 from fddbench.detector import NominalModel
-from fddbench.sim.simulate import simulate_pair
+from fddbench.sim.simulate import simulate_batch
+from fddbench.study.campaign import execute as execute_module
 from fddbench.study.campaign import run_campaign
 
 DETECTORS = ["ekf", "aekf"]
@@ -71,8 +78,8 @@ def work_cpu_per_run(n: int = 20) -> float:
     """CPU seconds per run of the plant kernel and both detectors' ``run``, no harness [s]."""
     sc = load_scenario(SCENARIO)
     dets = [make_detector(d) for d in DETECTORS]
-    # Campaigns integrate their runs' plants in pairs (fddbench.study.campaign.execute_tasks).
-    kernel = simulate_module.simulate_closed_loop_pair
+    # Campaigns integrate their runs' plants in lockstep (fddbench.study.campaign.execute_tasks).
+    kernel = simulate_module.simulate_closed_loop_lanes
     plant = [0.0]
 
     def timed(*args):
@@ -81,13 +88,11 @@ def work_cpu_per_run(n: int = 20) -> float:
         plant[0] += time.process_time() - t0
         return out
 
-    trials = []
-    simulate_module.simulate_closed_loop_pair = timed
+    simulate_module.simulate_closed_loop_lanes = timed
     try:
-        for run in range(0, n, 2):
-            trials.extend(simulate_pair(sc, (run, run + 1), seed=1))
+        trials = simulate_batch([(sc, run, 1) for run in range(n)])
     finally:
-        simulate_module.simulate_closed_loop_pair = kernel
+        simulate_module.simulate_closed_loop_lanes = kernel
     models = [NominalModel.from_scenario(sc, t.observations) for t in trials]
     t0 = time.process_time()
     for trial, model in zip(trials, models, strict=True):
@@ -141,10 +146,10 @@ def count_work_in_campaigns() -> None:
     import fddbench.study.campaign.execute as campaign_module
     import fddbench.study.campaign.run as run_module
 
-    for name in ("simulate_closed_loop", "simulate_closed_loop_pair"):
+    for name in ("simulate_closed_loop", "simulate_closed_loop_lanes"):
         setattr(simulate_module, name, _timed(getattr(simulate_module, name), "plant"))
     # The simulation's time includes its plant kernel's: subtracted in campaign().
-    for name in ("simulate_pair", "simulate"):
+    for name in ("simulate_batch", "simulate"):
         setattr(campaign_module, name, _timed(getattr(campaign_module, name), "simulation"))
     campaign_module._row = _timed(campaign_module._row, "scoring")
     wire_module.output_from_arrays = _timed(wire_module.output_from_arrays, "scoring")
@@ -209,6 +214,18 @@ def realistic_rate(runs: int, jobs: int) -> float:
         t0 = time.perf_counter()
         run_campaign(DETECTORS, scenarios=[REALISTIC], runs=runs, jobs=jobs, out=d)
         return runs / (time.perf_counter() - t0)
+
+
+def lockstep_off_rate(runs: int, jobs: int) -> float:
+    """runs/s of the campaign with every run's plant integrated alone (the same rows)."""
+    execute_module.LOCKSTEP = False  # the pool's workers are forked after this: they inherit it
+    try:
+        with tempfile.TemporaryDirectory() as d:
+            t0 = time.perf_counter()
+            run_campaign(DETECTORS, scenarios=[SCENARIO], runs=runs, jobs=jobs, out=d)
+            return runs / (time.perf_counter() - t0)
+    finally:
+        execute_module.LOCKSTEP = True
 
 
 def campaign(runs: int, jobs: int) -> tuple[float, float, float, float, dict[str, float]]:
@@ -304,6 +321,8 @@ def main(runs: int = 200, rounds: int = 2) -> None:
                 line += f", harness {fig['h1'][-1]:.0%} / {fig['h2'][-1]:.0%}"
             # Time the hypervisor gave to other guests: this VM's drift shows up here.
             line += f" (stolen {stolen[0]:.0%} / {stolen[1]:.0%})"
+            fig.setdefault("off", []).append(lockstep_off_rate(runs, cores))
+            line += f"; lockstep off jobs {cores} {fig['off'][-1]:.1f}"
             fig.setdefault("real", []).append(realistic_rate(runs, cores))
             line += f"; realistic truth jobs {cores} {fig['real'][-1]:.1f} runs/s"
             if exe is not None:
@@ -355,13 +374,21 @@ def main(runs: int = 200, rounds: int = 2) -> None:
     if "ratio" in med:
         print(f"C anchor: {med['anchor']:.1f} runs/s on {cores} cores")
         print(f"ratio campaign (--jobs {cores}) / C anchor: {med['ratio']:.2f} "
-              f"(per round {', '.join(f'{r:.2f}' for r in fig['ratio'])}; goal >= 0.5)")  # fmt: skip
+              f"(per round {', '.join(f'{r:.2f}' for r in fig['ratio'])}; goal >= 1.0)")  # fmt: skip
+    if "off" in med:
+        print(f"lockstep off (each run's plant alone), --jobs {cores}: {med['off']:.1f} runs/s; "
+              f"lockstep on is {med[f'r{cores}'] / med['off']:.2f}x")  # fmt: skip
     if "real" in med:
         line = f"{REALISTIC} (realistic truth), --jobs {cores}: {med['real']:.1f} runs/s"
         line += f", {med['real'] / med[f'r{cores}']:.2f}x the matched campaign"
         if "real_ratio" in med:
             line += f", ratio to the C anchor {med['real_ratio']:.2f} (the anchor: the matched truth)"
         print(line)
+
+    per_core = med["p1"] if "p1" in med else med[f"r{cores}"] / cores
+    hour = per_core * 3600
+    print(f"one core: {hour:,.0f} fault-free runs an hour; with no false alarm among them, the "
+          f"false-alarm rate per run is below {1 - 0.05 ** (1 / hour):.1e} (95 %, one-sided)")  # fmt: skip
 
 
 if __name__ == "__main__":

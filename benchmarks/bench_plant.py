@@ -56,14 +56,19 @@ def bench(n_sub: int, n_compiled: int = 200_000, n_reference: int = 300) -> None
         print(f"{label:<10} substeps={n_sub:<4} {rate:12.4g} samples/s  {rate * n_sub:12.4g} RK4 steps/s")
 
 
-def bench_truths(rounds: int = 5, trials: int = 6) -> None:
+def bench_truths(rounds: int = 5, trials: int = 8) -> None:
     """Print the plant kernel's CPU time per trial of the benchmark case on the matched and on
     the realistic truth (the same runs), and their ratio (the issue's budget: <= 1.5x).
 
-    The matched truth is timed alone and in the side-by-side pair kernel campaigns use for it;
-    campaigns run the realistic truth one trial at a time (an interleaved pair was slower)."""
+    The matched truth is timed alone and in the lockstep kernel campaigns use for it, at 4 and
+    8 lanes; campaigns run the realistic truth one trial at a time."""
     from fddbench import load_scenario
-    from fddbench.sim.simulate import _prepare, simulate_closed_loop_pair, simulate_realistic
+    from fddbench.sim.simulate import (
+        _PER_SAMPLE_ARGS,
+        _prepare,
+        simulate_closed_loop_lanes,
+        simulate_realistic,
+    )
     from fddbench.sim.simulate import simulate_closed_loop as closed_loop
 
     setups = {}
@@ -71,30 +76,38 @@ def bench_truths(rounds: int = 5, trials: int = 6) -> None:
         sc = load_scenario(sid)
         setups[sid] = [_prepare(sc, r, 0, None) for r in range(trials)]
     matched, realistic = setups["addsafe-disconnection-matched"], setups["addsafe-disconnection"]
-    shared = (1, 2, 5)
 
-    def pair_args(a, b):
+    def lane_args(batch):
         out = []
-        for i, (va, vb) in enumerate(zip(a.kernel_args, b.kernel_args, strict=True)):
-            dtype = None if isinstance(va, np.ndarray) else float
-            out.append(va if i in shared else np.array([va, vb], dtype=dtype))
+        for i, values in enumerate(zip(*(s.kernel_args for s in batch), strict=True)):
+            out.append(
+                values[0] if i == 1 else np.array(values, dtype=None if i in _PER_SAMPLE_ARGS else float)
+            )
         return out
 
-    pairs = [pair_args(matched[i], matched[i + 1]) for i in range(0, trials - 1, 2)]
+    batches = {
+        lanes: [lane_args(matched[i : i + lanes]) for i in range(0, trials, lanes)] for lanes in (4, 8)
+    }
     cases = {
         "matched, one trial": lambda: [closed_loop(*s.kernel_args) for s in matched],
-        "matched, in pairs": lambda: [simulate_closed_loop_pair(*p) for p in pairs],
+        "matched, 4 in lockstep": lambda: [simulate_closed_loop_lanes(*b) for b in batches[4]],
+        "matched, 8 in lockstep": lambda: [simulate_closed_loop_lanes(*b) for b in batches[8]],
         "realistic, one trial": lambda: [simulate_realistic(*s.kernel_args) for s in realistic],
     }
     best: dict[str, float] = {}
     for label, fn in cases.items():
         fn()  # compile / load
-        best[label] = min(_cpu(fn) for _ in range(rounds)) / (2 * len(pairs) if "pairs" in label else trials)
+        best[label] = min(_cpu(fn) for _ in range(rounds)) / trials
     for label, t in best.items():
-        print(f"{label:<22} {1e3 * t:7.2f} ms CPU per trial (2000 samples x 100 RK4 steps)")
+        print(f"{label:<24} {1e3 * t:7.2f} ms CPU per trial (2000 samples x 100 RK4 steps)")
     one = best["realistic, one trial"] / best["matched, one trial"]
-    pair = best["realistic, one trial"] / best["matched, in pairs"]
-    print(f"realistic / matched: {one:.2f}x one trial at a time; {pair:.2f}x the matched pairs campaigns run")
+    lock = best["realistic, one trial"] / best["matched, 8 in lockstep"]
+    print(
+        f"realistic / matched: {one:.2f}x one trial at a time; {lock:.2f}x the matched lockstep campaigns run"
+    )
+    print(
+        f"lockstep (8 lanes) / one trial: {best['matched, one trial'] / best['matched, 8 in lockstep']:.2f}x"
+    )
 
 
 def _cpu(fn) -> float:

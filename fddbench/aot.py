@@ -2,12 +2,16 @@
 
 Why: with an empty numba cache, the first ``fddbench run`` spent ~5 s compiling the filter in
 the detector sandbox and ~1 s compiling the plant before its first trial. ``pip install``
-(``setup.py``) now compiles the same Python sources with ``numba.pycc`` into two extension
-modules, ``fddbench._aot_filters`` and ``fddbench._aot_plant``. At run time, :func:`kernel`
+(``setup.py``) now compiles the same Python sources with ``numba.pycc`` into three extension
+modules, ``fddbench._aot_filters``, ``fddbench._aot_truth`` and ``fddbench._aot_plant``, for
+this machine's processor (its vector instructions: the lockstep plant runs 4 trials per AVX2
+instruction where pycc's generic target would give 2). At run time, :func:`kernel`
 returns the compiled copy of a kernel when
 
-- the extension was built from the kernel sources now on disk (a fingerprint of those files is
-  compiled into it: an edited kernel uses numba's JIT until the next install),
+- the extension was built from the kernel sources now on disk, on a processor with the same
+  instruction set (a fingerprint of those files and of the processor's flags is compiled into
+  it: an edited kernel, or a copy of the installed tree on another processor, uses numba's
+  JIT until the next install),
 - every argument has the exact type the copy was compiled for (float64 C-contiguous writable
   arrays, ...; anything else goes to the JIT, which specialises as usual), and
 - the environment variable ``FDDBENCH_AOT`` is not ``0``;
@@ -38,6 +42,8 @@ _PACKAGE = Path(__file__).resolve().parent
 #: The sources compiled into the extensions (the kernels and the constants they inline).
 SOURCES = (
     "plant/kernels.py",
+    "plant/elementary.py",
+    "plant/lanes.py",
     "plant/realistic.py",
     "plant/params.py",
     "sim/kernels.py",
@@ -87,7 +93,7 @@ class Export:
 
 _FILTER_ARGS = "a1 a1 a1 a1 a1 f f i a1 f a1 a2 b i f f f f f i i b i i"
 _PLANT_ARGS = "a1 i f a1 a1 f f a1 a1 a1 a1 a1 m1 a1 a1 a1 a1 a1 m1"
-_PLANT_PAIR_ARGS = "a2 i f a2 a2 f a1 a2 a2 a2 a2 a2 m2 a2 a2 a2 a2 a2 m2"
+_LANES_ARGS = "a2 i a1 a2 a2 a1 a1 a2 a2 a2 a2 a2 m2 a2 a2 a2 a2 a2 m2"
 _REALISTIC_ARGS = _PLANT_ARGS + " a1"
 
 #: Extension name -> (numba error model, kernels). The filters run with numpy's error model (a
@@ -111,8 +117,10 @@ EXTENSIONS: dict[str, tuple[str, tuple[Export, ...]]] = {
             ),
         ),
     ),
-    "_aot_plant": (
-        "python",
+    # The truth's kernels: numpy's error model too (no test and branch per division in the
+    # lockstep loop, which then vectorises); the simulation checks the states are finite.
+    "_aot_truth": (
+        "numpy",
         (
             Export(
                 "simulate_closed_loop",
@@ -127,11 +135,16 @@ EXTENSIONS: dict[str, tuple[str, tuple[Export, ...]]] = {
                 "Tuple((f8[:,::1], f8[::1], f8[::1], f8[::1], f8[:,::1]))",
             ),
             Export(
-                "simulate_closed_loop_pair",
-                "fddbench.plant.kernels:simulate_closed_loop_pair",
-                tuple(_PLANT_PAIR_ARGS.split()),
+                "simulate_closed_loop_lanes",
+                "fddbench.plant.lanes:simulate_closed_loop_lanes",
+                tuple(_LANES_ARGS.split()),
                 "Tuple((f8[:,:,::1], f8[:,::1], f8[:,::1], f8[:,::1]))",
             ),
+        ),
+    ),
+    "_aot_plant": (
+        "python",
+        (
             Export(
                 "first_order_recursion",
                 "fddbench.sim.kernels:first_order_recursion",
@@ -156,12 +169,27 @@ EXTENSIONS: dict[str, tuple[str, tuple[Export, ...]]] = {
 
 
 def source_fingerprint() -> int:
-    """A 60-bit hash of the kernel sources (:data:`SOURCES`), compiled into the extensions."""
+    """A 60-bit hash of the kernel sources (:data:`SOURCES`) and of the processor's instruction
+    set (:func:`_cpu_flags`), compiled into the extensions."""
     h = hashlib.sha256()
     for rel in SOURCES:
         h.update(rel.encode())
         h.update((_PACKAGE / rel).read_bytes())
+    h.update(_cpu_flags().encode())
     return int(h.hexdigest()[:15], 16)
+
+
+@cache
+def _cpu_flags() -> str:
+    """The processor's feature flags (Linux's /proc/cpuinfo), sorted; "" where unknown."""
+    try:
+        text = Path("/proc/cpuinfo").read_text(errors="replace")
+    except OSError:
+        return ""
+    for line in text.splitlines():
+        if line.startswith(("flags", "Features")):
+            return " ".join(sorted(line.partition(":")[2].split()))
+    return ""
 
 
 def _conforms(args: tuple[Any, ...], kinds: tuple[str, ...]) -> bool:
@@ -235,7 +263,7 @@ def kernel(name: str) -> Callable[..., Any]:
     Parameters
     ----------
     name : str
-        ``run_filter``, ``run_ukf``, ``simulate_closed_loop``, ``simulate_closed_loop_pair``,
+        ``run_filter``, ``run_ukf``, ``simulate_closed_loop``, ``simulate_closed_loop_lanes``,
         ``simulate_realistic``, ``first_order_recursion``, ``spawned_seed_words`` or ``score_counts``.
 
     Returns
@@ -297,6 +325,12 @@ def extensions() -> list[Any]:
     out = []
     for ext, (error_model, exports) in EXTENSIONS.items():
         cc = _error_model_cc()(ext, error_model)
+        if _cpu_flags():
+            import llvmlite.binding as llvm
+
+            # Compiled for this processor (pycc's default is a generic x86-64: SSE2 only); the
+            # fingerprint's flags keep another processor on the JIT.
+            cc.target_cpu = llvm.get_host_cpu_name()
         for export in exports:
             cc.export(export.name, export.signature)(_jit(export).py_func)  # type: ignore[attr-defined]
         cc.export("fingerprint", "i8()")(_constant(fingerprint))

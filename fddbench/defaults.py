@@ -12,6 +12,10 @@ MAX_RUNS = 1_000_000
 DEFAULT_TRAIN_RUNS = 20
 #: First run index of training trials: far past any evaluation or calibration index.
 TRAIN_FIRST_RUN = 1_000_000_000
+#: Matched-truth trials a campaign integrates in lockstep, one per SIMD lane
+#: (:mod:`fddbench.plant.lanes`): two AVX2 vectors of four. 8 ran ~10 % faster per trial than
+#: 4, 16 no faster than 8 (docs/benchmarks.md).
+LOCKSTEP_LANES = 8
 #: Master seed of every command (run, compare, simulate, plot, sweep).
 DEFAULT_SEED = 2026
 #: Per-run detector time limit [s].

@@ -12,6 +12,7 @@ import math
 import numpy as np
 from numba import njit
 
+from .elementary import asin
 from .params import DEFLECTION_LIMIT_RAD, P_AP, P_B, P_CHD, P_E, P_L, P_PHIN, P_PS, P_R, P_VM
 
 _SIN_LIMIT = math.sin(DEFLECTION_LIMIT_RAD)
@@ -52,12 +53,10 @@ def _constants_l(p, mass, leak_factor):
 def deflection(x1, inv_r):
     """(sin, angle, cos) of the surface deflection for rod position x1, clamped to +-90 deg."""
     s = x1 * inv_r
-    if s > 1.0:
-        s = 1.0
-    elif s < -1.0:
-        s = -1.0
+    # Selects, not branches (here and below): the same code runs one trial per SIMD lane.
+    s = 1.0 if s > 1.0 else (-1.0 if s < -1.0 else s)
     # cos(asin(s)) = sqrt(1 - s^2): one sqrt instead of a cos call in the innermost loop.
-    return s, math.asin(s), math.sqrt(1.0 - s * s)
+    return s, asin(s), math.sqrt(1.0 - s * s)
 
 
 @njit(cache=True, inline="always")
@@ -70,20 +69,16 @@ def _rhs_s(x1, x2, x3, x4, u, gain, ch_const, jammed, c, supply):
     # ``supply``: supply pressure as a fraction of the nominal Ps (a pressure-loss fault); the
     # valve's pressure drop is then supply - sign(u) x3 in units of the nominal Ps.
     stall, inv_m, b, v_max, comp_num, vm2, ap2, leak, inv_r, chd = c
-    if jammed:
-        x2 = 0.0
+    x2 = 0.0 if jammed else x2
     _, delta, cosd = deflection(x1, inv_r)
     force = x4 * gain * (ch_const + chd * delta) / cosd
     accel = (stall * x3 - b * x2 + force) * inv_m
     sgn = 1.0 if u > 0.0 else (-1.0 if u < 0.0 else 0.0)
     arg = supply - sgn * x3
-    if arg < 0.0:
-        arg = 0.0
+    arg = 0.0 if arg < 0.0 else arg
     flow = v_max * math.sqrt(arg) * u
     dx3 = comp_num / (vm2 - ap2 * x1 * x1) * (flow - leak * x3 - x2)
-    if jammed:
-        return 0.0, 0.0, dx3
-    return x2, accel, dx3
+    return (0.0 if jammed else x2), (0.0 if jammed else accel), dx3
 
 
 @njit(cache=True, inline="always")
@@ -92,21 +87,30 @@ def rk4_steps(x1, x2, x3, x4, n, h, u, mass, gain, ch_const, p, jammed, leak_fac
     c = _constants_l(p, mass, leak_factor)
     hh = 0.5 * h
     h6 = h / 6.0
-    s = supply
     stop = p[P_R] * _SIN_LIMIT
     for _ in range(n):
-        # The four stages as one loop over one call of the right-hand side: the same arithmetic
-        # in the same order as four written-out calls, a quarter of the code for numba to inline.
-        k1 = k2 = k3 = 0.0
-        s1 = s2 = s3 = 0.0
-        for stage in range(4):
-            step = 0.0 if stage == 0 else (h if stage == 3 else hh)
-            y1, y2, y3 = x1 + step * k1, x2 + step * k2, x3 + step * k3
-            k1, k2, k3 = _rhs_s(y1, y2, y3, x4, u, gain, ch_const, jammed, c, s)
-            s1, s2, s3 = _accumulate(stage, s1, s2, s3, k1, k2, k3)
-        x1, x2 = _end_stops(x1 + h6 * s1, x2 + h6 * s2, stop, jammed)
-        x3 = x3 + h6 * s3
+        x1, x2, x3 = rk4_step(x1, x2, x3, x4, h, hh, h6, stop, u, gain, ch_const, jammed, c, supply)
     return x1, x2, x3
+
+
+@njit(cache=True, inline="always")
+def rk4_step(x1, x2, x3, x4, h, hh, h6, stop, u, gain, ch_const, jammed, c, supply):
+    """One RK4 step of size ``h`` (``hh = h / 2``, ``h6 = h / 6``) and the end stops at ``stop``.
+
+    The one definition of the truth's step: :func:`rk4_steps` calls it for one trial and
+    :mod:`fddbench.plant.lanes` for each trial of a batch, so both give the same numbers.
+    """
+    # The four stages as one loop over one call of the right-hand side: the same arithmetic
+    # in the same order as four written-out calls, a quarter of the code for numba to inline.
+    k1 = k2 = k3 = 0.0
+    s1 = s2 = s3 = 0.0
+    for stage in range(4):
+        step = 0.0 if stage == 0 else (h if stage == 3 else hh)
+        y1, y2, y3 = x1 + step * k1, x2 + step * k2, x3 + step * k3
+        k1, k2, k3 = _rhs_s(y1, y2, y3, x4, u, gain, ch_const, jammed, c, supply)
+        s1, s2, s3 = _accumulate(stage, s1, s2, s3, k1, k2, k3)
+    x1, x2 = _end_stops(x1 + h6 * s1, x2 + h6 * s2, stop, jammed)
+    return x1, x2, x3 + h6 * s3
 
 
 @njit(cache=True, inline="always")
@@ -121,60 +125,16 @@ def _accumulate(stage, s1, s2, s3, k1, k2, k3):
 
 @njit(cache=True, inline="always")
 def _end_stops(x1, x2, stop, jammed):
-    if jammed:
-        x2 = 0.0
+    x2 = 0.0 if jammed else x2
     # Mechanical end stops at the deflection limit: an inelastic stop (a runaway or an open
     # loop drives the rod there; normal commands stay inside the stroke).
-    if x1 > stop:
-        x1 = stop
-        if x2 > 0.0:
-            x2 = 0.0
-    elif x1 < -stop:
-        x1 = -stop
-        if x2 < 0.0:
-            x2 = 0.0
-    return x1, x2
+    above = x1 > stop
+    below = x1 < -stop
+    x2 = 0.0 if (above and x2 > 0.0) or (below and x2 < 0.0) else x2
+    return (stop if above else (-stop if below else x1)), x2
 
 
-@njit(cache=True, inline="always")
-def rk4_steps_pair(a, b, n, h):
-    """:func:`rk4_steps` of two independent trials, stage by stage side by side.
-
-    ``a`` and ``b``: ``(x1, x2, x3, x4, u, mass, gain, ch_const, p, jammed, leak_factor,
-    supply)`` of each. Each trial's arithmetic is :func:`rk4_steps`' in the same order (the same
-    numbers bit for bit); interleaving the two dependency chains lets the processor overlap
-    them (the plant's step is bound by the latency of asin, sqrt and division): ~35 % less time
-    than two calls of :func:`simulate_closed_loop`.
-    """
-    x1, x2, x3, x4, u, mass, gain, ch, p, jam, leak, s = a
-    w1, w2, w3, w4, v, mass_b, gain_b, ch_b, p_b, jam_b, leak_b, s_b = b
-    c = _constants_l(p, mass, leak)
-    c_b = _constants_l(p_b, mass_b, leak_b)
-    hh = 0.5 * h
-    h6 = h / 6.0
-    stop = p[P_R] * _SIN_LIMIT
-    stop_b = p_b[P_R] * _SIN_LIMIT
-    for _ in range(n):
-        k1 = k2 = k3 = 0.0
-        s1 = s2 = s3 = 0.0
-        m1 = m2 = m3 = 0.0
-        t1 = t2 = t3 = 0.0
-        for stage in range(4):
-            step = 0.0 if stage == 0 else (h if stage == 3 else hh)
-            y1, y2, y3 = x1 + step * k1, x2 + step * k2, x3 + step * k3
-            z1, z2, z3 = w1 + step * m1, w2 + step * m2, w3 + step * m3
-            k1, k2, k3 = _rhs_s(y1, y2, y3, x4, u, gain, ch, jam, c, s)
-            m1, m2, m3 = _rhs_s(z1, z2, z3, w4, v, gain_b, ch_b, jam_b, c_b, s_b)
-            s1, s2, s3 = _accumulate(stage, s1, s2, s3, k1, k2, k3)
-            t1, t2, t3 = _accumulate(stage, t1, t2, t3, m1, m2, m3)
-        x1, x2 = _end_stops(x1 + h6 * s1, x2 + h6 * s2, stop, jam)
-        x3 = x3 + h6 * s3
-        w1, w2 = _end_stops(w1 + h6 * t1, w2 + h6 * t2, stop_b, jam_b)
-        w3 = w3 + h6 * t3
-    return x1, x2, x3, w1, w2, w3
-
-
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def simulate_closed_loop(
     x0, n_sub, h, x_cmd, noise, quant_step, K, connection, mass, u_offset, u_override, y_bias, jammed, gain,
     ch_const, p, leak_factor, supply, y_hold,
@@ -260,46 +220,6 @@ def sense_and_command(
         uk = -1.0
     ua[k] = uk
     return uk
-
-
-@njit(cache=True)
-def simulate_closed_loop_pair(
-    x0, n_sub, h, x_cmd, noise, quant_step, K, connection, mass, u_offset, u_override, y_bias, jammed, gain,
-    ch_const, p, leak_factor, supply, y_hold,
-):  # fmt: skip
-    """:func:`simulate_closed_loop` of two trials at once, the same numbers bit for bit.
-
-    Every per-trial argument gains a leading axis of 2 (``x0`` (2, 3), ``K`` (2,), ``p``
-    (2, n_params), the series (2, n)); ``n_sub``, ``h`` and ``quant_step`` are shared. The
-    substeps of the two run side by side (:func:`rk4_steps_pair`). Returns ``(X, y, u,
-    u_valve)`` with the same leading axis.
-    """
-    n = x_cmd.shape[1]
-    X = np.empty((2, n, 4))
-    y = np.empty((2, n))
-    u = np.empty((2, n))
-    ua = np.empty((2, n))
-    Xa, ya, u_a, ua_a = X[0], y[0], u[0], ua[0]
-    Xb, yb, u_b, ua_b = X[1], y[1], u[1], ua[1]
-    x1, x2, x3 = x0[0, 0], x0[0, 1], x0[0, 2]
-    w1, w2, w3 = x0[1, 0], x0[1, 1], x0[1, 2]
-    pa, pb = p[0], p[1]
-    for k in range(n):
-        x4 = connection[0, k]
-        w4 = connection[1, k]
-        uk = _sample(k, x1, x2, x3, x4, Xa, ya, u_a, ua_a, x_cmd[0], noise[0], quant_step, K[0], u_offset[0],
-                     u_override[0], y_bias[0], y_hold[0])  # fmt: skip
-        vk = _sample(k, w1, w2, w3, w4, Xb, yb, u_b, ua_b, x_cmd[1], noise[1], quant_step, K[1], u_offset[1],
-                     u_override[1], y_bias[1], y_hold[1])  # fmt: skip
-        x1, x2, x3, w1, w2, w3 = rk4_steps_pair(
-            (x1, x2, x3, x4, uk, mass[0, k], gain[0, k], ch_const[0, k], pa, jammed[0, k], leak_factor[0, k],
-             supply[0, k]),
-            (w1, w2, w3, w4, vk, mass[1, k], gain[1, k], ch_const[1, k], pb, jammed[1, k], leak_factor[1, k],
-             supply[1, k]),
-            n_sub,
-            h,
-        )  # fmt: skip
-    return X, y, u, ua
 
 
 @njit(cache=True)

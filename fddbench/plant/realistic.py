@@ -177,7 +177,7 @@ def _sample_r(k, s, x4, X, H, y, u, ua, x_cmd, noise, quant_step, K, u_offset, u
     )
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def simulate_realistic(
     x0, n_sub, h, x_cmd, noise, quant_step, K, connection, mass, u_offset, u_override, y_bias, jammed, gain,
     ch_const, p, leak_factor, supply, y_hold, tv,

@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from ..aot import kernel
+from ..defaults import LOCKSTEP_LANES
 from ..plant.aero import load_terms, rod_force
 from ..plant.realistic_reference import realistic_start
 from .faults import Effects
@@ -81,44 +83,94 @@ def simulate(scenario: Scenario | str, run: int = 0, seed: int = 0, *, spec: Run
     return _finish(setup, kernel_fn(*setup.kernel_args))
 
 
-def simulate_pair(scenario: Scenario | str, runs: tuple[int, int], seed: int = 0) -> tuple[Trial, Trial]:
-    """Two runs of one scenario: the same trials as two :func:`simulate` calls, bit for bit.
+def simulate_batch(
+    items: Sequence[tuple[Scenario, int, int]], lockstep: bool = True
+) -> list[Trial | Exception]:
+    """Several runs, of one scenario or of several: the trials :func:`simulate` gives, bit for bit.
 
-    Their plants are integrated side by side in one compiled loop
-    (:func:`fddbench.plant.kernels.simulate_closed_loop_pair`), which takes ~35 % less time than
-    two: the truth plant's step is bound by the latency of its asin, square roots and
-    divisions, and the two trials' chains overlap. Campaigns simulate their runs in pairs.
+    The matched-truth runs are integrated in lockstep, up to :data:`~fddbench.defaults.LOCKSTEP_LANES`
+    at a time, one per SIMD lane (:func:`fddbench.plant.lanes.simulate_closed_loop_lanes`):
+    about a third of the plant's time of one run after another. Runs of different lengths
+    share a batch (the shorter ones padded); runs of different substep counts do not. A run
+    whose simulation fails gets its exception in its place; its batch-mates are unaffected.
 
     Parameters
     ----------
-    scenario : Scenario or str
-        A loaded scenario, a built-in id or a TOML path.
-    runs : tuple of int
-        The two run indices (any two, equal ones included).
-    seed : int
-        Master seed.
+    items : sequence of (Scenario, int, int)
+        Each run's scenario, run index and master seed.
+    lockstep : bool
+        False integrates each run alone (the benchmarks' comparison; the same trials).
 
     Returns
     -------
-    tuple of Trial
-        The trials of ``runs[0]`` and ``runs[1]``.
+    list of Trial or Exception
+        In the order of ``items``.
     """
-    if not isinstance(scenario, Scenario):
-        scenario = load_scenario(scenario)
-    a, b = (_prepare(scenario, r, seed, None) for r in runs)
-    if a.realistic:
-        # No side-by-side kernel here: the eight-state step already keeps the processor busy,
-        # and an interleaved pair was slower than two calls (28 vs 25 ms per trial, measured).
-        return _finish(a, simulate_realistic(*a.kernel_args)), _finish(b, simulate_realistic(*b.kernel_args))
-    args = []
-    for i, (va, vb) in enumerate(zip(a.kernel_args, b.kernel_args, strict=True)):
-        if i in _SHARED_KERNEL_ARGS:
-            args.append(va)
+    out: list[Trial | Exception] = [RuntimeError("not simulated")] * len(items)
+    setups: dict[int, _Setup] = {}
+    for i, (scenario, run, seed) in enumerate(items):
+        try:
+            setups[i] = _prepare(scenario, run, seed, None)
+        except Exception as exc:  # a broken scenario must not stop its batch-mates
+            out[i] = exc
+    groups: dict[int, list[int]] = {}
+    for i, setup in setups.items():
+        if lockstep and not setup.realistic:
+            groups.setdefault(setup.kernel_args[1], []).append(i)
         else:
-            # np.array of two same-shaped arrays is np.stack of them, at a third of its cost.
-            args.append(np.array([va, vb]) if isinstance(va, np.ndarray) else np.array([va, vb], dtype=float))
-    out = simulate_closed_loop_pair(*args)
-    return _finish(a, tuple(o[0] for o in out)), _finish(b, tuple(o[1] for o in out))
+            out[i] = _alone(setup)
+    for members in groups.values():
+        for start in range(0, len(members), LOCKSTEP_LANES):
+            batch = members[start : start + LOCKSTEP_LANES]
+            if len(batch) == 1:
+                out[batch[0]] = _alone(setups[batch[0]])
+                continue
+            results = _lockstep([setups[i] for i in batch])
+            for i, result in zip(batch, results, strict=True):
+                out[i] = result
+    return out
+
+
+def _alone(setup: _Setup) -> Trial | Exception:
+    try:
+        kernel_fn = simulate_realistic if setup.realistic else simulate_closed_loop
+        return _finish(setup, kernel_fn(*setup.kernel_args))
+    except Exception as exc:
+        return exc
+
+
+def _lockstep(setups: list[_Setup]) -> list[Trial | Exception]:
+    """The matched-truth trials of ``setups`` (one substep count) from one lockstep call."""
+    n_max = max(s.kernel_args[3].size for s in setups)
+    args: list[Any] = []
+    for i, values in enumerate(zip(*(s.kernel_args for s in setups), strict=True)):
+        if i == 1:  # the substeps per sample: the batch's common loop count
+            args.append(values[0])
+        elif i in _PER_SAMPLE_ARGS:
+            args.append(np.array([_padded(v, n_max) for v in values]))
+        else:
+            args.append(np.array(values, dtype=float))
+    out = simulate_closed_loop_lanes(*args)
+    results: list[Trial | Exception] = []
+    for j, setup in enumerate(setups):
+        n = setup.kernel_args[3].size
+        try:
+            results.append(_finish(setup, tuple(o[j, :n] for o in out)))
+        except Exception as exc:
+            results.append(exc)
+    return results
+
+
+#: Positions of the closed-loop kernel's arguments that are series, one value per sample.
+_PER_SAMPLE_ARGS = frozenset((3, 4, 7, 8, 9, 10, 11, 12, 13, 14, 16, 17, 18))
+
+
+def _padded(series: np.ndarray, n: int) -> np.ndarray:
+    # A shorter run continues on its last sample's inputs: finite values its lane can step on,
+    # and what a lane computes after its own end is never read.
+    if series.size == n:
+        return series
+    return np.concatenate([series, np.repeat(series[-1:], n - series.size)])
 
 
 def simulate_realistic(*args: Any) -> tuple[np.ndarray, ...]:
@@ -126,14 +178,9 @@ def simulate_realistic(*args: Any) -> tuple[np.ndarray, ...]:
     return kernel("simulate_realistic")(*args)
 
 
-def simulate_closed_loop_pair(*args: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """:func:`fddbench.plant.kernels.simulate_closed_loop_pair`, compiled ahead of time if installed."""
-    return kernel("simulate_closed_loop_pair")(*args)
-
-
-#: Arguments of the closed-loop kernel that are the scenario's, not the run's: substeps,
-#: integrator step and quantisation step (the pair kernel takes them once).
-_SHARED_KERNEL_ARGS = (1, 2, 5)
+def simulate_closed_loop_lanes(*args: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`fddbench.plant.lanes.simulate_closed_loop_lanes`, compiled ahead of time if installed."""
+    return kernel("simulate_closed_loop_lanes")(*args)
 
 
 @dataclass
@@ -231,9 +278,22 @@ def _prepare(scenario: Scenario, run: int, seed: int, spec: RunSpec | None) -> _
     return _Setup(scenario, run, seed, spec, *series, kernel_args, realistic)
 
 
+def _check_finite(X: np.ndarray, t: np.ndarray) -> None:
+    # The plant kernels run with numpy's error model (a division by zero gives inf, no test
+    # and branch per division in the vectorised loop): a non-finite truth fails here instead.
+    finite = np.isfinite(X).all(axis=1)
+    if not finite.all():
+        k = int(np.argmin(finite))
+        raise FloatingPointError(
+            f"the truth's state is not finite from t = {t[k]:.4g} s on (a division by zero or an "
+            "overflow in the plant: check the scenario's plant parameters)"
+        )
+
+
 def _finish(setup: _Setup, out: tuple[np.ndarray, ...]) -> Trial:
     X, y, u, u_valve = out[:4]
     hidden = out[4] if setup.realistic else None
+    _check_finite(X if hidden is None else np.hstack([X, hidden]), setup.t)
     scenario, spec, run, seed = setup.scenario, setup.spec, setup.run, setup.seed
     n, Ts = scenario.n_samples, scenario.sample_period_s
     act, aero = spec.plant.actuator, spec.plant.aero

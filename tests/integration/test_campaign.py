@@ -42,7 +42,7 @@ def test_rows_do_not_depend_on_jobs_and_match_the_files(tmp_path: Path) -> None:
         and manifest["fddbench_schema_version"] == SCHEMA_VERSION == 7
     )
     assert {c["label"] for c in manifest["contenders"]} == {"ekf", "aekf"}
-    assert set(manifest["kernels"]) == {"_aot_filters", "_aot_plant"}
+    assert set(manifest["kernels"]) == {"_aot_filters", "_aot_truth", "_aot_plant"}
     assert manifest["scenarios"][0]["text"].startswith('id = "addsafe-disconnection"')
     summary = pd.read_csv(tmp_path / "p" / "summary.csv")
     assert len(summary) == 4 and {"detection_rate_lo", "false_alarm_rate_hi", "delay_median_s"} <= set(
@@ -50,16 +50,17 @@ def test_rows_do_not_depend_on_jobs_and_match_the_files(tmp_path: Path) -> None:
     )
 
 
-def test_runs_simulated_in_pairs_give_the_rows_of_runs_alone(monkeypatch) -> None:
-    # Campaigns pair consecutive runs of a scenario in one plant integration (execute_tasks).
-    paired = run_campaign(["ekf", "aekf"], scenarios=["addsafe-disconnection"], runs=3, seed=5, jobs=1)
-    singles = executors._units
-    monkeypatch.setattr(executors, "_units", lambda tasks, pair=True: singles(tasks, pair=False))
-    alone = run_campaign(["ekf", "aekf"], scenarios=["addsafe-disconnection"], runs=3, seed=5, jobs=1)
-    _same_rows(paired.runs, alone.runs)
+def test_runs_simulated_in_lockstep_give_the_rows_of_runs_alone(monkeypatch) -> None:
+    # Campaigns integrate a unit's runs in lockstep (execute_tasks); units of one run do not.
+    scenarios = ["addsafe-disconnection-matched", "addsafe-runaway"]
+    batched = run_campaign(["ekf", "aekf"], scenarios=scenarios, runs=3, seed=5, jobs=1)
+    units = executors._units
+    monkeypatch.setattr(executors, "_units", lambda tasks, workers=1: units(tasks, workers, lanes=1))
+    alone = run_campaign(["ekf", "aekf"], scenarios=scenarios, runs=3, seed=5, jobs=1)
+    _same_rows(batched.runs, alone.runs)
 
 
-def test_a_run_that_fails_to_simulate_does_not_fail_its_partner(monkeypatch) -> None:
+def test_a_run_that_fails_to_simulate_does_not_fail_its_batch_mates(monkeypatch) -> None:
     sc = load_scenario("addsafe-nominal")
     tasks = [campaign.Task(campaign.ScenarioRef.of(sc), run, 1, (Contender("ekf"),)) for run in (0, 1)]
     real = execute.simulate
@@ -69,11 +70,11 @@ def test_a_run_that_fails_to_simulate_does_not_fail_its_partner(monkeypatch) -> 
             raise ZeroDivisionError("made up")
         return real(scenario, run=run, seed=seed)
 
-    def simulate_pair(*args, **kwargs):
+    def simulate_batch(*args, **kwargs):
         raise ZeroDivisionError("made up")
 
     monkeypatch.setattr(execute, "simulate", simulate)
-    monkeypatch.setattr(execute, "simulate_pair", simulate_pair)
+    monkeypatch.setattr(execute, "simulate_batch", simulate_batch)
     first, second = campaign.execute_tasks(tasks)
     assert [r["status"] for r in first] == ["ok"]
     assert [r["status"] for r in second] == ["error"] and "made up" in second[0]["message"]
@@ -106,21 +107,18 @@ def test_a_worker_that_dies_loses_no_run(tmp_path: Path, monkeypatch) -> None:
     hit = run_campaign(["ekf"], scenarios=["addsafe-nominal"], runs=80, seed=2, jobs=2)
     assert marker.exists() and set(hit.runs["status"]) == {"ok"}
     _same_rows(clean.runs, hit.runs)
-    assert max(len(b) for b in batches[0]) > 1 and all(len(b) == 1 for b in batches[1])
+    # Before: units of several runs; after the death, each run alone, one per message.
+    assert all(len(b) == 1 for b in batches[1])
 
 
-def test_work_units_pair_consecutive_runs_of_one_scenario_and_seed() -> None:
+def test_work_units_are_lockstep_batches_that_keep_every_worker_busy() -> None:
     a, b = (campaign.ScenarioRef.of(load_scenario(s)) for s in ("addsafe-nominal", "addsafe-disconnection"))
-    tasks = [campaign.Task(ref, run, seed, ()) for ref, run, seed in
-             [(a, 0, 1), (a, 1, 1), (a, 2, 1), (b, 0, 1), (b, 1, 1), (b, 2, 2)]]  # fmt: skip
-    units = executors._units(tasks)
-    assert [[(t.scenario.id, t.run) for t in u] for u in units] == [
-        [("addsafe-nominal", 0), ("addsafe-nominal", 1)],
-        [("addsafe-nominal", 2)],
-        [("addsafe-disconnection", 0), ("addsafe-disconnection", 1)],
-        [("addsafe-disconnection", 2)],
-    ]
-    assert [len(u) for u in executors._units(tasks, pair=False)] == [1] * 6
+    tasks = [campaign.Task(ref, run, 1, ()) for ref in (a, b) for run in range(10)]
+    assert [len(u) for u in executors._units(tasks)] == [8, 8, 4]
+    assert [t.run for t in executors._units(tasks)[1]] == [8, 9, 0, 1, 2, 3, 4, 5]  # across scenarios
+    assert [len(u) for u in executors._units(tasks, workers=4)] == [5, 5, 5, 5]
+    assert [len(u) for u in executors._units(tasks[:3], workers=8)] == [1, 1, 1]
+    assert [len(u) for u in executors._units(tasks, lanes=1)] == [1] * 20
 
 
 def test_out_folder_rules(tmp_path: Path) -> None:

@@ -135,12 +135,14 @@ def test_compiled_plant_is_the_jit_bit_for_bit(scenario: str, monkeypatch) -> No
     simulate(sc, run=0, seed=2)
     (args,) = seen
     _same(compiled(*args), jit(*args))
-    pair_compiled, pair_jit = _pair("simulate_closed_loop_pair")
-    pairs: list[tuple] = []
-    monkeypatch.setattr(sim_module, "simulate_closed_loop_pair", lambda *a: pairs.append(a) or pair_jit(*a))
-    sim_module.simulate_pair(sc, (3, 4), seed=2)
-    (args,) = pairs
-    _same(pair_compiled(*args), pair_jit(*args))
+    lanes_compiled, lanes_jit = _pair("simulate_closed_loop_lanes")
+    batches: list[tuple] = []
+    monkeypatch.setattr(
+        sim_module, "simulate_closed_loop_lanes", lambda *a: batches.append(a) or lanes_jit(*a)
+    )
+    sim_module.simulate_batch([(sc, r, 2) for r in (3, 4, 0, 9, 1)])
+    (args,) = batches
+    _same(lanes_compiled(*args), lanes_jit(*args))
     x = np.random.default_rng(1).standard_normal(500)
     for delay in (0, 1):
         _same((rec_compiled(0.9, 0.1, x, 0.3, delay),), (rec_jit(0.9, 0.1, x, 0.3, delay),))
@@ -156,15 +158,16 @@ def test_compiled_realistic_plant_is_the_jit_bit_for_bit(scenario: str, monkeypa
     compiled, jit = _pair("simulate_realistic")
     seen: list[tuple] = []
     monkeypatch.setattr(sim_module, "simulate_realistic", lambda *a: seen.append(a) or jit(*a))
-    sim_module.simulate_pair(load_scenario(scenario), (0, 5), seed=2)
+    sim_module.simulate_batch([(load_scenario(scenario), r, 2) for r in (0, 5)])
     assert len(seen) == 2
     for args in seen:
         _same(compiled(*args), jit(*args))
 
 
 @needs_build
-def test_a_plant_division_by_zero_still_raises_in_the_compiled_copy() -> None:
-    # The truth simulation keeps Python's error model: mass zero must fail loudly, as in the JIT.
+def test_a_plant_division_by_zero_is_a_non_finite_state_in_the_compiled_copy() -> None:
+    # The truth kernels run with numpy's error model, compiled and JIT alike: mass zero gives a
+    # non-finite state (which the simulation refuses: test_lockstep), not an exception.
     compiled, jit = _pair("simulate_closed_loop")
     sc = load_scenario("addsafe-disconnection-matched")
     seen: list[tuple] = []
@@ -178,9 +181,9 @@ def test_a_plant_division_by_zero_still_raises_in_the_compiled_copy() -> None:
         mp.undo()
     args = list(seen[0])
     args[8] = np.zeros_like(args[8])  # mass
-    for fn in (compiled, jit):
-        with pytest.raises(ZeroDivisionError):
-            fn(*args)
+    X_compiled, X_jit = compiled(*args)[0], jit(*args)[0]
+    assert not np.isfinite(X_compiled[1:]).all()
+    np.testing.assert_array_equal(X_compiled, X_jit)
 
 
 def test_arguments_it_was_not_compiled_for_go_to_the_jit(monkeypatch) -> None:

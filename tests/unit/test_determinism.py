@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from fddbench import draw, load_scenario, simulate
-from fddbench.sim.simulate import simulate_pair
+from fddbench.sim.simulate import simulate_batch
 from fddbench.sim.streams import run_seed_sequence
 
 
@@ -51,11 +51,11 @@ def _arrays(trial) -> dict:
     ["addsafe-disconnection", "addsafe-nominal", "addsafe-jamming", "addsafe-runaway", "addsafe-sensor-stuck",
      "addsafe-pressure-loss", "addsafe-leakage", "addsafe-envelope"],
 )  # fmt: skip
-def test_a_pair_of_runs_simulated_together_are_the_runs_alone(scenario: str) -> None:
-    # Campaigns integrate two runs' plants side by side; each must be its own run bit for bit.
+def test_runs_simulated_together_are_the_runs_alone(scenario: str) -> None:
+    # Campaigns integrate a unit's runs in lockstep; each must be its own run bit for bit.
     sc = load_scenario(scenario)
-    for runs in ((0, 1), (6, 3)):
-        for trial, run in zip(simulate_pair(sc, runs, seed=11), runs, strict=True):
+    for runs in ((0, 1), (6, 3, 2)):
+        for trial, run in zip(simulate_batch([(sc, r, 11) for r in runs]), runs, strict=True):
             alone = _arrays(simulate(sc, run=run, seed=11))
             for key, value in _arrays(trial).items():
                 if isinstance(value, np.ndarray):

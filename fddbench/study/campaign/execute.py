@@ -23,7 +23,7 @@ from ...detect.sandbox import Outcome, TrialPayload, sandbox_for, trial_payload
 from ...detector import NominalModel
 from ...score.scoring import score_run
 from ...sim.scenario import Scenario, parse_scenario
-from ...sim.simulate import simulate, simulate_pair
+from ...sim.simulate import simulate, simulate_batch
 from .contenders import Contender
 
 
@@ -113,36 +113,42 @@ def execute_task(task: Task) -> list[dict[str, Any]]:
 
 
 def execute_tasks(tasks: Sequence[Task]) -> list[list[dict[str, Any]]]:
-    """:func:`execute_task` of each task; two runs of one scenario share one plant integration.
+    """:func:`execute_task` of each task; their simulated runs are integrated in lockstep.
 
-    The pair's trials are the ones each run alone gives, bit for bit
-    (:func:`fddbench.sim.simulate.simulate_pair`); if the pair fails, each run is simulated
-    alone, so that a failing run's error is its own rows only.
+    The batch's trials are the ones each run alone gives, bit for bit
+    (:func:`fddbench.sim.simulate.simulate_batch`), and a run whose simulation fails has its
+    error as its own rows only.
 
     Parameters
     ----------
     tasks : sequence of Task
-        One task, or two (paired when they share scenario and seed).
+        A work unit: up to :data:`~fddbench.defaults.LOCKSTEP_LANES` tasks.
 
     Returns
     -------
     list of list of dict
         The rows of each task, in the order of ``tasks``.
     """
-    trials: list[Any] = []
-    if len(tasks) == 2 and _pairable(tasks[0], tasks[1]) and tasks[0].recording is None:
+    trials: list[Any] = [None] * len(tasks)
+    simulated: list[int] = []
+    for i, task in enumerate(tasks):
+        if task.recording is not None:
+            trials[i] = _simulate_task(task)
+        else:
+            simulated.append(i)
+    if simulated:
         try:
-            scenario = tasks[0].scenario.load()
-            trials = list(simulate_pair(scenario, (tasks[0].run, tasks[1].run), tasks[0].seed))
-        except Exception:  # one of them is broken: find which, alone
-            trials = []
-    if not trials:
-        trials = [_simulate_task(t) for t in tasks]
+            items = [(tasks[i].scenario.load(), tasks[i].run, tasks[i].seed) for i in simulated]
+            batch: list[Any] = list(simulate_batch(items, lockstep=LOCKSTEP))
+        except Exception:  # a scenario that does not load: find which, alone
+            batch = [_simulate_task(tasks[i]) for i in simulated]
+        for i, trial in zip(simulated, batch, strict=True):
+            trials[i] = trial
     return _score_tasks(tasks, trials)
 
 
-def _pairable(a: Task, b: Task) -> bool:
-    return a.scenario == b.scenario and a.seed == b.seed
+#: False integrates every run alone (``benchmarks/bench_campaign.py``'s comparison).
+LOCKSTEP = True
 
 
 def _simulate_task(task: Task) -> Any:

@@ -14,9 +14,10 @@ from concurrent.futures.process import BrokenProcessPool
 from multiprocessing import get_context
 from typing import Any
 
+from ...defaults import LOCKSTEP_LANES
 from ...detect.sandbox import watch_parent
 from ...errors import InputError
-from .execute import Task, _crashed_rows, _pairable, execute_tasks
+from .execute import Task, _crashed_rows, execute_tasks
 
 #: A campaign worker that dies (not a detector: those are sandboxed) is replaced this often.
 MAX_POOL_RESTARTS = 3
@@ -30,16 +31,14 @@ UNITS_PER_BATCH = 4
 SCHEDULER_TIMEOUT_S = 10
 
 
-def _units(tasks: Sequence[Task], pair: bool = True) -> list[tuple[Task, ...]]:
-    """The tasks in order, consecutive runs of one scenario and seed paired (see execute_tasks)."""
-    units: list[tuple[Task, ...]] = []
-    for t in tasks:
-        last = units[-1] if units else ()
-        if pair and len(last) == 1 and _pairable(last[0], t):
-            units[-1] = (last[0], t)
-        else:
-            units.append((t,))
-    return units
+def _units(tasks: Sequence[Task], workers: int = 1, lanes: int = LOCKSTEP_LANES) -> list[tuple[Task, ...]]:
+    """The tasks in order, in units of up to ``lanes`` consecutive ones (see execute_tasks).
+
+    A unit's runs are integrated in lockstep. A campaign too small to give every one of the
+    ``workers`` full units gets smaller ones, so that no worker is left idle.
+    """
+    size = max(1, min(lanes, len(tasks) // max(1, workers)))
+    return [tuple(tasks[i : i + size]) for i in range(0, len(tasks), size)]
 
 
 def execute_all(tasks: list[Task], jobs: int | None, scheduler: str | None) -> Iterable[list[dict[str, Any]]]:
@@ -65,9 +64,7 @@ def execute_all(tasks: list[Task], jobs: int | None, scheduler: str | None) -> I
         yield from _execute_dask(tasks, scheduler)
         return
     jobs = min(jobs or os.cpu_count() or 1, len(tasks))  # never more workers than tasks
-    # Pairs only when they still keep every worker busy: a small campaign on many cores runs
-    # faster one run per worker.
-    units = _units(tasks, pair=len(tasks) >= 2 * jobs)
+    units = _units(tasks, jobs)
     jobs = min(jobs, len(units))
     if jobs <= 1:
         for unit in units:
@@ -121,7 +118,7 @@ def execute_all(tasks: list[Task], jobs: int | None, scheduler: str | None) -> I
                     for t in unit:
                         yield _crashed_rows(t, "campaign worker process died repeatedly on this run")
                 return
-            # Alone from now on: a run that kills its worker must not take its partner with it.
+            # Alone from now on: a run that kills its worker must not take its batch-mates with it.
             singles = [(t,) for unit in pending.values() for t in unit]
             pending = dict(enumerate(singles))
 
@@ -224,7 +221,7 @@ def _execute_dask(tasks: list[Task], scheduler: str) -> Iterable[list[dict[str, 
         # as tasks finish: the scheduler and this process hold a bounded number of results.
         threads = max(1, sum(client.nthreads().values()))
         limit = IN_FLIGHT_PER_WORKER * threads
-        queue = iter(_units(tasks, pair=len(tasks) >= 2 * threads))
+        queue = iter(_units(tasks, threads))
         index: dict[Any, tuple[Task, ...]] = {}
 
         def submit() -> Any:
