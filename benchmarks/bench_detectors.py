@@ -32,7 +32,7 @@ def bench_substeps(n: int = 200_000) -> float:
     p = sc.plant.vector()
     x = np.array([0.01, 0.02, 0.1, 1.0])
     P = np.eye(4) * 1e-6
-    scratch = [np.zeros((4, 4)) for _ in range(6)]
+    scratch = [np.zeros((4, 4)) for _ in range(2)]
     predict_covariance_step(x, P, 1e-3, 0.2, 75000.0, -0.12, p, sc.plant.actuator.M, 1, *scratch)
     x = np.array([0.01, 0.02, 0.1, 1.0])
     dt = best_of(

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 from fddbench.detector import Detector, DetectorOutput, NominalModel, Observations
@@ -11,6 +12,7 @@ from fddbench.estimation.filters import (
     QUnits,
     filter_tuning_problem,
     run_augmented_filter,
+    run_augmented_filters,
 )
 
 
@@ -62,6 +64,7 @@ class EKF(Detector):
     id = "ekf"
     summary = "EKF on the augmented 4-state actuator model; fault when x4_hat in [-eps, eps]"
     Tuning = EKFTuning
+    batches = True
 
     def adaptation(self, sample_period_s: float) -> AdaptiveSettings:
         """Adaptation settings for the kernel: none for the plain EKF."""
@@ -81,5 +84,24 @@ class EKF(Detector):
             epsilon=t.epsilon,
             persistence_s=t.persistence_s,
             adaptive=self.adaptation(model.sample_period_s),
+            implementation=t.implementation,
+        )
+
+    def run_batch(
+        self, observations: Sequence[Observations], models: Sequence[NominalModel]
+    ) -> list[DetectorOutput]:
+        """Filter several trials in lockstep; each output is :meth:`run`'s, bit for bit."""
+        t = self.tuning
+        return run_augmented_filters(
+            observations,
+            models,
+            q=t.q,
+            q_units=t.q_units,
+            r_scale=t.r_scale,
+            p0=t.p0,
+            substeps=t.substeps,
+            epsilon=t.epsilon,
+            persistence_s=t.persistence_s,
+            adaptive=[self.adaptation(m.sample_period_s) for m in models],
             implementation=t.implementation,
         )

@@ -48,6 +48,8 @@ SOURCES = (
     "plant/params.py",
     "sim/kernels.py",
     "estimation/kernels.py",
+    "estimation/lanes.py",
+    "defaults.py",
     "estimation/unscented.py",
     "estimation/bounds.py",
     "score/kernels.py",
@@ -58,6 +60,7 @@ SOURCES = (
 _KINDS: dict[str, str] = {
     "a1": "f8[::1]",
     "a2": "f8[:,::1]",
+    "a3": "f8[:,:,::1]",
     "m1": "b1[::1]",
     "m2": "b1[:,::1]",
     "l1": "i8[::1]",
@@ -69,6 +72,7 @@ _KINDS: dict[str, str] = {
 _ARRAY_KINDS = {
     "a1": (np.dtype(np.float64), 1),
     "a2": (np.dtype(np.float64), 2),
+    "a3": (np.dtype(np.float64), 3),
     "m1": (np.dtype(np.bool_), 1),
     "m2": (np.dtype(np.bool_), 2),
     "l1": (np.dtype(np.int64), 1),
@@ -92,6 +96,7 @@ class Export:
 
 
 _FILTER_ARGS = "a1 a1 a1 a1 a1 f f i a1 f a1 a2 b i f f f f f i i b i i"
+_FILTER_LANES_ARGS = "a2 a2 a2 a2 a2 a1 a1 i a2 a1 a2 a3 b i f f f f f i i b i i"
 _PLANT_ARGS = "a1 i f a1 a1 f f a1 a1 a1 a1 a1 m1 a1 a1 a1 a1 a1 m1"
 _LANES_ARGS = "a2 i a1 a2 a2 a1 a1 a2 a2 a2 a2 a2 m2 a2 a2 a2 a2 a2 m2"
 _REALISTIC_ARGS = _PLANT_ARGS + " a1"
@@ -105,9 +110,15 @@ EXTENSIONS: dict[str, tuple[str, tuple[Export, ...]]] = {
         (
             Export(
                 "run_filter",
-                "fddbench.estimation.kernels:run_filter",
+                "fddbench.estimation.lanes:run_filter",
                 tuple(_FILTER_ARGS.split()),
                 "Tuple((f8[:,::1], f8[:,::1], f8[::1], f8[::1], f8[::1], f8[::1], f8[::1]))",
+            ),
+            Export(
+                "run_filter_lanes",
+                "fddbench.estimation.lanes:run_filter_lanes",
+                tuple(_FILTER_LANES_ARGS.split()),
+                "Tuple((f8[:,:,::1], f8[:,:,::1], f8[:,::1], f8[:,::1], f8[:,::1], f8[:,::1], f8[:,::1]))",
             ),
             Export(
                 "run_ukf",
@@ -263,8 +274,9 @@ def kernel(name: str) -> Callable[..., Any]:
     Parameters
     ----------
     name : str
-        ``run_filter``, ``run_ukf``, ``simulate_closed_loop``, ``simulate_closed_loop_lanes``,
-        ``simulate_realistic``, ``first_order_recursion``, ``spawned_seed_words`` or ``score_counts``.
+        ``run_filter``, ``run_filter_lanes``, ``run_ukf``, ``simulate_closed_loop``,
+        ``simulate_closed_loop_lanes``, ``simulate_realistic``, ``first_order_recursion``,
+        ``spawned_seed_words`` or ``score_counts``.
 
     Returns
     -------

@@ -267,6 +267,20 @@ def persistent(condition: np.ndarray, samples: int) -> np.ndarray:
 # Base classes
 
 
+def runs_batches(cls: type) -> bool:
+    """Whether the harness sends detector class ``cls`` batches: it sets ``batches`` and its
+    ``run_batch`` is defined where its ``run`` is or in a subclass of that (so that a plugin
+    deriving from ``ekf`` with its own ``run`` is never run through ``ekf``'s ``run_batch``)."""
+    if not getattr(cls, "batches", False):
+        return False
+    mro = inspect.getmro(cls)
+
+    def owner(name: str) -> int:
+        return next((i for i, c in enumerate(mro) if name in vars(c)), len(mro))
+
+    return owner("run_batch") <= owner("run")
+
+
 class Detector(ABC):
     """Base class of detectors. Subclasses set ``id``, ``summary``, ``Tuning`` and ``run``.
 
@@ -281,6 +295,9 @@ class Detector(ABC):
     #: True for a detector that learns from fault-free training trials before it runs
     #: (:meth:`fit`); the harness then fits it once per campaign, in its sandbox.
     learns: ClassVar[bool] = False
+    #: True for a detector whose :meth:`run_batch` runs several trials together (the built-in
+    #: filters, in lockstep); the harness then sends it a work unit's trials in one batch.
+    batches: ClassVar[bool] = False
 
     def __init_subclass__(cls, **kwargs: Any) -> None:
         super().__init_subclass__(**kwargs)
@@ -307,6 +324,32 @@ class Detector(ABC):
     @abstractmethod
     def run(self, observations: Observations, model: NominalModel) -> DetectorOutput:
         """Process a whole trial; causal."""
+
+    def run_batch(
+        self, observations: Sequence[Observations], models: Sequence[NominalModel]
+    ) -> list[DetectorOutput]:
+        """Process several independent trials; each output must be what :meth:`run` gives.
+
+        The default runs them one after another. A detector that can do better (the built-in
+        filters step up to 8 trials in lockstep, one per SIMD lane) overrides it and sets
+        ``batches = True``; the harness then sends it batches, and runs each trial of a batch
+        alone when ``run_batch`` raises, so that a failing trial's error is its own. A subclass
+        that overrides ``run`` but not ``run_batch`` gets no batches (:func:`runs_batches`):
+        the inherited ``run_batch`` would bypass its ``run``.
+
+        Parameters
+        ----------
+        observations : sequence of Observations
+            One per trial; they may differ in length and in scenario.
+        models : sequence of NominalModel
+            The nominal model of each.
+
+        Returns
+        -------
+        list of DetectorOutput
+            One per trial, in order.
+        """
+        return [self.run(o, m) for o, m in zip(observations, models, strict=True)]
 
     def fit(self, observations: Sequence[Observations], models: Sequence[NominalModel]) -> None:
         """Learn from fault-free training trials (only called when ``learns`` is True).

@@ -29,8 +29,9 @@ from typing import Any
 
 import numpy as np
 
-#: Trials queued at once in one child: slots per sandbox.
-SLOTS = 4
+#: Trials queued at once in one child: slots per sandbox (a work unit's lockstep batch,
+#: :data:`fddbench.defaults.LOCKSTEP_LANES`; the file's pages are touched only when used).
+SLOTS = 8
 #: Largest block of a trial's arrays in a slot [bytes] (50 000 samples of 10 arrays); a larger
 #: trial goes through the socket as before. Only the pages written take memory.
 SLOT_BYTES = 4 << 20

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import typing
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, Literal
 
@@ -131,8 +132,111 @@ def run_augmented_filter(
     last finite value, and the trace ``diverged`` (1.0 from that sample) says where (for
     detectors that treat a blow-up as a fault).
     """
-    a = adaptive
-    args = (
+    args = _kernel_args(obs, model, q, q_units, r_scale, p0, substeps, adaptive)
+    # Imported here: constructing or listing a detector must not load numba (nor does the
+    # ahead-of-time compiled copy of the kernel, fddbench.aot).
+    if implementation == "compiled":
+        from ..aot import kernel
+
+        fn = kernel("run_filter")
+    else:
+        from .reference import filter_reference
+
+        fn = filter_reference
+    try:
+        out = fn(*args)
+    except ArithmeticError:  # the reference's Python floats raise; the kernel gives inf / nan
+        out = _longest_finite_prefix(fn, args)
+    return _filter_output(out, model, epsilon, persistence_s, adaptive.enabled, allow_divergence)
+
+
+def run_augmented_filters(
+    observations: Sequence[Observations],
+    models: Sequence[NominalModel],
+    *,
+    q: tuple[float, ...],
+    q_units: QUnits = "si",
+    r_scale: float,
+    p0: tuple[float, ...],
+    substeps: int,
+    epsilon: float,
+    persistence_s: float,
+    adaptive: Sequence[AdaptiveSettings],
+    implementation: Implementation = "compiled",
+    allow_divergence: bool = False,
+) -> list[DetectorOutput]:
+    """:func:`run_augmented_filter` of several trials, filtered in lockstep.
+
+    Trials with the same adaptation settings (``adaptive``, one per trial: they depend on the
+    sample period) go through :func:`fddbench.estimation.lanes.run_filter_lanes` up to
+    :data:`~fddbench.defaults.LOCKSTEP_LANES` at a time, one per SIMD lane; trials of
+    different lengths share a call. Each output is the one the trial gives alone, bit for bit.
+    The ``reference`` implementation filters one trial after another.
+    """
+    settings = dict(q=q, q_units=q_units, r_scale=r_scale, p0=p0, substeps=substeps, epsilon=epsilon,
+                    persistence_s=persistence_s, implementation=implementation,
+                    allow_divergence=allow_divergence)  # fmt: skip
+    if implementation != "compiled":
+        return [
+            run_augmented_filter(o, m, adaptive=a, **settings)  # type: ignore[arg-type]
+            for o, m, a in zip(observations, models, adaptive, strict=True)
+        ]
+    from ..aot import kernel
+    from ..defaults import LOCKSTEP_LANES
+
+    groups: dict[AdaptiveSettings, list[int]] = {}
+    for i, a in enumerate(adaptive):
+        groups.setdefault(a, []).append(i)
+    outputs: list[DetectorOutput | None] = [None] * len(observations)
+    for a, members in groups.items():
+        for start in range(0, len(members), LOCKSTEP_LANES):
+            batch = members[start : start + LOCKSTEP_LANES]
+            per = [
+                _kernel_args(observations[i], models[i], q, q_units, r_scale, p0, substeps, a) for i in batch
+            ]
+            out = kernel("run_filter_lanes")(*_stacked(per))
+            for lane, i in enumerate(batch):
+                own = tuple(np.ascontiguousarray(o[lane, : len(per[lane][0])]) for o in out)
+                outputs[i] = _filter_output(
+                    own, models[i], epsilon, persistence_s, a.enabled, allow_divergence
+                )
+    return [o for o in outputs if o is not None]
+
+
+def _stacked(per: list[tuple[Any, ...]]) -> list[Any]:
+    """The lockstep kernel's arguments from the one-trial kernel's of each trial."""
+    n_max = max(len(args[0]) for args in per)
+    lanes = [
+        np.array([_padded(args[i], n_max) if i < 4 else args[i] for args in per]) for i in _PER_TRIAL_ARGS
+    ]
+    return [*lanes[:7], per[0][7], *lanes[7:], *per[0][12:]]
+
+
+#: Positions of the kernel's per-trial arguments (the series first), in the lockstep
+#: kernel's order: y, u, gain, ch, p, mass, Ts, q, R, x0, P0 (n_sub and the A-EKF's settings,
+#: positions 7 and 12 on, are the batch's).
+_PER_TRIAL_ARGS = (0, 1, 2, 3, 4, 5, 6, 8, 9, 10, 11)
+
+
+def _padded(series: np.ndarray, n: int) -> np.ndarray:
+    # A shorter trial continues on its last sample: finite inputs for its lane, never read.
+    if series.size == n:
+        return series
+    return np.concatenate([series, np.repeat(series[-1:], n - series.size)])
+
+
+def _kernel_args(
+    obs: Observations,
+    model: NominalModel,
+    q: tuple[float, ...],
+    q_units: QUnits,
+    r_scale: float,
+    p0: tuple[float, ...],
+    substeps: int,
+    a: AdaptiveSettings,
+) -> tuple[Any, ...]:
+    """The filter kernel's arguments for one trial (:func:`fddbench.estimation.lanes.run_filter`)."""
+    return (
         np.ascontiguousarray(obs.y, dtype=float),
         np.ascontiguousarray(obs.u, dtype=float),
         np.ascontiguousarray(model.gain, dtype=float),
@@ -158,20 +262,18 @@ def run_augmented_filter(
         a.prediction_substeps,
         a.prediction_restart,
     )
-    # Imported here: constructing or listing a detector must not load numba (nor does the
-    # ahead-of-time compiled copy of the kernel, fddbench.aot).
-    if implementation == "compiled":
-        from ..aot import kernel
 
-        fn = kernel("run_filter")
-    else:
-        from .reference import filter_reference
 
-        fn = filter_reference
-    try:
-        X, Pd, innov, S, theta, I_raw, I_cmp = fn(*args)
-    except ArithmeticError:  # the reference's Python floats raise; the kernel gives inf / nan
-        X, Pd, innov, S, theta, I_raw, I_cmp = _longest_finite_prefix(fn, args)
+def _filter_output(
+    out: tuple[np.ndarray, ...],
+    model: NominalModel,
+    epsilon: float,
+    persistence_s: float,
+    adaptive: bool,
+    allow_divergence: bool,
+) -> DetectorOutput:
+    """The detector's output from the kernel's (see :func:`run_augmented_filter`)."""
+    X, Pd, innov, S, theta, I_raw, I_cmp = out
     bad = ~(np.isfinite(X).all(axis=1) & np.isfinite(Pd).all(axis=1) & np.isfinite(innov) & np.isfinite(S))
     diverged = np.zeros(X.shape[0])
     if bad.any():
@@ -194,7 +296,7 @@ def run_augmented_filter(
     }
     if allow_divergence:
         traces["diverged"] = diverged
-    if a.enabled:
+    if adaptive:
         traces.update({"theta": theta, "innovation_integral": I_raw, "innovation_statistic": I_cmp})
     return DetectorOutput(
         alarm=alarm,

@@ -1,7 +1,9 @@
-"""Compiled EKF / A-EKF loop on the augmented actuator model (numba, explicit small loops).
+"""Compiled pieces of the EKF / A-EKF on the augmented actuator model (numba, explicit code).
 
-:func:`run_filter` is the compiled twin of :func:`.reference.filter_reference`; see there for
-the definition. Matrices are 4 x 4 arrays allocated once per trial and updated in place.
+The filter itself, :func:`.lanes.run_filter` (the compiled twin of
+:func:`.reference.filter_reference`, see there for the definition), runs one trial or several
+in lockstep; these are its substep (:func:`_substep`, branch-free, on tuples), its per-sample
+steps on 4 x 4 arrays updated in place, and the plugins' helpers.
 
 The kernels use numba's ``error_model="numpy"``: a division by zero gives inf or nan instead
 of raising, which spares a test and branch per division (6-7 % of the EKF's time). The filters
@@ -22,12 +24,14 @@ from .bounds import X3_MAX, X4_MAX, X4_MIN
 
 
 @njit(cache=True, inline="always")
-def _jacobian(x1, x2, x3, x4, u, gain, ch, c, F):
-    """Fill ``F`` with the Jacobian at x and return the derivative there (RK4's first stage).
+def _jacobian_t(x1, x2, x3, x4, u, gain, ch, c):
+    """The derivative at x (RK4's first stage) and rows 0-2 of the Jacobian, row by row (row 3
+    is zero: x4 has no dynamics), as ``((d1, d2, d3), F)`` with ``F`` a 12-tuple.
 
     The two share the deflection, the valve's square root and the compressibility: one asin,
     two square roots and a division fewer per filter substep. The derivative is written as in
     :func:`fddbench.plant.kernels._rhs_s`, term for term, so it is that function's value.
+    Branch-free (selects): the lockstep filters (:mod:`.lanes`) run it one trial per lane.
     """
     stall, inv_m, b, v_max, comp_num, vm2, ap2, leak, inv_r, chd = c
     s, delta, cosd = deflection(x1, inv_r)
@@ -38,30 +42,89 @@ def _jacobian(x1, x2, x3, x4, u, gain, ch, c, F):
     dcomp = comp_num * 2.0 * ap2 * x1 / (den * den)
     sgn = 1.0 if u > 0.0 else (-1.0 if u < 0.0 else 0.0)
     arg0 = 1.0 - sgn * x3
-    arg = arg0
-    if arg < 1e-12:
-        arg = 1e-12
-    sq = math.sqrt(arg)
+    sq = math.sqrt(1e-12 if arg0 < 1e-12 else arg0)
     bracket = v_max * sq * u - leak * x3 - x2
     dflow = v_max * u * (-sgn) / (2.0 * sq)
-    for i in range(4):
-        for j in range(4):
-            F[i, j] = 0.0
-    F[0, 1] = 1.0
-    F[1, 0] = x4 * dforce * inv_m
-    F[1, 1] = -b * inv_m
-    F[1, 2] = stall * inv_m
-    F[1, 3] = force * inv_m
-    F[2, 0] = dcomp * bracket
-    F[2, 1] = -comp
-    F[2, 2] = comp * (dflow - leak)
+    F = (
+        0.0, 1.0, 0.0, 0.0,
+        x4 * dforce * inv_m, -b * inv_m, stall * inv_m, force * inv_m,
+        dcomp * bracket, -comp, comp * (dflow - leak), 0.0,
+    )  # fmt: skip
     # The right-hand side at x: the Jacobian's clip of the valve argument (1e-12) is the
     # right-hand side's (0) wherever the argument is at least 1e-12.
     accel = (stall * x3 - b * x2 + x4 * gain * (ch + chd * delta) / cosd) * inv_m
-    if arg0 < 1e-12:
-        flow = v_max * math.sqrt(max(arg0, 0.0)) * u
-        bracket = flow - leak * x3 - x2
-    return x2, accel, comp * bracket
+    flow = v_max * math.sqrt(0.0 if arg0 < 0.0 else arg0) * u
+    bracket = flow - leak * x3 - x2 if arg0 < 1e-12 else bracket
+    return (x2, accel, comp * bracket), F
+
+
+@njit(cache=True, inline="always")
+def _jacobian(x1, x2, x3, x4, u, gain, ch, c, F):
+    """:func:`_jacobian_t` into the 4 x 4 array ``F``; returns the derivative at x."""
+    d, f = _jacobian_t(x1, x2, x3, x4, u, gain, ch, c)
+    for i in range(3):
+        for j in range(4):
+            F[i, j] = f[4 * i + j]
+    for j in range(4):
+        F[3, j] = 0.0
+    return d
+
+
+@njit(cache=True, inline="always")
+def _row(a0, a1, a2, b):
+    # Row (a0, a1, a2, .) of A times the 3 x 4 matrix b (row 3 of both zero, so m < 3).
+    return (
+        a0 * b[0] + a1 * b[4] + a2 * b[8],
+        a0 * b[1] + a1 * b[5] + a2 * b[9],
+        a0 * b[2] + a1 * b[6] + a2 * b[10],
+        a0 * b[3] + a1 * b[7] + a2 * b[11],
+    )
+
+
+@njit(cache=True, inline="always")
+def _product_t(a, b):
+    """Rows 0-2 of ``A B`` for 4 x 4 matrices whose row 3 is zero, given and returned as
+    12-tuples of their rows 0-2: the sums skip m = 3, whose terms vanish."""
+    return _row(a[0], a[1], a[2], b) + _row(a[4], a[5], a[6], b) + _row(a[8], a[9], a[10], b)
+
+
+@njit(cache=True, inline="always")
+def _substep(x1, x2, x3, x4, phi, h, u, gain, ch, c):
+    """One filter substep: the state by RK4 and ``Phi <- exp(F h) Phi`` by Taylor-4.
+
+    ``phi`` and the result's are rows 0-2 of Phi (row 3 is e_4: x4 is constant) as 12-tuples.
+    ``exp(A) ~ I + A + A^2/2 + A^3/6 + A^4/24`` with ``A = F h``. Returns ``(x1, x2, x3, phi)``.
+    """
+    d, f = _jacobian_t(x1, x2, x3, x4, u, gain, ch, c)
+    a = (
+        f[0] * h, f[1] * h, f[2] * h, f[3] * h, f[4] * h, f[5] * h,
+        f[6] * h, f[7] * h, f[8] * h, f[9] * h, f[10] * h, f[11] * h,
+    )  # fmt: skip
+    a2 = _product_t(a, a)
+    a3 = _product_t(a2, a)
+    a4 = _product_t(a3, a)
+    t = (
+        a[0] + a2[0] / 2.0 + a3[0] / 6.0 + a4[0] / 24.0 + 1.0,
+        a[1] + a2[1] / 2.0 + a3[1] / 6.0 + a4[1] / 24.0,
+        a[2] + a2[2] / 2.0 + a3[2] / 6.0 + a4[2] / 24.0,
+        a[3] + a2[3] / 2.0 + a3[3] / 6.0 + a4[3] / 24.0,
+        a[4] + a2[4] / 2.0 + a3[4] / 6.0 + a4[4] / 24.0,
+        a[5] + a2[5] / 2.0 + a3[5] / 6.0 + a4[5] / 24.0 + 1.0,
+        a[6] + a2[6] / 2.0 + a3[6] / 6.0 + a4[6] / 24.0,
+        a[7] + a2[7] / 2.0 + a3[7] / 6.0 + a4[7] / 24.0,
+        a[8] + a2[8] / 2.0 + a3[8] / 6.0 + a4[8] / 24.0,
+        a[9] + a2[9] / 2.0 + a3[9] / 6.0 + a4[9] / 24.0,
+        a[10] + a2[10] / 2.0 + a3[10] / 6.0 + a4[10] / 24.0 + 1.0,
+        a[11] + a2[11] / 2.0 + a3[11] / 6.0 + a4[11] / 24.0,
+    )
+    # Phi <- T Phi: row 3 of both is e_4, so column 3 gains T[i, 3].
+    tp = _product_t(t, phi)
+    phi = (
+        tp[0], tp[1], tp[2], tp[3] + t[3], tp[4], tp[5], tp[6], tp[7] + t[7],
+        tp[8], tp[9], tp[10], tp[11] + t[11],
+    )  # fmt: skip
+    x1, x2, x3 = _rk4_from(x1, x2, x3, x4, h, u, gain, ch, c, d[0], d[1], d[2])
+    return x1, x2, x3, phi
 
 
 @njit(cache=True, error_model="numpy")
@@ -85,26 +148,6 @@ def _product(A, B, out, rows, inner):
             for m in range(inner):
                 s += A[i, m] * B[m, j]
             out[i, j] = s
-
-
-@njit(cache=True, inline="always")
-def _taylor4(A, A2, A3, out):
-    """out = I + A + A^2/2 + A^3/6 + A^4/24 for an A whose last row is zero (A2, A3 scratch).
-
-    The augmented model's x4 has no dynamics, so row 3 of every power of A is zero and the
-    inner sums skip m = 3: the same sums as the full 4 x 4 products, 44 % fewer terms.
-    """
-    _product(A, A, A2, 3, 3)
-    _product(A2, A, A3, 3, 3)
-    for i in range(3):
-        for j in range(4):
-            a4 = 0.0
-            for m in range(3):
-                a4 += A3[i, m] * A[m, j]
-            out[i, j] = A[i, j] + A2[i, j] / 2.0 + A3[i, j] / 6.0 + a4 / 24.0
-        out[i, i] += 1.0
-    for j in range(4):
-        out[3, j] = 1.0 if j == 3 else 0.0
 
 
 @njit(cache=True, inline="always")
@@ -215,36 +258,30 @@ def _theta_rate(theta, mu, rise_s, theta1, lam):
 
 
 @njit(cache=True, error_model="numpy")
-def predict_covariance_step(x, P, h, u, gain, ch, p, mass, n_sub, Phi, F, A2, A3, Ps, T):
-    """Propagate state ``x`` (in place) over ``n_sub`` RK4 steps and return Phi in ``Phi``.
+def predict_covariance_step(x, P, h, u, gain, ch, p, mass, n_sub, Phi, T):
+    """Propagate state ``x`` over ``n_sub`` substeps (:func:`_substep`), Phi into ``Phi``, and
+    ``P <- Phi P Phi^T`` (``T`` scratch), in place.
 
-    Used by :func:`run_filter` and by the benchmarks (one call = ``n_sub`` filter substeps).
+    The filters' prediction over one sample, for plugins and the benchmarks; the filters run
+    the same substeps in lockstep (:mod:`.lanes`).
     """
     c = _constants_l(p, mass, 1.0)
-    for i in range(4):
-        for j in range(4):
-            Phi[i, j] = 1.0 if i == j else 0.0
+    x1, x2, x3, x4 = x[0], x[1], x[2], x[3]
+    phi = (1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0)
     for _ in range(n_sub):
-        d1, d2, d3 = _jacobian(x[0], x[1], x[2], x[3], u, gain, ch, c, F)
-        for i in range(3):
-            for j in range(4):
-                F[i, j] *= h
-        _taylor4(F, A2, A3, Ps)
-        # Phi <- Ps Phi. Row 3 of both is e_4 (x4 is constant), so it stays as it is and the
-        # sum over m = 3 reduces to Ps[i, 3] in column 3.
-        for i in range(3):
-            for j in range(4):
-                s = 0.0
-                for m in range(3):
-                    s += Ps[i, m] * Phi[m, j]
-                if j == 3:
-                    s += Ps[i, 3]
-                T[i, j] = s
-        for i in range(3):
-            for j in range(4):
-                Phi[i, j] = T[i, j]
-        x[0], x[1], x[2] = _rk4_from(x[0], x[1], x[2], x[3], h, u, gain, ch, c, d1, d2, d3)
-    # P <- Phi P Phi^T
+        x1, x2, x3, phi = _substep(x1, x2, x3, x4, phi, h, u, gain, ch, c)
+    x[0], x[1], x[2] = x1, x2, x3
+    for i in range(3):
+        for j in range(4):
+            Phi[i, j] = phi[4 * i + j]
+    for j in range(4):
+        Phi[3, j] = 1.0 if j == 3 else 0.0
+    propagate_covariance(P, Phi, T)
+
+
+@njit(cache=True, inline="always")
+def propagate_covariance(P, Phi, T):
+    """``P <- Phi P Phi^T`` in place (``T`` scratch)."""
     _product(Phi, P, T, 4, 4)
     for i in range(4):
         for j in range(4):
@@ -252,153 +289,6 @@ def predict_covariance_step(x, P, h, u, gain, ch, p, mass, n_sub, Phi, F, A2, A3
             for m in range(4):
                 s += T[i, m] * Phi[j, m]
             P[i, j] = s
-
-
-@njit(cache=True, error_model="numpy")
-def run_filter(
-    y, u, gain, ch, p, mass, Ts, n_sub, q, R, x0, P0, adaptive, window_n, rise_s, theta1, lam, gamma0,
-    gamma1, innovation_kind, baseline_n, fault_only, pred_sub, pred_restart=1,
-):  # fmt: skip
-    """EKF / A-EKF over a whole trial. Returns ``(X, Pdiag, innovation, S, theta, I, I_compared)``."""
-    n = y.shape[0]
-    h = Ts / n_sub
-    X = np.zeros((n, 4))
-    Pd = np.zeros((n, 4))
-    innov = np.zeros(n)
-    S_out = np.zeros(n)
-    theta_out = np.ones(n)
-    I_out = np.zeros(n)
-    I_cmp = np.zeros(n)
-    x = x0.copy()
-    P = P0.copy()
-    Phi = np.zeros((4, 4))
-    F = np.zeros((4, 4))
-    A2 = np.zeros((4, 4))
-    A3 = np.zeros((4, 4))
-    Ps = np.zeros((4, 4))
-    T = np.zeros((4, 4))
-    K = np.zeros(4)
-    c = _constants_l(p, mass, 1.0)
-    x1_max, x2_max = _bounds(p)
-    theta = 1.0
-    ts2 = Ts * Ts
-    e2_sum = 0.0
-    d2 = np.zeros(n)  # squared open-loop prediction residuals (times Ts), by sample
-    z1 = z2 = z3 = z4 = 0.0
-    base_sum = 0.0
-    for k in range(n):
-        if k > 0:
-            j = k - 1
-            predict_covariance_step(x, P, h, u[j], gain[j], ch[j], p, mass, n_sub, Phi, F, A2, A3, Ps, T)
-            s1 = 1.0 if fault_only else theta
-            P[0, 0] += s1 * q[0] * ts2
-            P[1, 1] += s1 * q[1] * ts2
-            P[2, 2] += s1 * q[2] * ts2
-            P[3, 3] += theta * theta * theta * q[3] * ts2
-            _bound_covariance(P, x1_max, x2_max)
-        e = y[k] - x[0]
-        S = P[0, 0] + R
-        for i in range(4):
-            K[i] = P[i, 0] / S
-        for i in range(4):
-            x[i] += K[i] * e
-        _project(x, x1_max, x2_max)
-        # Joseph form: P <- (I - K H) P (I - K H)^T + K R K^T, with H = e_1^T.
-        for i in range(4):
-            for m in range(4):
-                T[i, m] = P[i, m] - K[i] * P[0, m]
-        for i in range(4):
-            for m in range(4):
-                Ps[i, m] = T[i, m] - T[i, 0] * K[m] + K[i] * K[m] * R
-        for i in range(4):
-            for m in range(4):
-                P[i, m] = 0.5 * (Ps[i, m] + Ps[m, i])
-        _bound_covariance(P, x1_max, x2_max)
-        for i in range(4):
-            X[k, i] = x[i]
-            Pd[k, i] = P[i, i]
-        innov[k] = e
-        S_out[k] = S
-        if adaptive:
-            if innovation_kind == 0:
-                # Running window sum, recomputed exactly every window to stop rounding drift.
-                e2_sum += e * e
-                if k >= window_n:
-                    e2_sum -= innov[k - window_n] * innov[k - window_n]
-                if k % window_n == 0:
-                    e2_sum = 0.0
-                    for m in range(max(0, k - window_n + 1), k + 1):
-                        e2_sum += innov[m] * innov[m]
-                I = e2_sum * Ts
-            elif k >= window_n:
-                if (k - window_n) % pred_restart == 0:
-                    # Restart the open-loop prediction from the estimate one window back.
-                    z1 = X[k - window_n, 0]
-                    z2 = X[k - window_n, 1]
-                    z3 = X[k - window_n, 2]
-                    z4 = X[k - window_n, 3]
-                    first = k - window_n
-                else:
-                    first = k - 1  # extend the running prediction by one sample
-                hp = Ts / pred_sub
-                for m in range(first, k):
-                    for _ in range(pred_sub):
-                        z1, z2, z3 = _rk4(z1, z2, z3, z4, hp, u[m], gain[m], ch[m], c)
-                        # The open-loop prediction stays on the physical domain too.
-                        z1 = min(x1_max, max(-x1_max, z1))
-                        z2 = min(x2_max, max(-x2_max, z2))
-                        z3 = min(X3_MAX, max(-X3_MAX, z3))
-                    d = y[m + 1] - z1
-                    d2[m + 1] = d * d * Ts
-                I = 0.0
-                for m in range(k - window_n + 1, k + 1):
-                    I += d2[m]
-            else:
-                I = 0.0
-            I_out[k] = I
-            if baseline_n > 0:
-                # I_k over the mean of I on the baseline_n samples that end one window before
-                # k (none until a quarter of them exist). The sum runs on, and is recomputed
-                # exactly every baseline_n samples so that rounding cannot accumulate.
-                hi = k - window_n
-                lo = max(window_n, hi - baseline_n + 1)
-                if hi >= lo:
-                    if hi == lo or hi % baseline_n == 0:
-                        base_sum = 0.0
-                        for m in range(lo, hi + 1):
-                            base_sum += I_out[m]
-                    else:
-                        base_sum += I_out[hi]
-                        if lo > window_n:
-                            base_sum -= I_out[lo - 1]
-                count = hi - lo + 1
-                if count < max(1, baseline_n // 4):
-                    I = 0.0
-                else:
-                    mean = base_sum / count
-                    I = I_out[k] / mean if mean > 0.0 else 0.0
-            mu = _smoothstep(I, gamma0, gamma1)
-            hs = Ts / 4.0
-            for _ in range(4):
-                # RK4 of theta's eq. (12), its stages as one loop (see _rk4_from).
-                rate = acc = 0.0
-                for stage in range(4):
-                    step = 0.0 if stage == 0 else (hs if stage == 3 else 0.5 * hs)
-                    rate = _theta_rate(theta + step * rate, mu, rise_s, theta1, lam)
-                    if stage == 0:
-                        acc = rate
-                    elif stage == 3:
-                        acc = acc + rate
-                    else:
-                        acc = acc + 2.0 * rate
-                theta = theta + hs / 6.0 * acc
-                if theta < 1.0:
-                    theta = 1.0
-                elif theta > 2.0 * theta1:
-                    theta = 2.0 * theta1
-            I_cmp[k] = I
-        theta_out[k] = theta
-    return X, Pd, innov, S_out, theta_out, I_out, I_cmp
 
 
 @njit(cache=True, error_model="numpy")
@@ -411,12 +301,8 @@ def transition_at(x, u, mass, gain, ch, p, Ts, n_sub):
     xn = np.asarray(x, dtype=np.float64).copy()
     P = np.zeros((4, 4))
     Phi = np.zeros((4, 4))
-    F = np.zeros((4, 4))
-    A2 = np.zeros((4, 4))
-    A3 = np.zeros((4, 4))
-    Ps = np.zeros((4, 4))
     T = np.zeros((4, 4))
-    predict_covariance_step(xn, P, Ts / n_sub, u, gain, ch, p, mass, n_sub, Phi, F, A2, A3, Ps, T)
+    predict_covariance_step(xn, P, Ts / n_sub, u, gain, ch, p, mass, n_sub, Phi, T)
     return xn, Phi
 
 

@@ -35,7 +35,7 @@ def test_step_and_transition_are_the_filters_prediction() -> None:
     u, k = float(trial.observations.u[5]), 5
     xn, Phi = m.transition(x, u, k)
     ref_x, P, Phi_ref = x.copy(), np.zeros((4, 4)), np.zeros((4, 4))
-    work = [np.zeros((4, 4)) for _ in range(5)]
+    work = [np.zeros((4, 4))]
     predict_covariance_step(ref_x, P, m.sample_period_s / 10, u, m.gain[k], m.ch_const[k], m.vector,
                             m.plant.actuator.M, 10, Phi_ref, *work)  # fmt: skip
     np.testing.assert_array_equal(xn, ref_x)

@@ -103,6 +103,7 @@ def serve(conn: Any, ref: wire.DetectorRef, slots_fd: int | None = None) -> None
     """
     watch_peer(conn.fileno())
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the supervisor's to handle
+    from ...detector import runs_batches
     from ..registry import load_detector_class, make_detector, resolve_tuning
 
     def build() -> Any:
@@ -145,6 +146,7 @@ def serve(conn: Any, ref: wire.DetectorRef, slots_fd: int | None = None) -> None
             "params_match_tuning": matches,
             "isolation": isolation,
             "learns": bool(getattr(cls, "learns", False)),
+            "batches": runs_batches(type(det)),
         }
     except InputError as exc:
         info = {"ok": False, "error": [exc.source, exc.key, exc.problem, exc.allowed]}
@@ -174,60 +176,154 @@ def serve(conn: Any, ref: wire.DetectorRef, slots_fd: int | None = None) -> None
             kind = wire.Kind(request[0]) if len(request) else None
         except ValueError:
             kind = None
-        token, changed = None, False
+        replies: list[Any] = []
+        held: list[_Held | BaseException] = []
+        expected = 1  # replies the supervisor waits for
         try:
             if kind in wire.TRIAL_KINDS:
-                if kind in wire.SLOT_KINDS:  # the arrays in a slot of the shared file
-                    if reader is None:
-                        raise RuntimeError("a trial in shared memory, but no shared file")
-                    obs, model, block, token = wire.read_slot_trial(request, reader)
-                else:  # inline: views of this child's own receive buffer
-                    obs, model = wire.read_trial(request)
-                    block = None
-                before = wire.digest(obs, model, block)
-                c0, t0 = time.process_time(), time.perf_counter()
-                out = det.run(obs, model)
-                seconds, cpu = time.perf_counter() - t0, time.process_time() - c0
-                changed = wire.digest(obs, model, block) != before
-                if token is not None and reader is not None and block is not None:
-                    changed = reader.changed(block, token) or changed
-                if changed:
-                    raise RuntimeError("the detector modified its observations or model in place")
-                fault_class = getattr(out, "fault_class", None)
-                threshold = getattr(out, "threshold", None)
-                if isinstance(threshold, np.floating | np.integer):  # JSON has no numpy types
-                    threshold = float(threshold)
-                head = {"status": "ok", "seconds": seconds, "cpu_seconds": cpu, "fault_class": fault_class,
-                        "threshold": threshold, **step_cost(det, cpu, len(obs.t))}  # fmt: skip
-                arrays = wire.output_arrays(out, kind in wire.SCORING_KINDS, len(obs.t))
-                now = time.process_time()  # everything but the send: it is counted next time
-                head["child_cpu_seconds"], replied = now - replied, now
-                reply = wire.pack(head, arrays)
+                held.append(_read(kind, request, reader))
+            elif kind is wire.Kind.BATCH:
+                (expected,) = wire.BATCH_HEAD.unpack_from(request, 1)
+                for _ in range(expected):  # the batch's trials follow, one request each
+                    sub = memoryview(conn.recv(wire.MAX_MESSAGE_BYTES))
+                    held.append(_read(wire.Kind(sub[0]) if len(sub) else None, sub, reader))
             elif kind is wire.Kind.FRESH:
                 det = build()
-                reply = wire.pack({"status": "ok"})
+                replies.append(wire.pack({"status": "ok"}))
             elif kind is wire.Kind.PICKLED:
                 det = pickle.loads(pickle.dumps(det))
-                reply = wire.pack({"status": "ok"})
+                replies.append(wire.pack({"status": "ok"}))
             elif kind is wire.Kind.TRAIN:  # copies: the views die with this receive buffer
                 obs, model = copy.deepcopy(wire.read_trial(request))
                 training.append((obs, model))
                 obs = model = None  # type: ignore[assignment]
-                reply = wire.pack({"status": "ok"})
+                replies.append(wire.pack({"status": "ok"}))
             elif kind is wire.Kind.FIT:
                 c0, t0 = time.process_time(), time.perf_counter()
                 det.fit([o for o, _ in training], [m for _, m in training])
                 state = pickle.dumps(det, protocol=pickle.HIGHEST_PROTOCOL)
                 training.clear()
-                reply = wire.pack({"status": "ok", "state": base64.b64encode(state).decode("ascii"),
-                                   "seconds": time.perf_counter() - t0,
-                                   "cpu_seconds": time.process_time() - c0})  # fmt: skip
+                replies.append(wire.pack({"status": "ok", "state": base64.b64encode(state).decode("ascii"),
+                                          "seconds": time.perf_counter() - t0,
+                                          "cpu_seconds": time.process_time() - c0}))  # fmt: skip
             else:
                 return
+            if held:
+                replies, replied = _run_trials(det, held, replied, reader)
         except BaseException as exc:  # SystemExit and KeyboardInterrupt included: the run's error
-            reply = wire.pack({"status": "error", "message": wire.one_line(exc)})
-        if token is not None and reader is not None:
-            # Before the reply: once it is read, the supervisor may write this slot again.
-            obs = model = block = out = arrays = None  # type: ignore[assignment]
-            reader.release(token, changed)
-        conn.send(*reply)
+            replies = [wire.pack({"status": "error", "message": wire.one_line(exc)})] * expected
+        if reader is not None:
+            # Before the replies: once one is read, the supervisor may write its slot again.
+            for h in held:
+                if isinstance(h, _Held) and h.token is not None:
+                    reader.release(h.token, h.changed)
+        held.clear()
+        for reply in replies:
+            conn.send(*reply)
+
+
+@dataclasses.dataclass
+class _Held:
+    """A trial read from a request, until its reply is sent."""
+
+    kind: wire.Kind
+    obs: Any
+    model: Any
+    block: Any
+    token: Any
+    before: Any
+    changed: bool = False
+
+
+def _read(kind: wire.Kind | None, request: memoryview, reader: Any) -> _Held | BaseException:
+    """The trial of one request (its arrays inline or in a slot), or why it cannot be read."""
+    try:
+        if kind not in wire.TRIAL_KINDS:
+            raise RuntimeError("a batch holds a request that is not a trial")
+        if kind in wire.SLOT_KINDS:  # the arrays in a slot of the shared file
+            if reader is None:
+                raise RuntimeError("a trial in shared memory, but no shared file")
+            obs, model, block, token = wire.read_slot_trial(request, reader)
+        else:  # inline: views of this child's own receive buffer
+            obs, model = wire.read_trial(request)
+            block, token = None, None
+        return _Held(kind, obs, model, block, token, wire.digest(obs, model, block))
+    except Exception as exc:
+        return exc
+
+
+def _run_trials(
+    det: Any, held: list[_Held | BaseException], replied: float, reader: Any
+) -> tuple[list[Any], float]:
+    """Run the trials read (one, or a batch through ``run_batch``) and pack each one's reply.
+
+    A batch whose ``run_batch`` raises or returns something else than one output per trial is
+    run again one trial at a time, so that a failing trial's error is its own row. The batch's
+    time is shared among its trials in proportion to their samples. Returns the replies and
+    the CPU clock at the last one (for ``child_cpu_seconds``).
+    """
+    good = [h for h in held if isinstance(h, _Held)]
+    results: list[tuple[Any, float, float] | BaseException] = []
+    outs = None
+    if len(good) > 1:
+        c0, t0 = time.process_time(), time.perf_counter()
+        try:
+            outs = list(det.run_batch([h.obs for h in good], [h.model for h in good]))
+            if len(outs) != len(good):
+                raise TypeError(f"run_batch returned {len(outs)} outputs for {len(good)} trials")
+        except BaseException:  # each trial alone: the failing one's error is its own
+            outs = None
+        seconds, cpu = time.perf_counter() - t0, time.process_time() - c0
+        if outs is not None:
+            total = sum(len(h.obs.t) for h in good) or 1
+            shares = [len(h.obs.t) / total for h in good]
+            results = [(o, seconds * w, cpu * w) for o, w in zip(outs, shares, strict=True)]
+    if outs is None:
+        for h in good:
+            c0, t0 = time.process_time(), time.perf_counter()
+            try:
+                results.append((det.run(h.obs, h.model), time.perf_counter() - t0, time.process_time() - c0))
+            except BaseException as exc:  # SystemExit and KeyboardInterrupt included: the run's error
+                results.append(exc)
+    replies: list[Any] = []
+    done = iter(results)
+    packed: list[tuple[dict[str, Any], Any] | BaseException] = []
+    for item in held:
+        if not isinstance(item, _Held):
+            packed.append(item)
+            continue
+        h, result = item, next(done)
+        try:
+            h.changed = wire.digest(h.obs, h.model, h.block) != h.before
+            if h.token is not None and h.block is not None:
+                h.changed = reader.changed(h.block, h.token) or h.changed
+            if h.changed:
+                raise RuntimeError("the detector modified its observations or model in place")
+            if isinstance(result, BaseException):
+                raise result
+            out, seconds, cpu = result
+            packed.append(_reply_parts(det, h, out, seconds, cpu))
+        except BaseException as exc:
+            packed.append(exc)
+    now = time.process_time()  # everything but the sends: they are counted next time
+    spent, ok = now - replied, [p for p in packed if not isinstance(p, BaseException)]
+    for p in packed:
+        if isinstance(p, BaseException):
+            replies.append(wire.pack({"status": "error", "message": wire.one_line(p)}))
+            continue
+        head, arrays = p
+        head["child_cpu_seconds"] = spent / len(ok)
+        replies.append(wire.pack(head, arrays))
+    return replies, now
+
+
+def _reply_parts(det: Any, h: _Held, out: Any, seconds: float, cpu: float) -> tuple[dict[str, Any], Any]:
+    """One trial's reply header and output arrays."""
+    fault_class = getattr(out, "fault_class", None)
+    threshold = getattr(out, "threshold", None)
+    if isinstance(threshold, np.floating | np.integer):  # JSON has no numpy types
+        threshold = float(threshold)
+    n = len(h.obs.t)
+    head = {"status": "ok", "seconds": seconds, "cpu_seconds": cpu, "fault_class": fault_class,
+            "threshold": threshold, **step_cost(det, cpu, n)}  # fmt: skip
+    return head, wire.output_arrays(out, h.kind in wire.SCORING_KINDS, n)

@@ -54,6 +54,9 @@ class Outcome:
     #: Cost per sample measured in the child: a streaming step's median and 99.9th percentile,
     #: else the run time per sample for both [s].
     step_s: tuple[float, float] = (float("nan"), float("nan"))
+    #: The child died or ran past the limit while it held this trial in a batch with others:
+    #: which of them caused it is unknown, so the caller runs the trial again alone.
+    retry: bool = False
 
 
 #: Where the children's stdout and stderr go: a folder (a campaign's ``logs/``, one file per
@@ -156,8 +159,10 @@ class Sandbox:
         self._conn: Any = None
         self._source: str | None = None
         # Send times of the trials the child has not answered yet (oldest first): several may be
-        # queued, so that it goes from one to the next without waiting for its supervisor.
-        self._pending: deque[float] = deque()
+        # queued, so that it goes from one to the next without waiting for its supervisor. With
+        # each, the size of its batch (1: sent alone) and whether it is the batch's first, whose
+        # reply comes when all its trials are done.
+        self._pending: deque[tuple[float, int, bool]] = deque()
         self._last_reply = 0.0
         self._sndbuf = 0
         #: The shared file whose slots carry the trials' arrays (None: every trial inline), and
@@ -322,29 +327,46 @@ class Sandbox:
         ``scoring_only`` asks for what scoring needs (alarm, indicator, estimate, variance),
         not the state estimates and traces that figures use.
         """
+        return self.submit_batch([payload], scoring_only)[0]
+
+    def submit_batch(
+        self, payloads: list[wire.TrialPayload], scoring_only: bool = False
+    ) -> list[Outcome | None]:
+        """Send several trials without waiting; for each, an Outcome if its send failed.
+
+        To a detector that batches (its class sets ``batches``) they go as one batch, which its
+        child runs with ``run_batch`` (in lockstep, for the built-in filters); to any other one
+        by one, queued. Either way :meth:`collect` then gives their outcomes in order.
+        """
         try:
-            self.start()
+            info = self.start()
         except SandboxError as exc:
-            return Outcome("error", None, str(exc), 0.0)
+            return [Outcome("error", None, str(exc), 0.0)] * len(payloads)
+        size = len(payloads) if len(payloads) > 1 and info.get("batches") else 1
         # The time limit counts from the send at the earliest: a child's start-up (fork, the
         # detector's construction, its code identity) is not its run, and took over 1 s on a
         # loaded machine.
         sent = time.perf_counter()
         try:
-            if self._slots is not None and self._slotted(payload) and len(self._pending) < shared_slots.SLOTS:
-                # The arrays into the next slot, the rest (header, skeleton, slot) through the
-                # socket: the child maps the slot instead of receiving ~160 kB and copying it.
-                head, skeleton, pad, block = payload.parts
-                offset = self._slots.put(block)
-                kind = wire.Kind.for_trial(scoring_only, in_slot=True)
-                self._conn.send(kind.byte, head, skeleton, pad, wire.OFFSET.pack(offset))
-            else:
-                self._conn.send(wire.Kind.for_trial(scoring_only, in_slot=False).byte, *payload.parts)
+            if size > 1:
+                self._conn.send(wire.Kind.BATCH.byte, wire.BATCH_HEAD.pack(size))
+            for i, payload in enumerate(payloads):
+                free = len(self._pending) < shared_slots.SLOTS
+                if self._slots is not None and self._slotted(payload) and free:
+                    # The arrays into the next slot, the rest (header, skeleton, slot) through
+                    # the socket: the child maps the slot instead of receiving ~160 kB and copying.
+                    head, skeleton, pad, block = payload.parts
+                    offset = self._slots.put(block)
+                    kind = wire.Kind.for_trial(scoring_only, in_slot=True)
+                    self._conn.send(kind.byte, head, skeleton, pad, wire.OFFSET.pack(offset))
+                else:
+                    self._conn.send(wire.Kind.for_trial(scoring_only, in_slot=False).byte, *payload.parts)
+                self._pending.append((sent, size, i == 0 or size == 1))
         except (OSError, ValueError):
             code = self._stop(grace_s=1.0)
-            return Outcome("crashed", None, f"detector process {_describe_exit(code)}", 0.0)
-        self._pending.append(sent)
-        return None
+            crashed = Outcome("crashed", None, f"detector process {_describe_exit(code)}", 0.0)
+            return [crashed] * len(payloads)
+        return [None] * len(payloads)
 
     def collect(self, n_samples: int, time_limit_s: float = 0.0) -> Outcome:
         """The outcome of the oldest trial sent by :meth:`submit` and not collected yet.
@@ -355,20 +377,27 @@ class Sandbox:
         """
         if not self._pending:  # the caller's mistake, or a child stopped since: never a hang
             return Outcome("crashed", None, "no trial is waiting for this detector's process", 0.0)
-        begin = max(self._pending.popleft(), self._last_reply)
+        sent, size, first = self._pending.popleft()
+        begin = max(sent, self._last_reply)
+        batched = size > 1
         remaining = None
         if time_limit_s > 0:
-            remaining = max(0.0, time_limit_s - (time.perf_counter() - begin))
+            # A batch's first reply comes when all its trials are done: the batch's limit is
+            # theirs together (each trial's own time is checked below).
+            budget = time_limit_s * (size if first else 1)
+            remaining = max(0.0, budget - (time.perf_counter() - begin))
         try:
             got = self._receive(remaining)
         except TimeoutError:
             self._stop()
-            return Outcome("timeout", None, _past_limit(time_limit_s), time.perf_counter() - begin)
+            elapsed = time.perf_counter() - begin
+            return Outcome("timeout", None, _past_limit(time_limit_s), elapsed, retry=batched)
         self._last_reply = time.perf_counter()
         elapsed = self._last_reply - begin
         if got is None:
             code = self._stop(grace_s=1.0)
-            return Outcome("crashed", None, f"detector process {_describe_exit(code)}", elapsed)
+            message = f"detector process {_describe_exit(code)}"
+            return Outcome("crashed", None, message, elapsed, retry=batched)
         header, arrays = got
         if header.get("status") != "ok":
             return Outcome("error", None, wire.short(str(header.get("message", "unknown error"))), elapsed)

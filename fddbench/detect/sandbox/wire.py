@@ -47,6 +47,9 @@ class Kind(IntEnum):
     TRAIN = ord("t")
     #: Fit on the training trials received; the reply carries the fitted instance, pickled.
     FIT = ord("F")
+    #: The next ``count`` trial requests (:data:`BATCH_HEAD`) are one batch: the child reads
+    #: them all, runs them with the detector's ``run_batch`` and answers each in order.
+    BATCH = ord("b")
 
     @property
     def byte(self) -> bytes:
@@ -257,6 +260,8 @@ class TrialPayload:
 
 
 _TRIAL_HEAD = struct.Struct("<III")
+#: The trial count of a :attr:`Kind.BATCH` request, after its kind byte.
+BATCH_HEAD = struct.Struct("<I")
 #: A trial slot's offset in the shared file, after the skeleton of a ``R`` / ``S`` request.
 OFFSET = struct.Struct("<Q")
 

@@ -184,9 +184,10 @@ def _score_tasks(tasks: Sequence[Task], trials: Sequence[Any]) -> list[list[dict
     to this process in between). The outcomes are then collected in the order sent. A trial
     queued in a child that died or was killed on the one before is sent again, to a new child.
     """
-    jobs: list[tuple[_Scoring, Contender, Any, Any]] = []
+    jobs: list[list[Any]] = []  # [scoring, contender, sandbox, early outcome]
     done: list[_Scoring] = []
     failed: set[int] = set()  # sandboxes that hold no queued trial of this unit's any more
+    batches: dict[int, tuple[Any, list[int]]] = {}  # per batching sandbox: its jobs
     for task, trial in zip(tasks, trials, strict=True):
         s = _start_scoring(task, trial)
         done.append(s)
@@ -194,11 +195,19 @@ def _score_tasks(tasks: Sequence[Task], trials: Sequence[Any]) -> list[list[dict
             continue
         for c in task.contenders:
             box = sandbox_for(c.ref)
+            if _batches(box):  # the unit's trials go to it together, below
+                batches.setdefault(id(box), (box, []))[1].append(len(jobs))
+                jobs.append([s, c, box, None])
+                continue
             queue = id(box) not in failed and box.can_queue(s.payload.nbytes)
             early = box.submit(s.payload, scoring_only=True) if queue else _DEFERRED
             if early is not None:  # deferred, or its send failed: nothing more goes there now
                 failed.add(id(box))
-            jobs.append((s, c, box, early))
+            jobs.append([s, c, box, early])
+    for box, members in batches.values():
+        sent = box.submit_batch([jobs[i][0].payload for i in members], scoring_only=True)
+        for i, early in zip(members, sent, strict=True):
+            jobs[i][3] = early
     for s, c, box, early in jobs:
         # Deferred, not delivered (its send failed: "crashed"), or queued in a child that died
         # or was killed since: this trial never ran, so it is sent now, to a new child. The
@@ -206,9 +215,21 @@ def _score_tasks(tasks: Sequence[Task], trials: Sequence[Any]) -> list[list[dict
         unsent = early is not None and early.status == "crashed"  # _DEFERRED included
         if unsent or (early is None and not box.pending):
             early = box.submit(s.payload, scoring_only=True)
-        outcome = early or box.collect(s.trial.observations.n_samples, s.task.time_limit_s)
+        n, limit = s.trial.observations.n_samples, s.task.time_limit_s
+        outcome = early or box.collect(n, limit)
+        if outcome.retry:  # its batch died or ran out of time as a whole: this trial alone
+            outcome = box.submit(s.payload, scoring_only=True) or box.collect(n, limit)
         s.rows.append(_row(s, c, box, outcome))
     return [s.rows for s in done]
+
+
+def _batches(box: Any) -> bool:
+    """Whether the sandbox's detector runs batches (``Detector.batches``); False if it cannot
+    start (its submit then gives the error)."""
+    try:
+        return bool(box.start().get("batches"))
+    except Exception:
+        return False
 
 
 #: A job not sent yet: it could not be queued in its sandbox (see Sandbox.can_queue), or an
