@@ -38,7 +38,8 @@ with P the C plant's samples/s (10 RK4 steps each) and E its EKF steps/s; runs/s
 c / that.
 
 Lockstep on and off: each round also runs the ``--jobs 2`` campaign with every run's plant
-integrated alone (``execute.LOCKSTEP = False``; the same rows), so the gain of the lockstep
+integrated alone and every trial sent to its detectors alone (``execute.LOCKSTEP = False``;
+the same rows), so the gain of the lockstep
 batches is measured in the same sitting. The last lines give the fault-free runs one core
 computes in an hour and the false-alarm rate they can bound: with no false alarm in N runs,
 the one-sided 95 % Clopper-Pearson bound is ``1 - 0.05^(1/N)``.
@@ -95,9 +96,10 @@ def work_cpu_per_run(n: int = 20) -> float:
         simulate_module.simulate_closed_loop_lanes = kernel
     models = [NominalModel.from_scenario(sc, t.observations) for t in trials]
     t0 = time.process_time()
-    for trial, model in zip(trials, models, strict=True):
+    for start in range(0, n, 8):  # as campaigns send them: a work unit's trials in one batch
+        obs = [t.observations for t in trials[start : start + 8]]
         for d in dets:
-            d.run(trial.observations, model)
+            d.run_batch(obs, models[start : start + 8])
     return (plant[0] + time.process_time() - t0) / n
 
 
@@ -217,7 +219,7 @@ def realistic_rate(runs: int, jobs: int) -> float:
 
 
 def lockstep_off_rate(runs: int, jobs: int) -> float:
-    """runs/s of the campaign with every run's plant integrated alone (the same rows)."""
+    """runs/s of the campaign with every run computed alone, plant and filters (the same rows)."""
     execute_module.LOCKSTEP = False  # the pool's workers are forked after this: they inherit it
     try:
         with tempfile.TemporaryDirectory() as d:
@@ -376,7 +378,7 @@ def main(runs: int = 200, rounds: int = 2) -> None:
         print(f"ratio campaign (--jobs {cores}) / C anchor: {med['ratio']:.2f} "
               f"(per round {', '.join(f'{r:.2f}' for r in fig['ratio'])}; goal >= 1.0)")  # fmt: skip
     if "off" in med:
-        print(f"lockstep off (each run's plant alone), --jobs {cores}: {med['off']:.1f} runs/s; "
+        print(f"lockstep off (each run's plant and filters alone), --jobs {cores}: {med['off']:.1f} runs/s; "
               f"lockstep on is {med[f'r{cores}'] / med['off']:.2f}x")  # fmt: skip
     if "real" in med:
         line = f"{REALISTIC} (realistic truth), --jobs {cores}: {med['real']:.1f} runs/s"

@@ -89,8 +89,25 @@ def main() -> None:
         goal = "cost <= 3x the EKF's: >= 0.33" if label == "ukf" else ">= 0.5"
         print(f"{label} / ekf samples/s: {q[1]:.2f} (interquartile {q[0]:.2f}-{q[2]:.2f} over "
               f"{ROUNDS} alternating rounds; goal {goal})")  # fmt: skip
+    lockstep()
     ukf_filterpy()
     bank_and_pca()
+
+
+def lockstep() -> None:
+    """The EKF and A-EKF on 8 trials: one after another (``run``) and in lockstep
+    (``run_batch``, one trial per SIMD lane), us/sample of a trial, and the ratio."""
+    sc = load_scenario("addsafe-disconnection")
+    trials = [simulate(sc, run=r, seed=0).observations for r in range(8)]
+    models = [NominalModel.from_scenario(sc, o) for o in trials]
+    samples = sum(o.n_samples for o in trials)
+    for did in ("ekf", "aekf"):
+        det = make_detector(did)
+        det.run_batch(trials, models)  # compile / load
+        alone = best_of(lambda det=det: [det.run(o, m) for o, m in zip(trials, models, strict=True)])
+        batch = best_of(lambda det=det: det.run_batch(trials, models))
+        print(f"{did:<5} 8 trials: alone {alone / samples * 1e6:5.2f} us/sample, in lockstep "
+              f"{batch / samples * 1e6:5.2f} us/sample: {alone / batch:.2f}x")  # fmt: skip
 
 
 def bank_and_pca() -> None:

@@ -138,13 +138,19 @@ def test_resume_refuses_a_seed_changed_in_manifest_and_command_line(tmp_path: Pa
         run_campaign(["ekf"], NOMINAL, runs=3, seed=9, jobs=1, out=out, resume=True)
 
 
-def test_resume_refuses_a_folder_of_another_schema_version(tmp_path: Path) -> None:
+@pytest.mark.parametrize(
+    ("key", "old"), [("fddbench_schema_version", 3), ("fddbench_numerics_version", None)]
+)
+def test_resume_refuses_a_folder_of_another_schema_or_numerics_version(tmp_path: Path, key, old) -> None:
     out = tmp_path / "v"
     _campaign(out, runs=2)
     manifest = json.loads((out / "manifest.json").read_text())
-    manifest["fddbench_schema_version"] = 3
+    if old is None:  # a folder from before the key existed: numerics 1
+        del manifest[key]
+    else:
+        manifest[key] = old
     (out / "manifest.json").write_text(json.dumps(manifest))
-    with pytest.raises(InputError, match="fddbench_schema_version"):
+    with pytest.raises(InputError, match=key):
         _campaign(out, runs=2, resume=True)
 
 

@@ -147,7 +147,8 @@ def execute_tasks(tasks: Sequence[Task]) -> list[list[dict[str, Any]]]:
     return _score_tasks(tasks, trials)
 
 
-#: False integrates every run alone (``benchmarks/bench_campaign.py``'s comparison).
+#: False integrates every run alone and sends every trial to its detectors alone
+#: (``benchmarks/bench_campaign.py``'s comparison; the same rows).
 LOCKSTEP = True
 
 
@@ -225,7 +226,9 @@ def _score_tasks(tasks: Sequence[Task], trials: Sequence[Any]) -> list[list[dict
 
 def _batches(box: Any) -> bool:
     """Whether the sandbox's detector runs batches (``Detector.batches``); False if it cannot
-    start (its submit then gives the error)."""
+    start (its submit then gives the error), or with :data:`LOCKSTEP` off."""
+    if not LOCKSTEP:
+        return False
     try:
         return bool(box.start().get("batches"))
     except Exception:

@@ -68,6 +68,12 @@ def _contender_record(c: Contender) -> dict[str, Any]:
     }
 
 
+#: Bump when the same inputs give other numbers (the rows of an older campaign cannot be
+#: continued): 2 is the polynomial arcsine of every kernel and the filters' substep on tuples,
+#: with which a trial is the same bit for bit alone or in a lockstep batch (1: libm's asin).
+NUMERICS_VERSION = 2
+
+
 def _identity(manifest: dict[str, Any]) -> dict[str, Any]:
     """The parts of a manifest that must match for --resume."""
     return {
@@ -78,6 +84,7 @@ def _identity(manifest: dict[str, Any]) -> dict[str, Any]:
         "scoring": manifest.get("scoring"),
         "first_run": manifest.get("first_run", 0),
         "schema": manifest.get("fddbench_schema_version"),
+        "numerics": manifest.get("fddbench_numerics_version", 1),
         "recordings": [(r["scenario"], r["run"], r["sha256"]) for r in manifest.get("recordings", [])],
         "training": training_identity(manifest.get("training")),
     }
@@ -129,6 +136,7 @@ def prepare_out(
         b = _identity(manifest)
         for key in (
             "schema",
+            "numerics",
             "seed",
             "first_run",
             "scenarios",
@@ -142,6 +150,7 @@ def prepare_out(
                 what = {
                     "code": "contender code (a plugin file or package changed)",
                     "schema": "fddbench_schema_version (rows of another column set)",
+                    "numerics": "fddbench_numerics_version (rows computed with other arithmetic)",
                     "recordings": "set of recordings (a file was added, removed or changed)",
                     "training": "training set or fitted state (--train-runs, scenarios or the fit changed)",
                 }.get(key, key)
@@ -273,6 +282,7 @@ def build_manifest(
     """
     manifest = {
         "fddbench_schema_version": SCHEMA_VERSION,
+        "fddbench_numerics_version": NUMERICS_VERSION,
         "created_utc": datetime.now(UTC).isoformat(timespec="seconds"),
         "command_line": command_line or " ".join(sys.argv),
         "git_commit": _git_commit(),
