@@ -6,7 +6,9 @@ is the paper's eq. (14) as the C program integrates it. The benchmark case prope
 (``addsafe-disconnection``, the realistic truth with its eight states) is run in each round too,
 at ``--jobs 2``, and its rate and ratio printed beside.
 
-Run: ``python benchmarks/bench_campaign.py [RUNS] [ROUNDS]`` (defaults 200 and 2) on an idle
+Run: ``python benchmarks/bench_campaign.py [RUNS] [ROUNDS]`` (defaults 400 and 3: the issue's
+campaign of 400 runs; the campaign's fixed costs, the sandboxes' start and the summary, weigh
+twice as much at 200) on an idle
 machine. The development VM's speed drifts by 10-20 % within minutes, so every figure is a
 median over ROUNDS rounds, and each round measures its own references next to its campaigns:
 the work per run (below), the campaign at ``--jobs 1`` and ``--jobs 2``, and the anchor. The
@@ -286,7 +288,7 @@ def pinned_campaign(runs: int, jobs: int) -> tuple[float, float] | None:
     return rate, cpu
 
 
-def main(runs: int = 200, rounds: int = 2) -> None:
+def main(runs: int = 400, rounds: int = 3) -> None:
     """Print runs/s at 1 and 2 jobs, the harness share, and the ratio to the C anchor."""
     cores = min(2, os.cpu_count() or 1)
     count_work_in_campaigns()

@@ -281,6 +281,8 @@ def _prepare(scenario: Scenario, run: int, seed: int, spec: RunSpec | None) -> _
 def _check_finite(X: np.ndarray, t: np.ndarray) -> None:
     # The plant kernels run with numpy's error model (a division by zero gives inf, no test
     # and branch per division in the vectorised loop): a non-finite truth fails here instead.
+    if np.isfinite(X).all():  # one pass: the usual case
+        return
     finite = np.isfinite(X).all(axis=1)
     if not finite.all():
         k = int(np.argmin(finite))

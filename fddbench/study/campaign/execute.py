@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import tomllib
-from collections.abc import Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
@@ -129,6 +129,36 @@ def execute_tasks(tasks: Sequence[Task]) -> list[list[dict[str, Any]]]:
     list of list of dict
         The rows of each task, in the order of ``tasks``.
     """
+    return next(execute_pipeline([tasks]))
+
+
+def execute_pipeline(units: Iterable[Sequence[Task]]) -> Iterator[list[list[dict[str, Any]]]]:
+    """:func:`execute_tasks` of each work unit, in order, the next unit simulated while the
+    detectors' children work on this one's trials (so that both a core's worth of plant and
+    the children's filters run at once, even at ``--jobs 1``).
+
+    Parameters
+    ----------
+    units : iterable of sequences of Task
+        Work units, each of up to :data:`~fddbench.defaults.LOCKSTEP_LANES` tasks.
+
+    Yields
+    ------
+    list of list of dict
+        Each unit's rows, per task.
+    """
+    sent = None
+    for unit in units:
+        trials = _simulate_unit(unit)
+        if sent is not None:
+            yield _collect_unit(sent)
+        sent = _send_unit(unit, trials)
+    if sent is not None:
+        yield _collect_unit(sent)
+
+
+def _simulate_unit(tasks: Sequence[Task]) -> list[Any]:
+    """Each task's trial (or the exception that stopped it), the simulated ones in lockstep."""
     trials: list[Any] = [None] * len(tasks)
     simulated: list[int] = []
     for i, task in enumerate(tasks):
@@ -144,7 +174,7 @@ def execute_tasks(tasks: Sequence[Task]) -> list[list[dict[str, Any]]]:
             batch = [_simulate_task(tasks[i]) for i in simulated]
         for i, trial in zip(simulated, batch, strict=True):
             trials[i] = trial
-    return _score_tasks(tasks, trials)
+    return trials
 
 
 #: False integrates every run alone and sends every trial to its detectors alone
@@ -177,13 +207,13 @@ class _Scoring:
     truthless: bool = False
 
 
-def _score_tasks(tasks: Sequence[Task], trials: Sequence[Any]) -> list[list[dict[str, Any]]]:
-    """Score every contender of each task on its simulated trial (or its simulation error).
+def _send_unit(tasks: Sequence[Task], trials: Sequence[Any]) -> tuple[list[list[Any]], list[_Scoring]]:
+    """Send every contender of each task its trial (or note its simulation error); see
+    :func:`_collect_unit`, which gives the rows.
 
     Every trial goes to every sandbox before any is waited for: a run's contenders work side
     by side, and each child has the unit's next trial queued when it answers one (no round trip
-    to this process in between). The outcomes are then collected in the order sent. A trial
-    queued in a child that died or was killed on the one before is sent again, to a new child.
+    to this process in between); a detector that batches gets the unit's trials as one batch.
     """
     jobs: list[list[Any]] = []  # [scoring, contender, sandbox, early outcome]
     done: list[_Scoring] = []
@@ -209,6 +239,16 @@ def _score_tasks(tasks: Sequence[Task], trials: Sequence[Any]) -> list[list[dict
         sent = box.submit_batch([jobs[i][0].payload for i in members], scoring_only=True)
         for i, early in zip(members, sent, strict=True):
             jobs[i][3] = early
+    return jobs, done
+
+
+def _collect_unit(sent: tuple[list[list[Any]], list[_Scoring]]) -> list[list[dict[str, Any]]]:
+    """The rows of a unit sent by :func:`_send_unit`, its outcomes collected in the order sent.
+
+    A trial queued in a child that died or was killed on the one before is sent again, to a
+    new child; one whose batch died or ran out of time as a whole is run again alone.
+    """
+    jobs, done = sent
     for s, c, box, early in jobs:
         # Deferred, not delivered (its send failed: "crashed"), or queued in a child that died
         # or was killed since: this trial never ran, so it is sent now, to a new child. The

@@ -17,7 +17,7 @@ from typing import Any
 from ...defaults import LOCKSTEP_LANES
 from ...detect.sandbox import watch_parent
 from ...errors import InputError
-from .execute import Task, _crashed_rows, execute_tasks
+from .execute import Task, _crashed_rows, execute_pipeline, execute_tasks
 
 #: A campaign worker that dies (not a detector: those are sandboxed) is replaced this often.
 MAX_POOL_RESTARTS = 3
@@ -67,8 +67,10 @@ def execute_all(tasks: list[Task], jobs: int | None, scheduler: str | None) -> I
     units = _units(tasks, jobs)
     jobs = min(jobs, len(units))
     if jobs <= 1:
-        for unit in units:
-            yield from execute_tasks(unit)
+        # In this process, the next unit is simulated while the children filter this one: the
+        # plant and the filters then use two cores at --jobs 1.
+        for rows in execute_pipeline(units):
+            yield from rows
         return
     ctx = get_context("fork") if sys.platform.startswith("linux") else None
     pending = dict(enumerate(units))
@@ -151,7 +153,12 @@ def _batches(indices: list[int], in_flight: int, most: int = UNITS_PER_BATCH) ->
 
 
 def execute_units(units: Sequence[Sequence[Task]]) -> list[list[list[dict[str, Any]]]]:
-    """:func:`execute_tasks` of each work unit, in one call (one message to and from a worker)."""
+    """:func:`execute_tasks` of each work unit, in one call (one message to and from a worker).
+
+    Not pipelined: with a worker per core the cores are busy already, and a worker that
+    simulates while its children filter only adds processes competing for them (84-87 runs/s
+    pipelined against 95-102 at ``--jobs 2`` on 2 cores, docs/benchmarks.md).
+    """
     return [execute_tasks(unit) for unit in units]
 
 
