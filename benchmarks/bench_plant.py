@@ -60,14 +60,15 @@ def bench_truths(rounds: int = 5, trials: int = 8) -> None:
     """Print the plant kernel's CPU time per trial of the benchmark case on the matched and on
     the realistic truth (the same runs), and their ratio (the issue's budget: <= 1.5x).
 
-    The matched truth is timed alone and in the lockstep kernel campaigns use for it, at 4 and
-    8 lanes; campaigns run the realistic truth one trial at a time."""
+    Each truth is timed one trial at a time and in the lockstep kernel campaigns use (8 lanes;
+    the matched truth at 4 too)."""
     from fddbench import load_scenario
     from fddbench.sim.simulate import (
         _PER_SAMPLE_ARGS,
         _prepare,
         simulate_closed_loop_lanes,
         simulate_realistic,
+        simulate_realistic_lanes,
     )
     from fddbench.sim.simulate import simulate_closed_loop as closed_loop
 
@@ -88,11 +89,13 @@ def bench_truths(rounds: int = 5, trials: int = 8) -> None:
     batches = {
         lanes: [lane_args(matched[i : i + lanes]) for i in range(0, trials, lanes)] for lanes in (4, 8)
     }
+    real_batches = [lane_args(realistic[i : i + 8]) for i in range(0, trials, 8)]
     cases = {
         "matched, one trial": lambda: [closed_loop(*s.kernel_args) for s in matched],
         "matched, 4 in lockstep": lambda: [simulate_closed_loop_lanes(*b) for b in batches[4]],
         "matched, 8 in lockstep": lambda: [simulate_closed_loop_lanes(*b) for b in batches[8]],
         "realistic, one trial": lambda: [simulate_realistic(*s.kernel_args) for s in realistic],
+        "realistic, 8 in lockstep": lambda: [simulate_realistic_lanes(*b) for b in real_batches],
     }
     best: dict[str, float] = {}
     for label, fn in cases.items():
@@ -101,13 +104,13 @@ def bench_truths(rounds: int = 5, trials: int = 8) -> None:
     for label, t in best.items():
         print(f"{label:<24} {1e3 * t:7.2f} ms CPU per trial (2000 samples x 100 RK4 steps)")
     one = best["realistic, one trial"] / best["matched, one trial"]
-    lock = best["realistic, one trial"] / best["matched, 8 in lockstep"]
+    lock = best["realistic, 8 in lockstep"] / best["matched, 8 in lockstep"]
     print(
-        f"realistic / matched: {one:.2f}x one trial at a time; {lock:.2f}x the matched lockstep campaigns run"
+        f"realistic / matched: {one:.2f}x one trial at a time; {lock:.2f}x in lockstep, as campaigns run them"
     )
-    print(
-        f"lockstep (8 lanes) / one trial: {best['matched, one trial'] / best['matched, 8 in lockstep']:.2f}x"
-    )
+    for truth in ("matched", "realistic"):
+        gain = best[f"{truth}, one trial"] / best[f"{truth}, 8 in lockstep"]
+        print(f"{truth}: one trial / 8 in lockstep: {gain:.2f}x")
 
 
 def _cpu(fn) -> float:

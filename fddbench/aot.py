@@ -45,6 +45,7 @@ SOURCES = (
     "plant/elementary.py",
     "plant/lanes.py",
     "plant/realistic.py",
+    "plant/realistic_lanes.py",
     "plant/params.py",
     "sim/kernels.py",
     "estimation/kernels.py",
@@ -150,6 +151,12 @@ EXTENSIONS: dict[str, tuple[str, tuple[Export, ...]]] = {
                 "fddbench.plant.lanes:simulate_closed_loop_lanes",
                 tuple(_LANES_ARGS.split()),
                 "Tuple((f8[:,:,::1], f8[:,::1], f8[:,::1], f8[:,::1]))",
+            ),
+            Export(
+                "simulate_realistic_lanes",
+                "fddbench.plant.realistic_lanes:simulate_realistic_lanes",
+                tuple((_LANES_ARGS + " a2").split()),
+                "Tuple((f8[:,:,::1], f8[:,::1], f8[:,::1], f8[:,::1], f8[:,:,::1]))",
             ),
         ),
     ),
@@ -275,7 +282,8 @@ def kernel(name: str) -> Callable[..., Any]:
     ----------
     name : str
         ``run_filter``, ``run_filter_lanes``, ``run_ukf``, ``simulate_closed_loop``,
-        ``simulate_closed_loop_lanes``, ``simulate_realistic``, ``first_order_recursion``,
+        ``simulate_closed_loop_lanes``, ``simulate_realistic``, ``simulate_realistic_lanes``,
+        ``first_order_recursion``,
         ``spawned_seed_words`` or ``score_counts``.
 
     Returns

@@ -4,7 +4,7 @@ The state adds to the paper's (x1, x2, x3) the spool position and velocity of a 
 servo-valve, the surface's position and velocity (rod coordinates) behind a compliant
 attachment, and the position sensor's demodulator state; friction acts on the rod and the
 sensor reading carries gain, offset and cubic errors (:class:`~fddbench.plant.params.TruthDynamics`).
-An effect that is off takes no part (a branch per trial, not per sample), so with everything off
+An effect that is off takes no part (its terms are dropped by selects), so with everything off
 the numbers are those of the matched kernel's arithmetic on the same terms.
 :mod:`fddbench.plant.realistic_reference` is the readable oracle this kernel is tested against.
 """
@@ -16,7 +16,8 @@ import math
 import numpy as np
 from numba import njit
 
-from .kernels import _SIN_LIMIT, _accumulate, _constants_l, _end_stops, deflection, sense_and_command
+from .elementary import exp_neg
+from .kernels import _SIN_LIMIT, _constants_l, _end_stops, deflection, sense_and_command
 from .params import (
     P_R,
     T_BV,
@@ -72,74 +73,82 @@ def truth_constants(tv):
 
 @njit(cache=True, inline="always")
 def rhs_realistic(x1, x2, x3, sp, sv, q1, q2, z, x4, u, gain, ch_const, jammed, c, supply, r):
-    """Derivative of the realistic truth's eight states (see the module docstring)."""
+    """Derivative of the realistic truth's eight states (see the module docstring).
+
+    Branch-free: each effect's terms are computed and kept or dropped by a select (the value
+    kept is the one a branch would give), so that :mod:`.lanes` runs it one trial per lane.
+    """
     stall, inv_m, b, v_max, comp_num, vm2, ap2, leak, inv_r, chd = c
     w2, two_zw, valve_on, _, fc, dfs, inv_vst2, veps2, bv, k, cd, compliant, inv_mrod, inv_msurf = r[:14]
     inv_tau, lag_on = r[14], r[15]
-    if jammed:
-        x2 = 0.0
-    if valve_on:
-        opening = sp
-        dsp = sv
-        dsv = w2 * (u - sp) - two_zw * sv
-    else:
-        opening = u
-        dsp = 0.0
-        dsv = 0.0
-    fric = bv * x2
-    if fc != 0.0 or dfs != 0.0:
-        level = fc
-        if dfs != 0.0:
-            level += dfs * math.exp(-x2 * x2 * inv_vst2)
-        fric += level * x2 / math.sqrt(x2 * x2 + veps2)
-    if compliant:
-        link = x4 * (k * (q1 - x1) + cd * (q2 - x2))
-        _, delta, cosd = deflection(q1, inv_r)
-        aero = gain * (ch_const + chd * delta) / cosd
-        accel = (stall * x3 - b * x2 - fric + link) * inv_mrod
-        dq1 = q2
-        dq2 = (aero - link) * inv_msurf
-    else:
-        _, delta, cosd = deflection(x1, inv_r)
-        accel = (stall * x3 - b * x2 - fric + x4 * gain * (ch_const + chd * delta) / cosd) * inv_m
-        dq1 = 0.0
-        dq2 = 0.0
+    x2 = 0.0 if jammed else x2
+    opening = sp if valve_on else u
+    dsp = sv if valve_on else 0.0
+    dsv = w2 * (u - sp) - two_zw * sv if valve_on else 0.0
+    viscous = bv * x2
+    level = fc + dfs * exp_neg(x2 * x2 * inv_vst2) if dfs != 0.0 else fc
+    coulomb = viscous + level * x2 / math.sqrt(x2 * x2 + veps2)
+    fric = coulomb if fc != 0.0 or dfs != 0.0 else viscous
+    # The hinge moment at the surface's deflection (compliant attachment) or at the rod's.
+    link = x4 * (k * (q1 - x1) + cd * (q2 - x2))
+    _, delta_s, cosd_s = deflection(q1, inv_r)
+    aero = gain * (ch_const + chd * delta_s) / cosd_s
+    _, delta, cosd = deflection(x1, inv_r)
+    rigid = (stall * x3 - b * x2 - fric + x4 * gain * (ch_const + chd * delta) / cosd) * inv_m
+    accel = (stall * x3 - b * x2 - fric + link) * inv_mrod if compliant else rigid
+    dq1 = q2 if compliant else 0.0
+    dq2 = (aero - link) * inv_msurf if compliant else 0.0
     sgn = 1.0 if opening > 0.0 else (-1.0 if opening < 0.0 else 0.0)
     arg = supply - sgn * x3
-    if arg < 0.0:
-        arg = 0.0
+    arg = 0.0 if arg < 0.0 else arg
     flow = v_max * math.sqrt(arg) * opening
     dx3 = comp_num / (vm2 - ap2 * x1 * x1) * (flow - leak * x3 - x2)
     dz = (x1 - z) * inv_tau if lag_on else 0.0
-    if jammed:
-        return 0.0, 0.0, dx3, dsp, dsv, dq1, dq2, dz
-    return x2, accel, dx3, dsp, dsv, dq1, dq2, dz
+    return (0.0 if jammed else x2), (0.0 if jammed else accel), dx3, dsp, dsv, dq1, dq2, dz
 
 
 @njit(cache=True, inline="always")
 def rk4_steps_realistic(s, x4, n, h, u, mass, gain, ch_const, p, jammed, leak_factor, supply, r):
     """``n`` RK4 steps of size ``h`` of the eight-state truth; ``s`` and the result are tuples."""
     c = _constants_l(p, mass, leak_factor)
-    x1, x2, x3, sp, sv, q1, q2, z = s
     hh = 0.5 * h
     h6 = h / 6.0
     stop = p[P_R] * _SIN_LIMIT
     for _ in range(n):
-        k1 = k2 = k3 = k4 = k5 = k6 = k7 = k8 = 0.0
-        a1 = a2 = a3 = a4 = a5 = a6 = a7 = a8 = 0.0
-        for stage in range(4):
-            st = 0.0 if stage == 0 else (h if stage == 3 else hh)
-            k1, k2, k3, k4, k5, k6, k7, k8 = rhs_realistic(
-                x1 + st * k1, x2 + st * k2, x3 + st * k3, sp + st * k4, sv + st * k5, q1 + st * k6,
-                q2 + st * k7, z + st * k8, x4, u, gain, ch_const, jammed, c, supply, r,
-            )  # fmt: skip
-            a1, a2, a3 = _accumulate(stage, a1, a2, a3, k1, k2, k3)
-            a4, a5, a6 = _accumulate(stage, a4, a5, a6, k4, k5, k6)
-            a7, a8, _ = _accumulate(stage, a7, a8, 0.0, k7, k8, 0.0)
-        x1, x2, x3, sp, sv, q1, q2, z = _advance(
-            x1, x2, x3, sp, sv, q1, q2, z, a1, a2, a3, a4, a5, a6, a7, a8, h6, stop, jammed, r
-        )
-    return x1, x2, x3, sp, sv, q1, q2, z
+        s = rk4_step_realistic(s, x4, h, hh, h6, stop, u, gain, ch_const, jammed, c, supply, r)
+    return s
+
+
+@njit(cache=True, inline="always")
+def rk4_step_realistic(s, x4, h, hh, h6, stop, u, gain, ch_const, jammed, c, supply, r):
+    """One RK4 step of the eight-state truth with its stops: the one definition of the step,
+    for one trial (:func:`rk4_steps_realistic`) and for each trial of a batch (:mod:`.lanes`)."""
+    # The four stages written out (a loop of four over this large a body stays a loop, which
+    # the lane loop around it could then not vectorise); the same arithmetic as the matched
+    # truth's loop over stages, stage 0 at x + 0 * 0.
+    x1, x2, x3, sp, sv, q1, q2, z = s
+    k = _stage(s, (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0), 0.0, x4, u, gain, ch_const, jammed, c, supply, r)
+    a1, a2, a3, a4, a5, a6, a7, a8 = k
+    k = _stage(s, k, hh, x4, u, gain, ch_const, jammed, c, supply, r)
+    a1, a2, a3, a4 = a1 + 2.0 * k[0], a2 + 2.0 * k[1], a3 + 2.0 * k[2], a4 + 2.0 * k[3]
+    a5, a6, a7, a8 = a5 + 2.0 * k[4], a6 + 2.0 * k[5], a7 + 2.0 * k[6], a8 + 2.0 * k[7]
+    k = _stage(s, k, hh, x4, u, gain, ch_const, jammed, c, supply, r)
+    a1, a2, a3, a4 = a1 + 2.0 * k[0], a2 + 2.0 * k[1], a3 + 2.0 * k[2], a4 + 2.0 * k[3]
+    a5, a6, a7, a8 = a5 + 2.0 * k[4], a6 + 2.0 * k[5], a7 + 2.0 * k[6], a8 + 2.0 * k[7]
+    k = _stage(s, k, h, x4, u, gain, ch_const, jammed, c, supply, r)
+    a1, a2, a3, a4 = a1 + k[0], a2 + k[1], a3 + k[2], a4 + k[3]
+    a5, a6, a7, a8 = a5 + k[4], a6 + k[5], a7 + k[6], a8 + k[7]
+    return _advance(x1, x2, x3, sp, sv, q1, q2, z, a1, a2, a3, a4, a5, a6, a7, a8, h6, stop, jammed, r)
+
+
+@njit(cache=True, inline="always")
+def _stage(s, k, st, x4, u, gain, ch_const, jammed, c, supply, r):
+    # One RK4 stage: the derivative at s + st k.
+    x1, x2, x3, sp, sv, q1, q2, z = s
+    return rhs_realistic(
+        x1 + st * k[0], x2 + st * k[1], x3 + st * k[2], sp + st * k[3], sv + st * k[4], q1 + st * k[5],
+        q2 + st * k[6], z + st * k[7], x4, u, gain, ch_const, jammed, c, supply, r,
+    )  # fmt: skip
 
 
 @njit(cache=True, inline="always")
@@ -147,12 +156,10 @@ def _advance(x1, x2, x3, sp, sv, q1, q2, z, a1, a2, a3, a4, a5, a6, a7, a8, h6, 
     # The RK4 update of one step, with the rod's, the spool's and the surface's stops.
     x1, x2 = _end_stops(x1 + h6 * a1, x2 + h6 * a2, stop, jammed)
     x3 = x3 + h6 * a3
-    if r[2]:
-        sp, sv = _end_stops(sp + h6 * a4, sv + h6 * a5, r[3], False)
-    if r[11]:
-        q1, q2 = _end_stops(q1 + h6 * a6, q2 + h6 * a7, stop, False)
-    else:
-        q1, q2 = x1, x2
+    sp_n, sv_n = _end_stops(sp + h6 * a4, sv + h6 * a5, r[3], False)
+    sp, sv = (sp_n if r[2] else sp), (sv_n if r[2] else sv)
+    q1_n, q2_n = _end_stops(q1 + h6 * a6, q2 + h6 * a7, stop, False)
+    q1, q2 = (q1_n if r[11] else x1), (q2_n if r[11] else x2)
     z = z + h6 * a8 if r[15] else x1
     return x1, x2, x3, sp, sv, q1, q2, z
 

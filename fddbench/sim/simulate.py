@@ -88,10 +88,11 @@ def simulate_batch(
 ) -> list[Trial | Exception]:
     """Several runs, of one scenario or of several: the trials :func:`simulate` gives, bit for bit.
 
-    The matched-truth runs are integrated in lockstep, up to :data:`~fddbench.defaults.LOCKSTEP_LANES`
-    at a time, one per SIMD lane (:func:`fddbench.plant.lanes.simulate_closed_loop_lanes`):
-    about a third of the plant's time of one run after another. Runs of different lengths
-    share a batch (the shorter ones padded); runs of different substep counts do not. A run
+    The runs are integrated in lockstep, up to :data:`~fddbench.defaults.LOCKSTEP_LANES` at a
+    time, one per SIMD lane (:mod:`fddbench.plant.lanes` for the matched truth: about a third
+    of the plant's time of one run after another; :mod:`fddbench.plant.realistic_lanes` for
+    the realistic truth: about 0.6). Runs of different lengths share a batch (the shorter ones
+    padded); runs of different substep counts, or of the two truths, do not. A run
     whose simulation fails gets its exception in its place; its batch-mates are unaffected.
 
     Parameters
@@ -113,10 +114,10 @@ def simulate_batch(
             setups[i] = _prepare(scenario, run, seed, None)
         except Exception as exc:  # a broken scenario must not stop its batch-mates
             out[i] = exc
-    groups: dict[int, list[int]] = {}
+    groups: dict[tuple[bool, int], list[int]] = {}
     for i, setup in setups.items():
-        if lockstep and not setup.realistic:
-            groups.setdefault(setup.kernel_args[1], []).append(i)
+        if lockstep:  # by truth (matched or realistic) and substep count
+            groups.setdefault((setup.realistic, setup.kernel_args[1]), []).append(i)
         else:
             out[i] = _alone(setup)
     for members in groups.values():
@@ -140,7 +141,7 @@ def _alone(setup: _Setup) -> Trial | Exception:
 
 
 def _lockstep(setups: list[_Setup]) -> list[Trial | Exception]:
-    """The matched-truth trials of ``setups`` (one substep count) from one lockstep call."""
+    """The trials of ``setups`` (one truth, one substep count) from one lockstep call."""
     n_max = max(s.kernel_args[3].size for s in setups)
     args: list[Any] = []
     for i, values in enumerate(zip(*(s.kernel_args for s in setups), strict=True)):
@@ -150,7 +151,7 @@ def _lockstep(setups: list[_Setup]) -> list[Trial | Exception]:
             args.append(np.array([_padded(v, n_max) for v in values]))
         else:
             args.append(np.array(values, dtype=float))
-    out = simulate_closed_loop_lanes(*args)
+    out = (simulate_realistic_lanes if setups[0].realistic else simulate_closed_loop_lanes)(*args)
     results: list[Trial | Exception] = []
     for j, setup in enumerate(setups):
         n = setup.kernel_args[3].size
@@ -181,6 +182,12 @@ def simulate_realistic(*args: Any) -> tuple[np.ndarray, ...]:
 def simulate_closed_loop_lanes(*args: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """:func:`fddbench.plant.lanes.simulate_closed_loop_lanes`, compiled ahead of time if installed."""
     return kernel("simulate_closed_loop_lanes")(*args)
+
+
+def simulate_realistic_lanes(*args: Any) -> tuple[np.ndarray, ...]:
+    """:func:`fddbench.plant.realistic_lanes.simulate_realistic_lanes`, compiled ahead of time if
+    installed."""
+    return kernel("simulate_realistic_lanes")(*args)
 
 
 @dataclass

@@ -158,10 +158,17 @@ def test_compiled_realistic_plant_is_the_jit_bit_for_bit(scenario: str, monkeypa
     compiled, jit = _pair("simulate_realistic")
     seen: list[tuple] = []
     monkeypatch.setattr(sim_module, "simulate_realistic", lambda *a: seen.append(a) or jit(*a))
-    sim_module.simulate_batch([(load_scenario(scenario), r, 2) for r in (0, 5)])
+    for r in (0, 5):
+        simulate(load_scenario(scenario), run=r, seed=2)
     assert len(seen) == 2
     for args in seen:
         _same(compiled(*args), jit(*args))
+    lanes_compiled, lanes_jit = _pair("simulate_realistic_lanes")
+    batches: list[tuple] = []
+    monkeypatch.setattr(sim_module, "simulate_realistic_lanes", lambda *a: batches.append(a) or lanes_jit(*a))
+    sim_module.simulate_batch([(load_scenario(scenario), r, 2) for r in (0, 5, 2)])
+    (args,) = batches
+    _same(lanes_compiled(*args), lanes_jit(*args))
 
 
 @needs_build

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from fddbench import load_scenario, simulate
-from fddbench.plant.elementary import asin
+from fddbench.plant.elementary import asin, exp_neg
 from fddbench.sim import simulate as sim_module
 from fddbench.sim.faults import FAULTS
 from fddbench.sim.simulate import simulate_batch
@@ -52,6 +52,23 @@ def test_lockstep_is_alone_for_every_fault_kind(kind: str, monkeypatch) -> None:
     assert calls == [5]
     for trial, r in zip(got, runs, strict=True):
         _same_trial(trial, simulate(sc, run=r, seed=4), (kind, r))
+
+
+@pytest.mark.parametrize("kind", sorted(set(FAULTS) - {"none"}))
+def test_the_realistic_truth_in_lockstep_is_alone_for_every_fault_kind(kind: str, monkeypatch) -> None:
+    calls: list[int] = []
+    real = sim_module.simulate_realistic_lanes
+    monkeypatch.setattr(
+        sim_module, "simulate_realistic_lanes", lambda *a: calls.append(len(a[0])) or real(*a)
+    )
+    # The built-in scenarios' realistic truth: servo-valve, friction, LVDT, compliant attachment.
+    sc = load_scenario(f"addsafe-{kind}")
+    runs = [0, 3, 1]
+    items = [(sc, r, 4) for r in runs] + [(load_scenario("addsafe-nominal[duration_s=12.5]"), 2, 4)]
+    got = simulate_batch(items)
+    assert calls == [4]
+    for trial, (scen, r, seed) in zip(got, items, strict=True):
+        _same_trial(trial, simulate(scen, run=r, seed=seed), (kind, r))
 
 
 def test_lockstep_is_alone_for_every_scenario_family_mixed_in_one_batch(monkeypatch) -> None:
@@ -143,3 +160,23 @@ def _compiled_asin(x: np.ndarray) -> np.ndarray:
         return out
 
     return many(x)
+
+
+def test_the_polynomial_exponential_against_libm_over_its_domain() -> None:
+    from numba import njit
+
+    @njit
+    def many(z):
+        out = np.empty_like(z)
+        for i in range(z.size):
+            out[i] = exp_neg(z[i])
+        return out
+
+    z = np.concatenate(
+        [np.linspace(0.0, 40.0, 400_001), np.random.default_rng(2).uniform(0.0, 40.0, 200_000)]
+    )
+    for got in (many(z), np.array([exp_neg.py_func(v) for v in z[::97]])):
+        ref = np.exp(-z[: got.size] if got.size == z.size else -z[::97])
+        assert (np.abs(got - ref) / np.spacing(ref)).max() <= 1.0
+    edge = many(np.array([-3.0, 40.5, 1e300, np.inf, np.nan]))
+    assert edge[0] == 1.0 and (edge[1:4] == 0.0).all() and np.isnan(edge[4])
