@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 from fddbench.detector import Detector, DetectorOutput, NominalModel, Observations
 from fddbench.estimation.filters import (
@@ -72,36 +73,26 @@ class EKF(Detector):
 
     def run(self, observations: Observations, model: NominalModel) -> DetectorOutput:
         """Filter the whole trial (causal: sample k uses samples 0..k only)."""
-        t = self.tuning
-        return run_augmented_filter(
-            observations,
-            model,
-            q=t.q,
-            q_units=t.q_units,
-            r_scale=t.r_scale,
-            p0=t.p0,
-            substeps=t.substeps,
-            epsilon=t.epsilon,
-            persistence_s=t.persistence_s,
-            adaptive=self.adaptation(model.sample_period_s),
-            implementation=t.implementation,
-        )
+        adaptive = self.adaptation(model.sample_period_s)
+        return run_augmented_filter(observations, model, adaptive=adaptive, **self._settings())
 
     def run_batch(
         self, observations: Sequence[Observations], models: Sequence[NominalModel]
     ) -> list[DetectorOutput]:
         """Filter several trials in lockstep; each output is :meth:`run`'s, bit for bit."""
+        adaptive = [self.adaptation(m.sample_period_s) for m in models]
+        return run_augmented_filters(observations, models, adaptive=adaptive, **self._settings())
+
+    def _settings(self) -> dict[str, Any]:
+        # The filter's settings from the tuning, for one trial or a batch alike.
         t = self.tuning
-        return run_augmented_filters(
-            observations,
-            models,
-            q=t.q,
-            q_units=t.q_units,
-            r_scale=t.r_scale,
-            p0=t.p0,
-            substeps=t.substeps,
-            epsilon=t.epsilon,
-            persistence_s=t.persistence_s,
-            adaptive=[self.adaptation(m.sample_period_s) for m in models],
-            implementation=t.implementation,
-        )
+        return {
+            "q": t.q,
+            "q_units": t.q_units,
+            "r_scale": t.r_scale,
+            "p0": t.p0,
+            "substeps": t.substeps,
+            "epsilon": t.epsilon,
+            "persistence_s": t.persistence_s,
+            "implementation": t.implementation,
+        }

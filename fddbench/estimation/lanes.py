@@ -22,6 +22,7 @@ from numba import njit
 
 from ..defaults import LOCKSTEP_LANES
 from ..plant.kernels import _constants_l
+from ..plant.lanes import work_constants
 from .bounds import X3_MAX
 from .kernels import (
     _bound_covariance,
@@ -159,11 +160,7 @@ def _predict_open_loop(k, lanes, window_n, pred_sub, pred_restart, y, u, gain, c
             W[_CH * _W + j] = ch[j, m]
         for _ in range(pred_sub):
             for j in range(lanes):
-                c = (
-                    W[_C * _W + j], W[(_C + 1) * _W + j], W[(_C + 2) * _W + j], W[(_C + 3) * _W + j],
-                    W[(_C + 4) * _W + j], W[(_C + 5) * _W + j], W[(_C + 6) * _W + j], W[(_C + 7) * _W + j],
-                    W[(_C + 8) * _W + j], W[(_C + 9) * _W + j],
-                )  # fmt: skip
+                c = work_constants(W, _C, _W, j)
                 x1_max, x2_max = W[_X1MAX * _W + j], W[_X2MAX * _W + j]
                 z1, z2, z3 = _rk4(
                     W[_Z * _W + j], W[(_Z + 1) * _W + j], W[(_Z + 2) * _W + j], W[(_Z + 3) * _W + j],
@@ -183,11 +180,7 @@ def _substeps(n_sub, lanes, W):
     """``n_sub`` prediction substeps of every lane, the loop over the lanes innermost."""
     for _ in range(n_sub):
         for j in range(lanes):
-            c = (
-                W[_C * _W + j], W[(_C + 1) * _W + j], W[(_C + 2) * _W + j], W[(_C + 3) * _W + j],
-                W[(_C + 4) * _W + j], W[(_C + 5) * _W + j], W[(_C + 6) * _W + j], W[(_C + 7) * _W + j],
-                W[(_C + 8) * _W + j], W[(_C + 9) * _W + j],
-            )  # fmt: skip
+            c = work_constants(W, _C, _W, j)
             phi = (
                 W[_PHI * _W + j], W[(_PHI + 1) * _W + j], W[(_PHI + 2) * _W + j], W[(_PHI + 3) * _W + j],
                 W[(_PHI + 4) * _W + j], W[(_PHI + 5) * _W + j], W[(_PHI + 6) * _W + j],

@@ -89,3 +89,15 @@ def _substeps(n_sub, lanes, x1, x2, x3, x4, u, gain, ch, jam, supply, c, h, hh, 
             cj = (stall[j], inv_m[j], b[j], v_max[j], comp_num[j], vm2[j], ap2[j], leak[j], inv_r[j], chd[j])
             x1[j], x2[j], x3[j] = rk4_step(x1[j], x2[j], x3[j], x4[j], h[j], hh[j], h6[j], stop[j], u[j],
                                            gain[j], ch[j], jam[j], cj, supply[j])  # fmt: skip
+
+
+@njit(cache=True, inline="always")
+def work_constants(W, row, stride, j):
+    """The 10 model constants of lane ``j`` (:func:`~fddbench.plant.kernels._constants_l`'s
+    tuple) from rows ``row`` to ``row + 9`` of a lockstep kernel's flat work array ``W``."""
+    return (
+        W[row * stride + j], W[(row + 1) * stride + j], W[(row + 2) * stride + j],
+        W[(row + 3) * stride + j], W[(row + 4) * stride + j], W[(row + 5) * stride + j],
+        W[(row + 6) * stride + j], W[(row + 7) * stride + j], W[(row + 8) * stride + j],
+        W[(row + 9) * stride + j],
+    )  # fmt: skip

@@ -18,6 +18,7 @@ from numba import njit
 
 from ..defaults import LOCKSTEP_LANES
 from .kernels import _SIN_LIMIT, _constants_l
+from .lanes import work_constants
 from .params import P_R
 from .realistic import _sample_r, rk4_step_realistic, truth_constants
 
@@ -86,11 +87,7 @@ def _substeps(n_sub, lanes, W):
     """``n_sub`` RK4 steps of every lane, the loop over the lanes innermost (it vectorises)."""
     for _ in range(n_sub):
         for j in range(lanes):
-            c = (
-                W[_C * _W + j], W[(_C + 1) * _W + j], W[(_C + 2) * _W + j], W[(_C + 3) * _W + j],
-                W[(_C + 4) * _W + j], W[(_C + 5) * _W + j], W[(_C + 6) * _W + j], W[(_C + 7) * _W + j],
-                W[(_C + 8) * _W + j], W[(_C + 9) * _W + j],
-            )  # fmt: skip
+            c = work_constants(W, _C, _W, j)
             r = (
                 W[_R * _W + j], W[(_R + 1) * _W + j], W[(_R + 2) * _W + j] != 0.0, W[(_R + 3) * _W + j],
                 W[(_R + 4) * _W + j], W[(_R + 5) * _W + j], W[(_R + 6) * _W + j], W[(_R + 7) * _W + j],
