@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import errno
+import io
 import json
 import subprocess
 import sys
@@ -377,7 +378,10 @@ def test_a_full_disk_is_one_line_and_resume_completes_the_rows(small_disk: Path)
     args = ("run", "-d", "ekf", "-s", "addsafe-nominal", "--runs", "60", "--out", str(out), "--quiet")
     t0 = time.monotonic()
     _one_line_exit_2(_cli(*args), f"{out / 'runs.csv'}: cannot write", "No space left", "--resume")
-    kept = pd.read_csv(out / "runs.csv")
+    # The rows written whole before the disk filled (the last line may have been cut mid-row:
+    # resume computes that run again), parsed without it, so that a cut cell types no column.
+    lines = (out / "runs.csv").read_text().splitlines(keepends=True)
+    kept = pd.read_csv(io.StringIO("".join(lines[:-1])))
     assert 0 < len(kept) < 60
     # The manifest cannot be rewritten either: one line, naming it.
     _one_line_exit_2(_cli(*args, "--resume"), "cannot write", "No space left")
@@ -387,8 +391,7 @@ def test_a_full_disk_is_one_line_and_resume_completes_the_rows(small_disk: Path)
     assert done.returncode == 0, done.stderr
     rows = pd.read_csv(out / "runs.csv")
     assert len(rows) == 60 and sorted(rows["run"]) == list(range(60))
-    # The rows written whole before the disk filled are kept as they were (the last line may
-    # have been cut mid-row: resume computes that run again).
-    whole = kept.iloc[:-1].sort_values("run").reset_index(drop=True)
+    # Those rows are kept as they were.
+    whole = kept.sort_values("run").reset_index(drop=True)
     again = rows[rows["run"].isin(whole["run"])].sort_values("run").reset_index(drop=True)
     pd.testing.assert_frame_equal(again, whole, check_dtype=False)
