@@ -13,8 +13,8 @@ DEFAULT_TRAIN_RUNS = 20
 #: First run index of training trials: far past any evaluation or calibration index.
 TRAIN_FIRST_RUN = 1_000_000_000
 #: Matched-truth trials a campaign integrates in lockstep, one per SIMD lane
-#: (:mod:`fddbench.plant.lanes`): two AVX2 vectors of four. 8 ran ~10 % faster per trial than
-#: 4, 16 no faster than 8 (docs/benchmarks.md).
+#: (:mod:`fddbench.plant.lanes`): two AVX2 vectors of four, which measured faster per trial
+#: than one (docs/benchmarks.md, ``benchmarks/bench_plant.py``).
 LOCKSTEP_LANES = 8
 #: Master seed of every command (run, compare, simulate, plot, sweep).
 DEFAULT_SEED = 2026

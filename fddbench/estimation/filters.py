@@ -16,7 +16,7 @@ from ..detector import (
     band_indicator,
     initial_state,
 )
-from ..sim.trial import Observations
+from ..sim.trial import Observations, padded
 from .bounds import X4_MAX, X4_MIN
 
 #: The choices of the filters' tunings; a tuning field of one of these types accepts only its values.
@@ -207,7 +207,7 @@ def _stacked(per: list[tuple[Any, ...]]) -> list[Any]:
     """The lockstep kernel's arguments from the one-trial kernel's of each trial."""
     n_max = max(len(args[0]) for args in per)
     lanes = [
-        np.array([_padded(args[i], n_max) if i < 4 else args[i] for args in per]) for i in _PER_TRIAL_ARGS
+        np.array([padded(args[i], n_max) if i < 4 else args[i] for args in per]) for i in _PER_TRIAL_ARGS
     ]
     return [*lanes[:7], per[0][7], *lanes[7:], *per[0][12:]]
 
@@ -216,13 +216,6 @@ def _stacked(per: list[tuple[Any, ...]]) -> list[Any]:
 #: kernel's order: y, u, gain, ch, p, mass, Ts, q, R, x0, P0 (n_sub and the A-EKF's settings,
 #: positions 7 and 12 on, are the batch's).
 _PER_TRIAL_ARGS = (0, 1, 2, 3, 4, 5, 6, 8, 9, 10, 11)
-
-
-def _padded(series: np.ndarray, n: int) -> np.ndarray:
-    # A shorter trial continues on its last sample: finite inputs for its lane, never read.
-    if series.size == n:
-        return series
-    return np.concatenate([series, np.repeat(series[-1:], n - series.size)])
 
 
 def _kernel_args(

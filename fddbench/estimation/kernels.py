@@ -136,16 +136,12 @@ def jacobian_at(x, u, mass, gain, ch, p):
 
 
 @njit(cache=True, inline="always")
-def _product(A, B, out, rows, inner):
-    """``out[:rows] = A[:rows, :inner] @ B[:inner]`` over B's 4 columns (in place, no allocation).
-
-    ``rows = inner = 3`` for matrices whose last row is zero (x4 has no dynamics): the term
-    m = 3 vanishes and row 3 of the product is zero.
-    """
-    for i in range(rows):
+def _product(A, B, out):
+    """``out = A @ B`` for 4 x 4 arrays (in place, no allocation)."""
+    for i in range(4):
         for j in range(4):
             s = 0.0
-            for m in range(inner):
+            for m in range(4):
                 s += A[i, m] * B[m, j]
             out[i, j] = s
 
@@ -282,7 +278,7 @@ def predict_covariance_step(x, P, h, u, gain, ch, p, mass, n_sub, Phi, T):
 @njit(cache=True, inline="always")
 def propagate_covariance(P, Phi, T):
     """``P <- Phi P Phi^T`` in place (``T`` scratch)."""
-    _product(Phi, P, T, 4, 4)
+    _product(Phi, P, T)
     for i in range(4):
         for j in range(4):
             s = 0.0

@@ -93,8 +93,8 @@ def run_filter_lanes(
     K = np.zeros(4)
     W = np.zeros(_ROWS * _W)
     bounds = np.zeros((lanes, 2))
-    # Per trial, carried from sample to sample: theta, the window sum, the open-loop
-    # prediction's state and the baseline's sum.
+    # Per trial, carried from sample to sample: theta, and the window's and the baseline's
+    # sums (the open-loop prediction's state stays in the work array).
     theta = np.ones(lanes)
     carry = np.zeros((lanes, 2))
     for j in range(lanes):

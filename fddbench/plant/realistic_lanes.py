@@ -61,16 +61,11 @@ def simulate_realistic_lanes(
         W[_STOP * _W + j] = p[j, P_R] * _SIN_LIMIT
     for k in range(n):
         for j in range(lanes):
-            r = truth_constants(tv[j])
-            s = (
-                W[_S * _W + j], W[(_S + 1) * _W + j], W[(_S + 2) * _W + j], W[(_S + 3) * _W + j],
-                W[(_S + 4) * _W + j], W[(_S + 5) * _W + j], W[(_S + 6) * _W + j], W[(_S + 7) * _W + j],
-            )  # fmt: skip
             x4 = connection[j, k]
             W[_X4 * _W + j] = x4
-            W[_U * _W + j] = _sample_r(k, s, x4, X[j], H[j], y[j], u[j], ua[j], x_cmd[j], noise[j],
+            W[_U * _W + j] = _sample_r(k, _state(W, j), x4, X[j], H[j], y[j], u[j], ua[j], x_cmd[j], noise[j],
                                        quant_step[j], K[j], u_offset[j], u_override[j], y_bias[j], y_hold[j],
-                                       r)  # fmt: skip
+                                       _truth(W, j))  # fmt: skip
             W[_GAIN * _W + j] = gain[j, k]
             W[_CH * _W + j] = ch_const[j, k]
             W[_JAM * _W + j] = 1.0 if jammed[j, k] else 0.0
@@ -88,22 +83,10 @@ def _substeps(n_sub, lanes, W):
     for _ in range(n_sub):
         for j in range(lanes):
             c = work_constants(W, _C, _W, j)
-            r = (
-                W[_R * _W + j], W[(_R + 1) * _W + j], W[(_R + 2) * _W + j] != 0.0, W[(_R + 3) * _W + j],
-                W[(_R + 4) * _W + j], W[(_R + 5) * _W + j], W[(_R + 6) * _W + j], W[(_R + 7) * _W + j],
-                W[(_R + 8) * _W + j], W[(_R + 9) * _W + j], W[(_R + 10) * _W + j],
-                W[(_R + 11) * _W + j] != 0.0, W[(_R + 12) * _W + j], W[(_R + 13) * _W + j],
-                W[(_R + 14) * _W + j], W[(_R + 15) * _W + j] != 0.0, W[(_R + 16) * _W + j],
-                W[(_R + 17) * _W + j], W[(_R + 18) * _W + j],
-            )  # fmt: skip
-            s = (
-                W[_S * _W + j], W[(_S + 1) * _W + j], W[(_S + 2) * _W + j], W[(_S + 3) * _W + j],
-                W[(_S + 4) * _W + j], W[(_S + 5) * _W + j], W[(_S + 6) * _W + j], W[(_S + 7) * _W + j],
-            )  # fmt: skip
             s = rk4_step_realistic(
-                s, W[_X4 * _W + j], W[_H * _W + j], W[_HH * _W + j], W[_H6 * _W + j], W[_STOP * _W + j],
-                W[_U * _W + j], W[_GAIN * _W + j], W[_CH * _W + j], W[_JAM * _W + j] != 0.0, c,
-                W[(_SUP) * _W + j], r,
+                _state(W, j), W[_X4 * _W + j], W[_H * _W + j], W[_HH * _W + j], W[_H6 * _W + j],
+                W[_STOP * _W + j], W[_U * _W + j], W[_GAIN * _W + j], W[_CH * _W + j],
+                W[_JAM * _W + j] != 0.0, c, W[_SUP * _W + j], _truth(W, j),
             )  # fmt: skip
             W[_S * _W + j] = s[0]
             W[(_S + 1) * _W + j] = s[1]
@@ -113,6 +96,28 @@ def _substeps(n_sub, lanes, W):
             W[(_S + 5) * _W + j] = s[5]
             W[(_S + 6) * _W + j] = s[6]
             W[(_S + 7) * _W + j] = s[7]
+
+
+@njit(cache=True, inline="always")
+def _state(W, j):
+    # Lane j's eight states.
+    return (
+        W[_S * _W + j], W[(_S + 1) * _W + j], W[(_S + 2) * _W + j], W[(_S + 3) * _W + j],
+        W[(_S + 4) * _W + j], W[(_S + 5) * _W + j], W[(_S + 6) * _W + j], W[(_S + 7) * _W + j],
+    )  # fmt: skip
+
+
+@njit(cache=True, inline="always")
+def _truth(W, j):
+    # Lane j's truth constants (truth_constants' tuple, its three switches back to booleans).
+    return (
+        W[_R * _W + j], W[(_R + 1) * _W + j], W[(_R + 2) * _W + j] != 0.0, W[(_R + 3) * _W + j],
+        W[(_R + 4) * _W + j], W[(_R + 5) * _W + j], W[(_R + 6) * _W + j], W[(_R + 7) * _W + j],
+        W[(_R + 8) * _W + j], W[(_R + 9) * _W + j], W[(_R + 10) * _W + j],
+        W[(_R + 11) * _W + j] != 0.0, W[(_R + 12) * _W + j], W[(_R + 13) * _W + j],
+        W[(_R + 14) * _W + j], W[(_R + 15) * _W + j] != 0.0, W[(_R + 16) * _W + j],
+        W[(_R + 17) * _W + j], W[(_R + 18) * _W + j],
+    )  # fmt: skip
 
 
 @njit(cache=True, inline="always")

@@ -14,7 +14,7 @@ from ..plant.aero import load_terms, rod_force
 from ..plant.realistic_reference import realistic_start
 from .faults import Effects
 from .scenario import RunSpec, Scenario, draw, load_scenario
-from .trial import Observations, Trial, Truth
+from .trial import Observations, Trial, Truth, padded
 
 
 def gauss_markov(n: int, dt: float, sigma: float, tau: float, rng: np.random.Generator) -> np.ndarray:
@@ -89,9 +89,9 @@ def simulate_batch(
     """Several runs, of one scenario or of several: the trials :func:`simulate` gives, bit for bit.
 
     The runs are integrated in lockstep, up to :data:`~fddbench.defaults.LOCKSTEP_LANES` at a
-    time, one per SIMD lane (:mod:`fddbench.plant.lanes` for the matched truth: about a third
-    of the plant's time of one run after another; :mod:`fddbench.plant.realistic_lanes` for
-    the realistic truth: about 0.6). Runs of different lengths share a batch (the shorter ones
+    time, one per SIMD lane (:mod:`fddbench.plant.lanes` for the matched truth,
+    :mod:`fddbench.plant.realistic_lanes` for the realistic one; their cost against one run
+    after another is in docs/benchmarks.md). Runs of different lengths share a batch (the shorter ones
     padded); runs of different substep counts, or of the two truths, do not. A run
     whose simulation fails gets its exception in its place; its batch-mates are unaffected.
 
@@ -148,7 +148,7 @@ def _lockstep(setups: list[_Setup]) -> list[Trial | Exception]:
         if i == 1:  # the substeps per sample: the batch's common loop count
             args.append(values[0])
         elif i in _PER_SAMPLE_ARGS:
-            args.append(np.array([_padded(v, n_max) for v in values]))
+            args.append(np.array([padded(v, n_max) for v in values]))
         else:
             args.append(np.array(values, dtype=float))
     out = (simulate_realistic_lanes if setups[0].realistic else simulate_closed_loop_lanes)(*args)
@@ -164,14 +164,6 @@ def _lockstep(setups: list[_Setup]) -> list[Trial | Exception]:
 
 #: Positions of the closed-loop kernel's arguments that are series, one value per sample.
 _PER_SAMPLE_ARGS = frozenset((3, 4, 7, 8, 9, 10, 11, 12, 13, 14, 16, 17, 18))
-
-
-def _padded(series: np.ndarray, n: int) -> np.ndarray:
-    # A shorter run continues on its last sample's inputs: finite values its lane can step on,
-    # and what a lane computes after its own end is never read.
-    if series.size == n:
-        return series
-    return np.concatenate([series, np.repeat(series[-1:], n - series.size)])
 
 
 def simulate_realistic(*args: Any) -> tuple[np.ndarray, ...]:
@@ -285,24 +277,25 @@ def _prepare(scenario: Scenario, run: int, seed: int, spec: RunSpec | None) -> _
     return _Setup(scenario, run, seed, spec, *series, kernel_args, realistic)
 
 
-def _check_finite(X: np.ndarray, t: np.ndarray) -> None:
+def _check_finite(X: np.ndarray, hidden: np.ndarray | None, t: np.ndarray) -> None:
     # The plant kernels run with numpy's error model (a division by zero gives inf, no test
     # and branch per division in the vectorised loop): a non-finite truth fails here instead.
-    if np.isfinite(X).all():  # one pass: the usual case
+    if np.isfinite(X).all() and (hidden is None or np.isfinite(hidden).all()):  # the usual case
         return
     finite = np.isfinite(X).all(axis=1)
-    if not finite.all():
-        k = int(np.argmin(finite))
-        raise FloatingPointError(
-            f"the truth's state is not finite from t = {t[k]:.4g} s on (a division by zero or an "
-            "overflow in the plant: check the scenario's plant parameters)"
-        )
+    if hidden is not None:
+        finite &= np.isfinite(hidden).all(axis=1)
+    k = int(np.argmin(finite))
+    raise FloatingPointError(
+        f"the truth's state is not finite from t = {t[k]:.4g} s on (a division by zero or an "
+        "overflow in the plant: check the scenario's plant parameters)"
+    )
 
 
 def _finish(setup: _Setup, out: tuple[np.ndarray, ...]) -> Trial:
     X, y, u, u_valve = out[:4]
     hidden = out[4] if setup.realistic else None
-    _check_finite(X if hidden is None else np.hstack([X, hidden]), setup.t)
+    _check_finite(X, hidden, setup.t)
     scenario, spec, run, seed = setup.scenario, setup.spec, setup.run, setup.seed
     n, Ts = scenario.n_samples, scenario.sample_period_s
     act, aero = spec.plant.actuator, spec.plant.aero

@@ -10,6 +10,15 @@ import numpy as np
 from ..plant.params import TruthDynamics
 
 
+def padded(series: np.ndarray, n: int) -> np.ndarray:
+    """``series`` continued to ``n`` samples on its last value, for a lockstep batch of trials
+    of different lengths: finite inputs for a shorter trial's lane, whose outputs past its own
+    end are never read (the kernels are causal)."""
+    if series.size == n:
+        return series
+    return np.concatenate([series, np.repeat(series[-1:], n - series.size)])
+
+
 @dataclass(frozen=True)
 class Observations:
     """What the flight-control computer sees, sample by sample; all a detector may use.

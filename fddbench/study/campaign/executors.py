@@ -156,8 +156,8 @@ def execute_units(units: Sequence[Sequence[Task]]) -> list[list[list[dict[str, A
     """:func:`execute_tasks` of each work unit, in one call (one message to and from a worker).
 
     Not pipelined: with a worker per core the cores are busy already, and a worker that
-    simulates while its children filter only adds processes competing for them (84-87 runs/s
-    pipelined against 95-102 at ``--jobs 2`` on 2 cores, docs/benchmarks.md).
+    simulates while its children filter only adds processes competing for them (it measured
+    slower at ``--jobs 2`` on 2 cores: docs/benchmarks.md).
     """
     return [execute_tasks(unit) for unit in units]
 
