@@ -143,35 +143,28 @@ def test_the_polynomial_arcsine_against_libm_over_its_domain() -> None:
     np.testing.assert_array_equal(np.signbit(got), np.signbit(ref))
     small = np.abs(x[::40]) <= 0.5
     assert ulp[small].max() <= 1.0 and ulp.max() <= 2.0
-    compiled = _compiled_asin(x)
+    compiled = _compiled(asin)(x)
     ulp = np.abs(compiled - np.arcsin(x)) / np.spacing(np.abs(np.arcsin(x)))
     assert ulp[np.abs(x) <= 0.5].max() <= 1.0 and ulp.max() <= 2.0
-    assert np.isnan(_compiled_asin(np.array([np.nan]))[0])
+    assert np.isnan(_compiled(asin)(np.array([np.nan]))[0])
 
 
-def _compiled_asin(x: np.ndarray) -> np.ndarray:
+def _compiled(fn):
+    """A compiled loop applying the kernel function ``fn`` to each element of an array."""
     from numba import njit
 
     @njit
     def many(x):
         out = np.empty_like(x)
         for i in range(x.size):
-            out[i] = asin(x[i])
+            out[i] = fn(x[i])
         return out
 
-    return many(x)
+    return many
 
 
 def test_the_polynomial_exponential_against_libm_over_its_domain() -> None:
-    from numba import njit
-
-    @njit
-    def many(z):
-        out = np.empty_like(z)
-        for i in range(z.size):
-            out[i] = exp_neg(z[i])
-        return out
-
+    many = _compiled(exp_neg)
     z = np.concatenate(
         [np.linspace(0.0, 40.0, 400_001), np.random.default_rng(2).uniform(0.0, 40.0, 200_000)]
     )
