@@ -89,3 +89,43 @@ def test_what_fits_a_slot() -> None:
     assert TrialSlots.fits(np.zeros((10, 2000)))
     assert not TrialSlots.fits(np.zeros(SLOT_BYTES // 8 + 1))
     assert not TrialSlots.fits(np.zeros((0, 5))) and not TrialSlots.fits(None)
+
+
+def _slot_requests(sup: TrialSlots, count: int) -> list[memoryview]:
+    """``count`` trial requests of a campaign's kind, their arrays in slots."""
+    from fddbench import load_scenario
+    from fddbench.detect.sandbox import wire
+    from fddbench.detector import NominalModel
+    from fddbench.sim.simulate import simulate
+
+    sc = load_scenario("addsafe-disconnection-matched")
+    requests = []
+    for run in range(count):
+        obs = simulate(sc, run=run, seed=3).observations
+        head, skeleton, pad, block = wire.trial_payload(obs, NominalModel.from_scenario(sc, obs)).parts
+        kind = wire.Kind.SCORE_SLOT.byte
+        requests.append(memoryview(b"".join((kind, head, skeleton, pad, wire.OFFSET.pack(sup.put(block))))))
+    return requests
+
+
+def test_a_batch_released_keeps_the_mapping_unless_a_detector_kept_its_inputs(pair) -> None:
+    """The child's own views of a batch's slots do not count as kept inputs: releasing them
+    neither copies the slots' pages nor maps the file anew (as it did for every trial of a
+    lockstep batch, once)."""
+    from fddbench.detect.sandbox import child
+
+    sup, reader = pair
+    requests = _slot_requests(sup, 3)
+    held = [child._read(child.wire.Kind.SCORE_SLOT, r, reader) for r in requests]
+    assert all(isinstance(h, child._Held) for h in held)
+    mapping = reader.private
+    child._release(held, reader)
+    assert reader.private is mapping
+    held = [child._read(child.wire.Kind.SCORE_SLOT, r, reader) for r in requests]
+    kept, expected = held[1].obs.y, held[1].obs.y.copy()  # a detector keeps one input
+    child._release(held, reader)
+    assert reader.private is not mapping
+    sup.put(np.zeros((10, 2000)))  # the supervisor writes the slots again
+    for _ in range(SLOTS):
+        sup.put(np.ones((10, 2000)))
+    assert kept.tobytes() == expected.tobytes()

@@ -212,11 +212,8 @@ def serve(conn: Any, ref: wire.DetectorRef, slots_fd: int | None = None) -> None
                 replies, replied = _run_trials(det, held, replied, reader)
         except BaseException as exc:  # SystemExit and KeyboardInterrupt included: the run's error
             replies = [wire.pack({"status": "error", "message": wire.one_line(exc)})] * expected
-        if reader is not None:
-            # Before the replies: once one is read, the supervisor may write its slot again.
-            for h in held:
-                if isinstance(h, _Held) and h.token is not None:
-                    reader.release(h.token, h.changed)
+        if reader is not None:  # before the replies: once one is read, its slot may be written again
+            _release(held, reader)
         held.clear()
         for reply in replies:
             conn.send(*reply)
@@ -250,6 +247,21 @@ def _read(kind: wire.Kind | None, request: memoryview, reader: Any) -> _Held | B
         return _Held(kind, obs, model, block, token, wire.digest(obs, model, block))
     except Exception as exc:
         return exc
+
+
+def _release(held: list[_Held | BaseException], reader: Any) -> None:
+    """Give the trials' slots back to the supervisor.
+
+    The held trials' own views of their slots are dropped first, so that a slot is made this
+    child's (a copy of its pages, and a new mapping for the next trials) only when the
+    detector kept a reference to its inputs.
+    """
+    for h in held:
+        if isinstance(h, _Held):
+            h.obs = h.model = h.block = None
+    for h in held:
+        if isinstance(h, _Held) and h.token is not None:
+            reader.release(h.token, h.changed)
 
 
 def _run_trials(
