@@ -40,6 +40,20 @@ class DetectorSpec:
         return obj
 
 
+#: The entry points as the sandbox zygote found them (:func:`keep_registered`), inherited by
+#: every child it forks; None (every other process): read anew at each call.
+_KEPT: dict[str, DetectorSpec] | None = None
+
+
+def keep_registered() -> None:
+    """Read the entry points once here and keep them: for the zygote, so that its children
+    (each a fresh sandbox of one campaign) do not read every distribution's metadata again,
+    which cost ~60 ms of CPU per child."""
+    global _KEPT
+    _KEPT = None
+    _KEPT = registered()
+
+
 def registered() -> dict[str, DetectorSpec]:
     """All detectors declared in the ``fddbench.detectors`` entry-point group.
 
@@ -48,6 +62,8 @@ def registered() -> dict[str, DetectorSpec]:
     InputError
         When two distributions declare the same id.
     """
+    if _KEPT is not None:
+        return dict(_KEPT)
     specs: dict[str, DetectorSpec] = {}
     for ep in metadata.entry_points(group=GROUP):
         dist = ep.dist.name if ep.dist is not None else "?"

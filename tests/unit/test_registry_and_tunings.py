@@ -169,6 +169,24 @@ def test_duplicate_entry_point_ids_are_an_error(monkeypatch) -> None:
         registered()
 
 
+def test_the_zygotes_kept_registry_is_read_once(monkeypatch) -> None:
+    from importlib import metadata
+
+    from fddbench.detect import registry
+
+    monkeypatch.setattr(registry, "_KEPT", None)
+    registry.keep_registered()
+    kept = registered()
+    assert "aekf" in kept and "ekf" in kept
+
+    def unread(group=None):
+        raise AssertionError("the entry points were read again")
+
+    monkeypatch.setattr(metadata, "entry_points", unread)
+    assert registered() == kept
+    assert registry.make_detector("ekf").id == "ekf"
+
+
 def test_persistent_needs_consecutive_samples() -> None:
     cond = np.array([1, 1, 0, 1, 1, 1, 0], dtype=bool)
     assert persistent(cond, 1).tolist() == cond.tolist()

@@ -43,17 +43,20 @@ class ZygoteKind(IntEnum):
 
 
 def _warm_builtin_kernels() -> None:
-    """Load the built-in filters' compiled kernels once, so every child inherits them.
+    """Load the built-in filters' compiled kernels and the detector registry once, so every
+    child inherits them.
 
     Otherwise each new child would spend its first run loading numba's cache (~0.5 s), which
-    would count against the time limit. Runs on 50 made-up samples (no simulation, no trial).
+    would count against the time limit, and its start reading every installed distribution's
+    entry points. Runs on 50 made-up samples (no simulation, no trial).
     """
     import gc
 
     try:
         from ...sim.scenario import load_scenario
-        from ..registry import make_detector
+        from ..registry import keep_registered, make_detector
 
+        keep_registered()
         sc = load_scenario("addsafe-disconnection")
         n, fp = 50, sc.flight
         t = np.arange(n) * sc.sample_period_s
