@@ -122,9 +122,13 @@ def divergence(out: DetectorOutput, n: int) -> tuple[int, str] | None:
             a = np.asarray(arr)
             if a.dtype == bool or a.dtype.kind not in "fiu":
                 continue
+            ranged = name in ("variance", "state_variances")
+            all_finite = _all_finite(a)
+            if all_finite and (not ranged or a.size == 0 or _in_range(a)):
+                continue  # the usual case: no temporary array of the checks below
             rows = a.reshape(n, -1)
-            bad = ~np.isfinite(rows).all(axis=1) if not _all_finite(a) else None
-            if name in ("variance", "state_variances"):
+            bad = None if all_finite else ~np.isfinite(rows).all(axis=1)
+            if ranged:
                 out_of_range = ((rows < 0) | (rows > VARIANCE_BOUND)).any(axis=1)
                 bad = out_of_range if bad is None else bad | out_of_range
             if bad is not None and bad.any():
@@ -143,6 +147,13 @@ def _all_finite(a: np.ndarray) -> bool:
     if a.dtype.kind == "f" and math.isfinite(np.add.reduce(a, axis=None)):
         return True
     return bool(np.isfinite(a).all())
+
+
+def _in_range(a: np.ndarray) -> bool:
+    """Whether every value of the finite, non-empty ``a`` lies in ``[0, VARIANCE_BOUND]``: two
+    reductions, no temporary array."""
+    low, high = np.minimum.reduce(a, axis=None), np.maximum.reduce(a, axis=None)
+    return bool(low >= 0) and bool(high <= VARIANCE_BOUND)
 
 
 def head_of(out: DetectorOutput, k: int) -> DetectorOutput:

@@ -96,6 +96,43 @@ def test_replies_round_trip_aligned() -> None:
     assert got["indicator"].flags.aligned
 
 
+def test_a_batchs_replies_travel_as_one_message_each_aligned() -> None:
+    from fddbench.detect.sandbox.wire import pack_replies, unpack_replies
+
+    # Odd lengths of bool arrays: each reply after the first must still start 8-byte aligned.
+    replies = [
+        ({"status": "ok", "i": i}, {"alarm": np.arange(5 + i) % 3 == 0, "x": np.linspace(0, i, 5 + i)})
+        for i in range(3)
+    ]
+    replies.append(({"status": "error", "message": "boom"}, {}))
+    message = _through_channel(b"", tuple(pack_replies([_pack(h, a) for h, a in replies])))
+    got = unpack_replies(message)
+    assert [h for h, _ in got] == [h for h, _ in replies]
+    for (_, want), (_, arrays) in zip(replies, got, strict=True):
+        assert set(arrays) == set(want)
+        for k, v in want.items():
+            assert arrays[k].dtype == v.dtype and np.array_equal(arrays[k], v)
+        assert all(a.flags.aligned for a in arrays.values())
+    single = unpack_replies(_through_channel(b"", tuple(_pack({"status": "ok"}, {"indicator": np.ones(3)}))))
+    assert len(single) == 1 and single[0][0] == {"status": "ok"}
+
+
+def test_a_batch_reply_that_does_not_add_up_is_refused() -> None:
+    import json
+    import struct
+
+    from fddbench.detect.sandbox.wire import pack_replies, unpack_replies
+
+    parts = pack_replies([_pack({"status": "ok"}, {"x": np.ones(4)})] * 2)
+    good = b"".join(bytes(memoryview(p)) for p in parts)
+    for cut in (good[:-8], good + bytes(8)):
+        with pytest.raises(ValueError):
+            unpack_replies(cut)
+    head = json.dumps({"_replies": [0, -3]}).encode()
+    with pytest.raises(ValueError, match="positive"):
+        unpack_replies(struct.pack("<I", len(head)) + head)
+
+
 def test_a_new_skeleton_is_read_anew(sent) -> None:
     """A child keeps the last skeleton it unpickled: the next trial of the same scenario
     reuses it, and any trial whose skeleton differs gets its own."""

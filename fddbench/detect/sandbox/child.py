@@ -215,8 +215,11 @@ def serve(conn: Any, ref: wire.DetectorRef, slots_fd: int | None = None) -> None
         if reader is not None:  # before the replies: once one is read, its slot may be written again
             _release(held, reader)
         held.clear()
-        for reply in replies:
-            conn.send(*reply)
+        if kind is wire.Kind.BATCH:  # one message: one send here, one receive there
+            conn.send(*wire.pack_replies(replies))
+        else:
+            for reply in replies:
+                conn.send(*reply)
 
 
 @dataclasses.dataclass

@@ -163,6 +163,8 @@ class Sandbox:
         # each, the size of its batch (1: sent alone) and whether it is the batch's first, whose
         # reply comes when all its trials are done.
         self._pending: deque[tuple[float, int, bool]] = deque()
+        #: The replies of a batch's later trials, which came in one message with its first's.
+        self._replies: deque[tuple[dict[str, Any], dict[str, np.ndarray]]] = deque()
         self._last_reply = 0.0
         self._sndbuf = 0
         #: The shared file whose slots carry the trials' arrays (None: every trial inline), and
@@ -280,6 +282,7 @@ class Sandbox:
         code or signal is the one reported."""
         pid, self._pid, self.info = self._pid, None, None
         self._pending.clear()
+        self._replies.clear()
         self._use_slots = False
         if self._conn is not None:
             self._conn.close()
@@ -305,13 +308,23 @@ class Sandbox:
 
     def _receive(self, timeout: float | None) -> tuple[dict[str, Any], dict[str, np.ndarray]] | None:
         """Next message; None when the child died or sent garbage; TimeoutError past ``timeout``."""
+        got = self._receive_replies(timeout, 1)
+        return None if got is None else got[0]
+
+    def _receive_replies(
+        self, timeout: float | None, count: int
+    ) -> list[tuple[dict[str, Any], dict[str, np.ndarray]]] | None:
+        """The next message, holding ``count`` replies (a batch's, :func:`wire.pack_replies`;
+        one: any other); None when the child died or sent garbage (another count of replies
+        included); TimeoutError past ``timeout``."""
         conn = self._conn
         deadline = None if timeout is None else time.monotonic() + timeout
         while True:
             wait = 0.5 if deadline is None else max(0.0, min(0.5, deadline - time.monotonic()))
             try:
                 if conn.poll(wait):
-                    return wire.unpack(conn.recv(wire.MAX_MESSAGE_BYTES))
+                    replies = wire.unpack_replies(conn.recv(wire.MAX_MESSAGE_BYTES))
+                    return replies if len(replies) == count else None
             except (EOFError, OSError):
                 return None
             except Exception:  # a malformed message: the child is broken
@@ -387,7 +400,12 @@ class Sandbox:
             budget = time_limit_s * (size if first else 1)
             remaining = max(0.0, budget - (time.perf_counter() - begin))
         try:
-            got = self._receive(remaining)
+            if self._replies:  # this batch's reply came with its first trial's
+                got = self._replies.popleft()
+            else:
+                replies = self._receive_replies(remaining, size if first else 1)
+                got = None if replies is None else replies[0]
+                self._replies.extend(replies[1:] if replies else ())
         except TimeoutError:
             self._stop()
             elapsed = time.perf_counter() - begin

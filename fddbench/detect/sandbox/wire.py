@@ -48,7 +48,8 @@ class Kind(IntEnum):
     #: Fit on the training trials received; the reply carries the fitted instance, pickled.
     FIT = ord("F")
     #: The next ``count`` trial requests (:data:`BATCH_HEAD`) are one batch: the child reads
-    #: them all, runs them with the detector's ``run_batch`` and answers each in order.
+    #: them all, runs them with the detector's ``run_batch`` and answers them in one message
+    #: (:func:`pack_replies`), in order.
     BATCH = ord("b")
 
     @property
@@ -108,10 +109,15 @@ def pack(header: dict[str, Any], arrays: dict[str, np.ndarray] | None = None) ->
     return [_LENGTH.pack(len(head)), head, *data]
 
 
-def unpack(data: bytes | bytearray) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+def unpack(data: bytes | bytearray | memoryview) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+    """The header and arrays of a message :func:`pack` made (the arrays view ``data``)."""
     (n,) = _LENGTH.unpack_from(data, 0)
-    header = json.loads(data[4 : 4 + n])
-    pos, arrays = 4 + n, {}
+    return _with_arrays(data, json.loads(bytes(data[4 : 4 + n])), 4 + n)
+
+
+def _with_arrays(data: Any, header: dict[str, Any], pos: int) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+    """``header`` and the arrays its layout names, which follow in ``data`` from ``pos`` on."""
+    arrays = {}
     for name, dtype, shape in header.pop("_arrays", []):
         dt = _DTYPES[dtype]
         count = math.prod(shape)  # 1 for a scalar's shape []; np.prod costs ~10 us a call
@@ -121,6 +127,44 @@ def unpack(data: bytes | bytearray) -> tuple[dict[str, Any], dict[str, np.ndarra
     if pos != len(data):
         raise ValueError("reply length does not match its header")
     return header, arrays
+
+
+def pack_replies(replies: list[list[Any]]) -> list[Any]:
+    """The replies to a batch's trials (each :func:`pack`'s parts) as one message.
+
+    One send and one receive instead of one per trial. Its header lists the replies' sizes;
+    each reply follows, 8-byte aligned, so that its float arrays stay aligned in the
+    receiver's buffer (:func:`unpack_replies`).
+    """
+    sizes = [sum(memoryview(p).nbytes for p in parts) for parts in replies]
+    head = json.dumps({"_replies": sizes}).encode()
+    head += b" " * (-(4 + len(head)) % 8)
+    out: list[Any] = [_LENGTH.pack(len(head)), head]
+    for parts, size in zip(replies, sizes, strict=True):
+        out.extend(parts)
+        if size % 8:
+            out.append(bytes(-size % 8))
+    return out
+
+
+def unpack_replies(data: bytes | bytearray) -> list[tuple[dict[str, Any], dict[str, np.ndarray]]]:
+    """The replies in a message: one (:func:`pack`), or a batch's (:func:`pack_replies`)."""
+    (n,) = _LENGTH.unpack_from(data, 0)
+    header = json.loads(data[4 : 4 + n])
+    sizes = header.pop("_replies", None)
+    if sizes is None:
+        return [_with_arrays(data, header, 4 + n)]
+    if not (isinstance(sizes, list) and all(type(k) is int and k > 0 for k in sizes)):
+        raise ValueError("a batch reply's sizes are not positive integers")
+    view, pos, out = memoryview(data), 4 + n, []
+    for size in sizes:
+        if pos + size > len(data):
+            raise ValueError("a batch reply is shorter than its header")
+        out.append(unpack(view[pos : pos + size]))
+        pos += size + (-size % 8)
+    if pos != len(data):
+        raise ValueError("a batch reply's length does not match its header")
+    return out
 
 
 #: Longest message a row keeps [characters]: a plugin's exception text is cut there.
