@@ -90,11 +90,17 @@ class Multisine(CommandProfile):
         )
 
     def generate(self, t: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-        n = len(self.amplitudes_m)
-        phases = rng.uniform(0.0, 2 * np.pi, n) if self.random_phase else np.zeros(n)
-        x = np.zeros_like(t)
-        for a, f, ph in zip(self.amplitudes_m, self.frequencies_hz, phases, strict=True):
-            x += a * np.sin(2 * np.pi * f * t + ph)
+        return self.generate_rows(t, [rng])[0]
+
+    def generate_rows(self, t: np.ndarray, rngs: list[np.random.Generator]) -> np.ndarray:
+        """:meth:`generate` of several runs at once, one row each (the same numbers)."""
+        m = len(self.amplitudes_m)
+        phases = np.array(
+            [rng.uniform(0.0, 2 * np.pi, m) if self.random_phase else np.zeros(m) for rng in rngs]
+        )
+        x = np.zeros((len(rngs), t.size))
+        for j, (a, f) in enumerate(zip(self.amplitudes_m, self.frequencies_hz, strict=True)):
+            x += a * np.sin(2 * np.pi * f * t + phases[:, j : j + 1])
         return self.offset_m + _fade_in(t, self.ramp_s) * x
 
     def peak_m(self) -> float:

@@ -487,7 +487,7 @@ def test_a_plugin_that_hangs_while_it_is_built_is_one_line(where: str, tmp_path:
 def test_plugin_output_goes_to_a_bounded_log_not_the_terminal(where, tmp_path: Path, request) -> None:
     import json
 
-    from fddbench.detect.sandbox.supervisor import MAX_LOG_BYTES
+    from fddbench.detect.sandbox.logs import MAX_LOG_BYTES
 
     out = tmp_path / "o"
     at = ["--scheduler", request.getfixturevalue("dask_scheduler")] if where == "dask" else []

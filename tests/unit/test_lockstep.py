@@ -95,29 +95,33 @@ def test_runs_of_different_lengths_share_a_batch(monkeypatch) -> None:
         _same_trial(trial, simulate(sc, run=r, seed=seed), (sc.id, r))
 
 
-def test_a_failing_run_leaves_its_batch_mates_unchanged(monkeypatch) -> None:
+@pytest.mark.parametrize("broken_draw", [False, True])
+def test_a_failing_run_leaves_its_batch_mates_unchanged(broken_draw: bool, monkeypatch) -> None:
+    """A run whose plant blows up fails alone in its lockstep batch; a run whose set-up fails
+    makes its batch be set up run by run, and fails alone too."""
     sc = load_scenario(f"addsafe-disconnection{_MATCHED}")
-    real = sim_module._prepare
+    real = sim_module.prepare
 
-    def prepare(scenario, run, seed, spec):
-        setup = real(scenario, run, seed, spec)
-        if run == 2:  # a rod of mass zero: 1 / 0 in the plant, a non-finite state
-            setup.kernel_args[8][:] = 0.0
-        if run == 4:
+    def prepare(scenario, runs):
+        if broken_draw and any(run == 4 for run, _, _ in runs):
             raise ValueError("a broken draw")
-        return setup
+        setups = real(scenario, runs)
+        for setup in setups:
+            if setup.run == 2:  # a rod of mass zero: 1 / 0 in the plant, a non-finite state
+                setup.kernel_args[8][:] = 0.0
+        return setups
 
-    monkeypatch.setattr(sim_module, "_prepare", prepare)
+    monkeypatch.setattr(sim_module, "prepare", prepare)
     calls = _lockstep_calls(monkeypatch)
     got = simulate_batch([(sc, r, 3) for r in range(6)])
-    assert calls == [5]
+    assert calls == ([5] if broken_draw else [6])
     assert isinstance(got[2], FloatingPointError) and "not finite from t = 0.01 s" in str(got[2])
-    assert isinstance(got[4], ValueError)
-    monkeypatch.setattr(sim_module, "_prepare", real)
-    for r in (0, 1, 3, 5):
+    assert isinstance(got[4], ValueError) == broken_draw
+    monkeypatch.setattr(sim_module, "prepare", real)
+    for r in (0, 1, 3, 5) if broken_draw else (0, 1, 3, 4, 5):
         _same_trial(got[r], simulate(sc, run=r, seed=3), r)
     with pytest.raises(FloatingPointError):  # alone, the same failure
-        monkeypatch.setattr(sim_module, "_prepare", prepare)
+        monkeypatch.setattr(sim_module, "prepare", prepare)
         simulate(sc, run=2, seed=3)
 
 

@@ -12,12 +12,10 @@ from __future__ import annotations
 import math
 import os
 import signal
-import sys
 import threading
 import time
 from collections import deque
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -29,7 +27,7 @@ from .. import slots as shared_slots
 from ..channel import Channel
 from ..identity import plugin_file_hash
 from ..outputs import divergence, head_of
-from . import wire, zygote
+from . import logs, wire, zygote
 
 #: Send buffer asked for a sandbox's socket [bytes] (the system caps it: ``net.core.wmem_max``).
 QUEUE_BUFFER_BYTES = 4 << 20
@@ -57,63 +55,6 @@ class Outcome:
     #: The child died or ran past the limit while it held this trial in a batch with others:
     #: which of them caused it is unknown, so the caller runs the trial again alone.
     retry: bool = False
-
-
-#: Where the children's stdout and stderr go: a folder (a campaign's ``logs/``, one file per
-#: detector, each cut at :data:`MAX_LOG_BYTES`), or None: this process's stderr, cut likewise.
-LOG_DIR: Path | None = None
-#: Most bytes of a plugin's output kept per log file (or per child on stderr).
-MAX_LOG_BYTES = 1 << 20
-
-
-def log_name(ref: Any) -> str:
-    """The log file name of a detector reference: readable, and distinct per tuning/overrides."""
-    import hashlib
-    import re
-
-    key = repr((ref.detector, ref.tuning, tuple(ref.overrides)))
-    stem = re.sub(r"[^A-Za-z0-9_.=-]+", "_", Path(str(ref.detector).split(":")[-1]).name)[:40]
-    return f"{stem}-{hashlib.sha256(key.encode()).hexdigest()[:8]}.log"
-
-
-def _within(chunk: bytes, room: int) -> bytes:
-    """What of ``chunk`` fits in ``room`` bytes of a log, with a note where it was cut."""
-    if room <= 0:
-        return b""
-    if len(chunk) <= room:
-        return chunk
-    return chunk[:room] + f"\n[fddbench: output cut at {MAX_LOG_BYTES} bytes]\n".encode()
-
-
-def _collect_output(fd: int, ref: Any) -> None:
-    """Read a child's output pipe in a daemon thread into its log (bounded); never the terminal's
-    stdout, so ``--format json`` and tables stay clean."""
-
-    def pump() -> None:
-        kept = 0
-        with os.fdopen(fd, "rb", buffering=0) as pipe:
-            while chunk := pipe.read(65536):  # drained also when full: a plugin never blocks
-                # Looked up per chunk: a child kept across campaigns writes to the current one's.
-                target = None if LOG_DIR is None else LOG_DIR / log_name(ref)
-                try:
-                    if target is None:
-                        piece = _within(chunk, MAX_LOG_BYTES - kept)
-                        kept += len(piece)
-                        sys.stderr.buffer.write(piece)
-                        sys.stderr.flush()
-                    else:
-                        import fcntl
-
-                        target.parent.mkdir(parents=True, exist_ok=True)
-                        with target.open("ab") as fh:
-                            # Several children of one contender (a pair's runs side by side,
-                            # --jobs) write one log: its size is read and grown under a lock.
-                            fcntl.flock(fh, fcntl.LOCK_EX)
-                            fh.write(_within(chunk, MAX_LOG_BYTES - fh.seek(0, os.SEEK_END)))
-                except (OSError, ValueError, AttributeError):
-                    pass
-
-    threading.Thread(target=pump, name="fddbench-child-output", daemon=True).start()
 
 
 #: Longest a detector's import and construction may take [s] (they run before its first trial,
@@ -238,7 +179,7 @@ class Sandbox:
             self._pid = self._zygote.fork(self.ref, fds)
         theirs.close()
         os.close(out_w)
-        _collect_output(out_r, self.ref)
+        logs.collect_output(out_r, self.ref)
         self._conn = Channel(mine)
         try:
             got = self._receive(BUILD_TIME_LIMIT_S)
@@ -399,6 +340,7 @@ class Sandbox:
             # theirs together (each trial's own time is checked below).
             budget = time_limit_s * (size if first else 1)
             remaining = max(0.0, budget - (time.perf_counter() - begin))
+        got: tuple[dict[str, Any], dict[str, np.ndarray]] | None
         try:
             if self._replies:  # this batch's reply came with its first trial's
                 got = self._replies.popleft()

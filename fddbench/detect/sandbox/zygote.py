@@ -136,6 +136,9 @@ def zygote_main(path: str, parent: int | None = None) -> None:
         remove_socket()
 
     watch_parent(at_exit, parent)
+    from ...allocator import tune_allocator
+
+    tune_allocator()  # the children forked from here inherit it
     for name in _PRELOAD:
         __import__(name)
     _warm_builtin_kernels()

@@ -14,6 +14,7 @@ from concurrent.futures.process import BrokenProcessPool
 from multiprocessing import get_context
 from typing import Any
 
+from ...allocator import tune_allocator
 from ...defaults import LOCKSTEP_LANES
 from ...detect.sandbox import watch_parent
 from ...errors import InputError
@@ -60,6 +61,7 @@ def execute_all(tasks: list[Task], jobs: int | None, scheduler: str | None) -> I
     """
     if not tasks:
         return
+    tune_allocator()  # here, and so in the pool workers forked from here
     if scheduler:
         yield from _execute_dask(tasks, scheduler)
         return
@@ -193,10 +195,11 @@ def _execute_on_worker(unit: tuple[Task, ...], log_dir: str | None) -> list[list
     worker sees its results folder (a shared filesystem), else to the worker's stderr."""
     from pathlib import Path
 
-    from ...detect.sandbox import supervisor
+    from ...detect.sandbox import logs
 
-    logs = None if log_dir is None else Path(log_dir)
-    supervisor.LOG_DIR = logs if logs is not None and logs.parent.is_dir() else None
+    tune_allocator()
+    folder = None if log_dir is None else Path(log_dir)
+    logs.LOG_DIR = folder if folder is not None and folder.parent.is_dir() else None
     return execute_tasks(unit)
 
 
@@ -220,9 +223,9 @@ def _execute_dask(tasks: list[Task], scheduler: str) -> Iterable[list[dict[str, 
         raise InputError(
             "--scheduler", scheduler, f"bad scheduler address ({exc})", "tcp://HOST:PORT"
         ) from None
-    from ...detect.sandbox import supervisor
+    from ...detect.sandbox import logs
 
-    log_dir = None if supervisor.LOG_DIR is None else str(supervisor.LOG_DIR)
+    log_dir = None if logs.LOG_DIR is None else str(logs.LOG_DIR)
     with client:
         # As many in flight as the cluster has threads (times IN_FLIGHT_PER_WORKER), topped up
         # as tasks finish: the scheduler and this process hold a bounded number of results.

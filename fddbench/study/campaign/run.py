@@ -269,11 +269,11 @@ def open_results(
     """Ready the results folder of a campaign (or a replay) about to run: the plugins' logs go
     there, its row key is made (or found, when resuming), the folder is checked and its manifest
     written. Returns the (scenario, contender, run) of the rows already there and the row key."""
-    from ...detect.sandbox import supervisor as sandbox_supervisor
+    from ...detect.sandbox import logs as sandbox_logs
 
     # Plugins' stdout and stderr: logs/<detector>.log in the results folder (workers forked
     # from now on inherit it), never the terminal's stdout; without a folder, stderr, cut.
-    sandbox_supervisor.LOG_DIR = None if out_dir is None else out_dir / "logs"
+    sandbox_logs.LOG_DIR = None if out_dir is None else out_dir / "logs"
     if out_dir is None:
         return set(), None
     manifest["row_key_id"], key = _row_key(out_dir, resume)

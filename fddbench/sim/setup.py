@@ -1,0 +1,331 @@
+"""A batch of runs of one scenario, before and after the plant kernel: draws, command, flight
+data, loads, fault effects, sensor noise, then the trials' records.
+
+The runs of a lockstep batch share their scenario, so their series are computed as rows of
+``(runs, samples)`` arrays, one numpy operation for all of them instead of one per run (the
+set-up's cost was mostly the per-call overhead of ~60 operations on each run's 2000 samples).
+Every operation is element-wise, so a run's numbers are the same bit for bit in a batch of
+any size, alone included (:func:`fddbench.sim.simulate.simulate` is a batch of one). What
+each run draws comes from its own generators, as before.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ..aot import kernel
+from ..plant.aero import rod_force
+from ..plant.realistic_reference import realistic_start
+from .faults import Effects
+from .scenario import RunSpec, Scenario, draw
+from .trial import Observations, Trial, Truth
+
+#: The fields of :class:`~fddbench.sim.faults.Effects`, in the plant kernel's argument order.
+_EFFECTS = (
+    "connection",
+    "mass",
+    "u_offset",
+    "u_override",
+    "y_bias",
+    "jammed",
+    "leak_factor",
+    "supply",
+    "y_hold",
+)
+#: Positions of the closed-loop kernel's arguments that are series, one value per sample.
+PER_SAMPLE_ARGS = frozenset((3, 4, 7, 8, 9, 10, 11, 12, 13, 14, 16, 17, 18))
+
+
+def gauss_markov(n: int, dt: float, sigma: float, tau: float, rng: np.random.Generator) -> np.ndarray:
+    """First-order Gauss-Markov sequence with stationary std ``sigma`` and correlation time ``tau``.
+
+    Exact discretisation ``a_k+1 = phi a_k + sqrt(1 - phi^2) sigma w_k``, ``phi = exp(-dt/tau)``,
+    started from the stationary distribution.
+    """
+    w = rng.standard_normal(n)
+    if sigma == 0.0:
+        return np.zeros(n)
+    phi = np.exp(-dt / tau)
+    return _first_order_recursion(phi, np.sqrt(1.0 - phi * phi) * sigma, w, sigma * w[0], 0)
+
+
+def first_order_lag(u: np.ndarray, dt: float, tau: float) -> np.ndarray:
+    """``tau dy/dt = u - y`` under a zero-order hold, exact per sample, starting at ``y_0 = u_0``."""
+    if tau <= 0.0:
+        return u.copy()
+    a = np.exp(-dt / tau)
+    return _first_order_recursion(a, 1.0 - a, np.ascontiguousarray(u, dtype=float), u[0], 1)
+
+
+def _first_order_recursion(a: float, b: float, x: np.ndarray, y0: float, delay: int) -> np.ndarray:
+    # Looked up per call: the compiled copy when installed, else numba's JIT (fddbench.aot).
+    return kernel("first_order_recursion")(a, b, x, y0, delay)
+
+
+def _lag_rows(u: np.ndarray, dt: float, tau: float) -> np.ndarray:
+    """:func:`first_order_lag` of each row of ``u``."""
+    if tau <= 0.0:
+        return u.copy()
+    return np.array([first_order_lag(row, dt, tau) for row in u])
+
+
+def _column(values: Sequence[float]) -> np.ndarray:
+    """Per-run scalars as a column, to broadcast along the samples."""
+    return np.array(values, dtype=float)[:, None]
+
+
+def _filled(values: Sequence[float], n: int) -> np.ndarray:
+    """``np.full(n, v)`` of each run's ``v``, as the rows of one array."""
+    out = np.empty((len(values), n))
+    out[:] = _column(values)
+    return out
+
+
+@dataclass
+class Batch:
+    """The series of a batch's runs, one row each, and what the kernel takes as whole blocks."""
+
+    scenario: Scenario
+    specs: list[RunSpec]
+    t: np.ndarray
+    x_cmd: np.ndarray
+    fault_on: np.ndarray
+    alpha_aircraft: np.ndarray
+    alpha_true: np.ndarray
+    qbar_true: np.ndarray
+    p_true: np.ndarray
+    v_true: np.ndarray
+    gain: np.ndarray
+    ch_const: np.ndarray
+    #: Per kernel argument position in :data:`PER_SAMPLE_ARGS`: its ``(runs, samples)`` block.
+    blocks: dict[int, np.ndarray] = field(default_factory=dict)
+
+
+@dataclass
+class Setup:
+    """A run's inputs to the plant kernel (row ``row`` of its batch), and its draw."""
+
+    batch: Batch
+    row: int
+    run: int
+    seed: int
+    kernel_args: tuple[Any, ...]
+    realistic: bool = False
+
+    @property
+    def spec(self) -> RunSpec:
+        """The run's draw."""
+        return self.batch.specs[self.row]
+
+    @property
+    def scenario(self) -> Scenario:
+        """The run's scenario."""
+        return self.batch.scenario
+
+
+def prepare(scenario: Scenario, runs: Sequence[tuple[int, int, RunSpec | None]]) -> list[Setup]:
+    """The set-up of each run ``(run, seed, spec)`` of ``scenario`` (``spec`` None: its draw).
+
+    Parameters
+    ----------
+    scenario : Scenario
+    runs : sequence of (int, int, RunSpec or None)
+        Run index, master seed, and a draw to use instead of the run's own (or None).
+
+    Returns
+    -------
+    list of Setup
+        In the order of ``runs``; an exception of any run's set-up is raised (the caller sets
+        the runs up one by one then, so that only the failing one fails).
+    """
+    specs = [spec or draw(scenario, run, seed) for run, seed, spec in runs]
+    k, n, Ts = len(specs), scenario.n_samples, scenario.sample_period_s
+    t0 = np.arange(n) * Ts
+    t = np.empty((k, n))
+    t[:] = t0
+    x_cmd = _commands(scenario, t0, specs)
+    fault_on = np.zeros((k, n), dtype=bool)
+    comp = scenario.fcc
+    for i, spec in enumerate(specs):
+        if spec.fault_time_s is not None:
+            fault_on[i] = t0 >= spec.fault_time_s - 1e-9
+            if comp.compensation_offset_m != 0.0:
+                late = t0 >= spec.fault_time_s + comp.compensation_delay_s
+                x_cmd[i] = x_cmd[i] + np.where(late, comp.compensation_offset_m, 0.0)
+
+    turb = np.zeros((k, n))
+    if scenario.turbulence.kind == "gauss-markov":
+        for i, spec in enumerate(specs):
+            turb[i] = gauss_markov(
+                n, Ts, spec.turbulence_sigma_rad, scenario.turbulence.tau_s, spec.rng("turbulence")
+            )
+    flights = [spec.flight for spec in specs]
+    # The gust is local to the aileron: it changes the hinge moment, not the air-data alpha.
+    alpha_aircraft = _filled([f.alpha for f in flights], n)
+    alpha_true = alpha_aircraft + turb
+    qbar_true = _filled([f.qbar for f in flights], n)
+    p_true = _roll_rates(scenario, x_cmd, [f.p for f in flights])
+    v_true = _filled([f.V for f in flights], n)
+    aeros = [spec.plant.aero for spec in specs]
+    acts = [spec.plant.actuator for spec in specs]
+    if any(a.C_H0 is None for a in aeros):
+        raise ValueError("C_H0 must be calibrated before computing loads")
+    # fddbench.plant.aero.load_terms, each run's coefficients as a column.
+    col = _column
+    gain = qbar_true * col([a.S_a for a in aeros]) * col([a.c_a for a in aeros]) / col([a.r for a in acts])
+    ch_const = col([a.C_H0 for a in aeros if a.C_H0 is not None]) - col([a.C_Halpha for a in aeros]) * (
+        alpha_true - col([a.y_m for a in aeros]) * p_true / v_true
+    )
+
+    blocks = _healthy(k, n, acts)
+    views = [{name: blocks[name][i] for name in _EFFECTS} for i in range(k)]
+    for i, spec in enumerate(specs):
+        if spec.fault_time_s is not None:
+            effects = Effects(**views[i])
+            scenario.fault.apply(effects, t0, int(np.argmax(fault_on[i])), spec.fault.values, acts[i])
+            for name in _EFFECTS:  # the contract is in place; a rebinding fault still counts
+                if getattr(effects, name) is not views[i][name]:
+                    blocks[name][i] = getattr(effects, name)
+
+    noise = np.empty((k, n))
+    for i, spec in enumerate(specs):
+        spec.rng("sensor").standard_normal(out=noise[i])
+    noise *= col([spec.position_noise_m for spec in specs])
+    # Start at rest on the first command with the chambers balancing the aero load.
+    x1_0 = x_cmd[:, 0].copy()
+    c_hd, r = np.array([a.C_Hdelta for a in aeros]), np.array([a.r for a in acts])
+    f0 = blocks["connection"][:, 0] * rod_force(x1_0, gain[:, 0], ch_const[:, 0], c_hd, r)  # type: ignore[arg-type]
+    batch = Batch(scenario, specs, t, x_cmd, fault_on, alpha_aircraft, alpha_true, qbar_true, p_true, v_true,
+                  gain, ch_const)  # fmt: skip
+    series = {3: x_cmd, 4: noise, 13: gain, 14: ch_const}
+    series.update({7 + j: blocks[name] for j, name in enumerate(_EFFECTS[:6])})
+    series.update({16 + j: blocks[name] for j, name in enumerate(_EFFECTS[6:])})
+    batch.blocks = series
+    setups = []
+    for i, ((run, seed, _), spec) in enumerate(zip(runs, specs, strict=True)):
+        act = acts[i]
+        x0 = np.array([float(x1_0[i]), 0.0, -float(f0[i]) / act.stall_force_n])
+        realistic = spec.truth.realistic
+        if realistic:
+            connected = bool(blocks["connection"][i, 0] > 0.5)
+            x0 = realistic_start(float(x1_0[i]), float(f0[i]), act.stall_force_n, spec.truth, connected)
+        args: list[Any] = [x0, scenario.substeps, scenario.integrator_dt_s, None, None,
+                           scenario.quantisation_step_m, act.K]  # fmt: skip
+        args += [None] * 12
+        for j, block in series.items():
+            args[j] = block[i]
+        args[15] = spec.plant.vector()
+        if realistic:
+            args.append(spec.truth.vector(act))
+        setups.append(Setup(batch, i, run, seed, tuple(args), realistic))
+    return setups
+
+
+def _commands(scenario: Scenario, t: np.ndarray, specs: list[RunSpec]) -> np.ndarray:
+    """Each run's commanded rod position, one row each."""
+    from .profiles import Multisine
+
+    command = scenario.command
+    if isinstance(command, Multisine):
+        return command.generate_rows(t, [spec.rng("command") for spec in specs])
+    return np.array([command.generate(t, spec.rng("command")) for spec in specs], dtype=float)
+
+
+def _roll_rates(scenario: Scenario, x_cmd: np.ndarray, p0: list[float]) -> np.ndarray:
+    """True roll rate of each run [rad/s]: constant, or the first-order roll model driven by the
+    commanded deflection ``asin(x_cmd / r)`` (see :class:`~fddbench.sim.scenario.RollSpec`)."""
+    roll = scenario.roll
+    if roll.kind == "constant":
+        return _filled(p0, x_cmd.shape[1])
+    delta_cmd = np.arcsin(np.clip(x_cmd / scenario.plant.actuator.r, -1.0, 1.0))
+    return _column(p0) + _lag_rows(roll.gain_per_s * delta_cmd, scenario.sample_period_s, roll.tau_s)
+
+
+def _healthy(k: int, n: int, acts: list[Any]) -> dict[str, np.ndarray]:
+    """:meth:`Effects.healthy` of each run, one ``(k, n)`` block per field."""
+    return {
+        "connection": np.ones((k, n)),
+        "mass": _filled([a.M for a in acts], n),
+        "u_offset": np.zeros((k, n)),
+        "u_override": np.full((k, n), np.nan),
+        "y_bias": np.zeros((k, n)),
+        "jammed": np.zeros((k, n), dtype=np.bool_),
+        "leak_factor": np.ones((k, n)),
+        "supply": np.ones((k, n)),
+        "y_hold": np.zeros((k, n), dtype=np.bool_),
+    }
+
+
+def check_finite(X: np.ndarray, hidden: np.ndarray | None, t: np.ndarray) -> None:
+    """Raise FloatingPointError from the first sample where the truth's state is not finite."""
+    # The plant kernels run with numpy's error model (a division by zero gives inf, no test
+    # and branch per division in the vectorised loop): a non-finite truth fails here instead.
+    if np.isfinite(X).all() and (hidden is None or np.isfinite(hidden).all()):  # the usual case
+        return
+    finite = np.isfinite(X).all(axis=1)
+    if hidden is not None:
+        finite &= np.isfinite(hidden).all(axis=1)
+    k = int(np.argmin(finite))
+    raise FloatingPointError(
+        f"the truth's state is not finite from t = {t[k]:.4g} s on (a division by zero or an "
+        "overflow in the plant: check the scenario's plant parameters)"
+    )
+
+
+def finish(setups: Sequence[Setup], outs: Sequence[tuple[np.ndarray, ...]]) -> list[Trial | Exception]:
+    """The trials of ``setups`` (rows of one batch) from their kernels' outputs ``outs``.
+
+    A run whose truth is not finite gets its exception in its place.
+    """
+    results: list[Trial | Exception] = [RuntimeError("not finished")] * len(setups)
+    good = []
+    for j, (setup, out) in enumerate(zip(setups, outs, strict=True)):
+        try:
+            check_finite(out[0], out[4] if setup.realistic else None, setup.batch.t[setup.row])
+            good.append(j)
+        except FloatingPointError as exc:
+            results[j] = exc
+    if not good:
+        return results
+    batch = setups[good[0]].batch
+    scenario = batch.scenario
+    rows = [setups[j].row for j in good]
+    n, Ts, s = scenario.n_samples, scenario.sample_period_s, scenario.sensor
+    # One draw for the four air-data noises of a run: the same numbers as four draws of n.
+    z = np.empty((len(good), 4, n))
+    for i, row in enumerate(rows):
+        batch.specs[row].rng("flight").standard_normal(out=z[i])
+    qbar = batch.qbar_true[rows] + s.qbar_noise_pa * z[:, 0]
+    alpha = (
+        _lag_rows(batch.alpha_aircraft[rows], Ts, scenario.air_data.alpha_lag_s) + s.alpha_noise_rad * z[:, 1]
+    )
+    p = batch.p_true[rows] + s.p_noise_rad_s * z[:, 2]
+    V = batch.v_true[rows] + s.v_noise_mps * z[:, 3]
+    # With a compliant attachment the hinge moment acts at the surface's own deflection.
+    specs = [batch.specs[row] for row in rows]
+    position = np.array(
+        [
+            outs[j][4][:, 2] if setups[j].realistic and spec.truth.attachment.enabled else outs[j][0][:, 0]
+            for j, spec in zip(good, specs, strict=True)
+        ]
+    )
+    x4 = np.array([outs[j][0][:, 3] for j in good])
+    c_hd = _column([spec.plant.aero.C_Hdelta for spec in specs])
+    r = _column([spec.plant.actuator.r for spec in specs])
+    force = x4 * rod_force(position, batch.gain[rows], batch.ch_const[rows], c_hd, r)  # type: ignore[arg-type]
+    for i, (j, row, spec) in enumerate(zip(good, rows, specs, strict=True)):
+        setup, (X, y, u, u_valve) = setups[j], outs[j][:4]
+        hidden = outs[j][4] if setup.realistic else None
+        obs = Observations(t=batch.t[row], x_cmd=batch.x_cmd[row], u=u, y=y, qbar=qbar[i], alpha=alpha[i],
+                           p=p[i], V=V[i])  # fmt: skip
+        truth = Truth(x=X, fault=batch.fault_on[row], alpha=batch.alpha_true[row], aero_force=force[i],
+                      p=batch.p_true[row], u_valve=u_valve, fault_kind=scenario.fault.kind,
+                      fault_values=dict(spec.fault.values), hidden=hidden, dynamics=spec.truth)  # fmt: skip
+        results[j] = Trial(scenario_id=scenario.id, run=setup.run, seed=setup.seed, observations=obs,
+                           truth=truth, fault_time=spec.fault_time_s,
+                           parameters=spec.parameters())  # fmt: skip
+    return results
