@@ -117,43 +117,32 @@ def divergence(out: DetectorOutput, n: int) -> tuple[int, str] | None:
         on samples ``0 .. k-1`` but not at ``k``; None when that holds on all ``n`` samples.
     """
     first, what = n, ""
-    with np.errstate(over="ignore", invalid="ignore"):
-        for name, arr in out.arrays().items():
-            a = np.asarray(arr)
-            if a.dtype == bool or a.dtype.kind not in "fiu":
-                continue
-            ranged = name in ("variance", "state_variances")
-            all_finite = _all_finite(a)
-            if all_finite and (not ranged or a.size == 0 or _in_range(a)):
-                continue  # the usual case: no temporary array of the checks below
+    for name, arr in out.arrays().items():
+        a = np.asarray(arr)
+        if a.dtype == bool or a.dtype.kind not in "fiu" or a.size == 0:
+            continue
+        ranged = name in ("variance", "state_variances")
+        # Two reductions and no temporary array (nor warning) in the usual case: NaN and inf
+        # propagate into the minimum or the maximum.
+        low, high = np.minimum.reduce(a, axis=None), np.maximum.reduce(a, axis=None)
+        if (
+            math.isfinite(low)
+            and math.isfinite(high)
+            and (not ranged or (low >= 0 and high <= VARIANCE_BOUND))
+        ):
+            continue
+        with np.errstate(over="ignore", invalid="ignore"):
             rows = a.reshape(n, -1)
-            bad = None if all_finite else ~np.isfinite(rows).all(axis=1)
+            bad = ~np.isfinite(rows).all(axis=1)
             if ranged:
-                out_of_range = ((rows < 0) | (rows > VARIANCE_BOUND)).any(axis=1)
-                bad = out_of_range if bad is None else bad | out_of_range
-            if bad is not None and bad.any():
-                k = int(np.argmax(bad))
-                if k < first:
-                    finite = bool(np.isfinite(rows[k]).all())
-                    first = k
-                    what = f"{name} {'left [0, 1e10]' if finite else 'non-finite'}"
+                bad |= ((rows < 0) | (rows > VARIANCE_BOUND)).any(axis=1)
+        if bad.any():
+            k = int(np.argmax(bad))
+            if k < first:
+                finite = bool(np.isfinite(rows[k]).all())
+                first = k
+                what = f"{name} {'left [0, 1e10]' if finite else 'non-finite'}"
     return None if first == n else (first, what)
-
-
-def _all_finite(a: np.ndarray) -> bool:
-    """``np.all(np.isfinite(a))``; for floats, first from their sum (nan and inf propagate into
-    it, so a finite sum means finite values), which allocates nothing: only a sum that is not
-    finite (a bad value, or an overflow) needs the element-wise check."""
-    if a.dtype.kind == "f" and math.isfinite(np.add.reduce(a, axis=None)):
-        return True
-    return bool(np.isfinite(a).all())
-
-
-def _in_range(a: np.ndarray) -> bool:
-    """Whether every value of the finite, non-empty ``a`` lies in ``[0, VARIANCE_BOUND]``: two
-    reductions, no temporary array."""
-    low, high = np.minimum.reduce(a, axis=None), np.maximum.reduce(a, axis=None)
-    return bool(low >= 0) and bool(high <= VARIANCE_BOUND)
 
 
 def head_of(out: DetectorOutput, k: int) -> DetectorOutput:

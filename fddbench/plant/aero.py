@@ -44,6 +44,8 @@ def load_terms(
     ch_const = aero.C_H0 - aero.C_Halpha * (
         np.asarray(alpha, dtype=float) - aero.y_m * np.asarray(p, dtype=float) / np.asarray(V)
     )
+    if ch_const.shape == gain.shape and ch_const.dtype == np.float64:  # a new array already
+        return gain, ch_const
     return gain, np.broadcast_to(ch_const, gain.shape).astype(float)
 
 

@@ -10,6 +10,7 @@ of shared memory (:mod:`fddbench.detect.slots`). A child's reply is a JSON heade
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import math
 import pickle
@@ -310,16 +311,22 @@ BATCH_HEAD = struct.Struct("<I")
 OFFSET = struct.Struct("<Q")
 
 
+@functools.cache
+def _field_names(cls: type) -> tuple[str, ...]:
+    """A dataclass's field names (``dataclasses.fields`` builds its list anew at each call)."""
+    return tuple(f.name for f in dataclasses.fields(cls))
+
+
 def _split(obj: Any, n: int) -> tuple[dict[str, Any], list[str], list[np.ndarray]]:
     """A dataclass's fields: the rest, and the names and values of its float64 arrays of ``n``."""
     rest, names, arrays = {}, [], []
-    for f in dataclasses.fields(obj):
-        v = getattr(obj, f.name)
+    for name in _field_names(type(obj)):
+        v = getattr(obj, name)
         if isinstance(v, np.ndarray) and v.dtype == np.float64 and v.shape == (n,):
-            names.append(f.name)
+            names.append(name)
             arrays.append(v)
         else:
-            rest[f.name] = v
+            rest[name] = v
     return rest, names, arrays
 
 
