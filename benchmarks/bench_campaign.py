@@ -34,6 +34,9 @@ sandbox children's work around ``run``) and the rest, split by where it runs: th
 their side of the sandbox messages, the pool) and what no campaign process counts (the OS,
 the children's sends). The first four are the goal's list (simulation bookkeeping,
 scoring, CSV) and are printed as such; the children and the rest are the price of the sandbox.
+Each round also runs a campaign of :data:`SMALL` runs at each ``--jobs``: the difference gives
+the CPU per run beyond the campaign's fixed cost (the sandboxes' and the pool workers' start,
+the summary), and the harness share and parts of that per-run cost, printed beside.
 
 The anchor's formula (its README): seconds per run = 200 000 / (10 P) + 2 x 20 000 / E,
 with P the C plant's samples/s (10 RK4 steps each) and E its EKF steps/s; runs/s on c cores =
@@ -71,6 +74,10 @@ from fddbench.study.campaign import execute as execute_module
 from fddbench.study.campaign import run_campaign
 
 DETECTORS = ["ekf", "aekf"]
+#: The runs of the small campaign each round also runs: the difference of the two gives the
+#: cost per run beyond the campaign's fixed cost (the sandboxes' and the workers' start, the
+#: summary).
+SMALL = 16
 #: The anchor's work: the benchmark case on the matched truth (eq. 14, as the C program has it).
 SCENARIO = "addsafe-disconnection-matched"
 #: The benchmark case itself, on the realistic truth: its rate and ratio are printed beside.
@@ -306,6 +313,16 @@ def main(runs: int = 400, rounds: int = 3) -> None:
                 for k in (*HARNESS_PARTS, "supervisors", "os"):
                     if cpu > 0:
                         fig.setdefault(f"{k}{jobs}", []).append(parts[k] / cpu)
+                _, cpu_s, _, _, parts_s = campaign(SMALL, jobs)
+                if cpu > 0 and runs > SMALL:
+                    # Per run beyond the fixed cost, from the difference of the two campaigns.
+                    marginal = (cpu * runs - cpu_s * SMALL) / (runs - SMALL)
+                    fig.setdefault(f"m{jobs}", []).append(marginal)
+                    fig.setdefault(f"fixed{jobs}", []).append((cpu - marginal) * runs)
+                    fig.setdefault(f"mh{jobs}", []).append(max(0.0, 1 - work / marginal))
+                    for k in (*HARNESS_PARTS, "supervisors", "os"):
+                        per_run = (parts[k] * runs - parts_s[k] * SMALL) / (runs - SMALL)
+                        fig.setdefault(f"m{k}{jobs}", []).append(per_run / marginal)
                 fig[f"r{jobs}"].append(rate)
                 fig[f"c{jobs}"].append(cpu)
                 fig[f"w{jobs}"].append(work)
@@ -362,6 +379,14 @@ def main(runs: int = 400, rounds: int = 3) -> None:
             line += f" {med[f'os{jobs}']:.1%}"
             line += f"\n           the goal's list (simulation bookkeeping, scoring, CSV): {listed:.1%}"
             line += f"; the sandbox (children + the rest): {med[f'h{jobs}'] - listed:.1%}"
+            if f"m{jobs}" in med:
+                m_listed = sum(med[f"m{k}{jobs}"] for k in HARNESS_PARTS[:4])
+                fixed = med[f"fixed{jobs}"]
+                line += f"\n           per run, beyond the campaign's fixed cost of {fixed:.2f} core-s"
+                line += f" ({fixed / (cpu * runs):.0%} of this campaign's CPU; the"
+                line += f" difference to a {SMALL}-run campaign): {1e3 * med[f'm{jobs}']:.1f} ms CPU/run,"
+                line += f" harness share {med[f'mh{jobs}']:.0%}: the goal's list {m_listed:.1%}"
+                line += f", the sandbox {med[f'mh{jobs}'] - m_listed:.1%}"
         print(line)
     line = f"scaling jobs 2 / jobs 1: {med['r2'] / med['r1']:.2f}x"
     if med["c1"] > 0 and med["c2"] > 0:

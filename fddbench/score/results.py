@@ -101,9 +101,12 @@ def is_missing(v: Any) -> bool:
 
 
 def _cell(v: Any) -> str:
+    kind = type(v)
+    if kind is float:  # most cells: the exact type first, a subclass takes the general path
+        return "" if v != v else repr(v)  # repr round-trips exactly
     if v is None:
         return ""
-    if isinstance(v, str):
+    if kind is str or isinstance(v, str):
         return v
     if isinstance(v, bool):
         return "true" if v else "false"
