@@ -59,6 +59,23 @@ def _fade_in(t: np.ndarray, ramp_s: float) -> np.ndarray:
     return fade
 
 
+#: The last carriers computed: (their key, the read-only sines and cosines), replaced whole.
+_LAST_CARRIERS: list[Any] = [None]
+
+
+def _carriers(t: np.ndarray, frequencies_hz: tuple[float, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """``sin(2 pi f t)`` and ``cos(2 pi f t)`` of each frequency, one row each (read-only)."""
+    key = (frequencies_hz, t.dtype.str, t.shape, t.tobytes())
+    last = _LAST_CARRIERS[0]
+    if last is not None and last[0] == key:
+        return last[1]
+    arg = np.array([2 * np.pi * f * t for f in frequencies_hz]).reshape(len(frequencies_hz), t.size)
+    sines, cosines = np.sin(arg), np.cos(arg)
+    sines.flags.writeable = cosines.flags.writeable = False
+    _LAST_CARRIERS[0] = (key, (sines, cosines))
+    return sines, cosines
+
+
 @dataclass(frozen=True)
 class Multisine(CommandProfile):
     """Sum of sines, the default roll-manoeuvre command."""
@@ -93,14 +110,20 @@ class Multisine(CommandProfile):
         return self.generate_rows(t, [rng])[0]
 
     def generate_rows(self, t: np.ndarray, rngs: list[np.random.Generator]) -> np.ndarray:
-        """:meth:`generate` of several runs at once, one row each (the same numbers)."""
+        """:meth:`generate` of several runs at once, one row each (the same numbers).
+
+        ``sin(w t + phase) = sin(w t) cos(phase) + cos(w t) sin(phase)``: the carriers
+        ``sin(w t)`` and ``cos(w t)`` are every run's (computed once for the sample times),
+        so a run costs multiplications and additions, not a sine per sample and frequency.
+        """
         m = len(self.amplitudes_m)
-        phases = np.array(
-            [rng.uniform(0.0, 2 * np.pi, m) if self.random_phase else np.zeros(m) for rng in rngs]
-        )
+        draws = [rng.uniform(0.0, 2 * np.pi, m) if self.random_phase else np.zeros(m) for rng in rngs]
+        phases = np.array(draws).reshape(len(rngs), m)
+        sines, cosines = _carriers(t, self.frequencies_hz)
         x = np.zeros((len(rngs), t.size))
-        for j, (a, f) in enumerate(zip(self.amplitudes_m, self.frequencies_hz, strict=True)):
-            x += a * np.sin(2 * np.pi * f * t + phases[:, j : j + 1])
+        for j, a in enumerate(self.amplitudes_m):
+            x += (a * np.cos(phases[:, j : j + 1])) * sines[j]
+            x += (a * np.sin(phases[:, j : j + 1])) * cosines[j]
         return self.offset_m + _fade_in(t, self.ramp_s) * x
 
     def peak_m(self) -> float:

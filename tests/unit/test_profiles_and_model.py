@@ -64,7 +64,9 @@ def test_multisine_fade_in_is_computed_once_per_sample_times_and_never_shared_wr
             for seed in (1, 2):  # the second run of the same times reads the cached fade
                 phases = np.random.default_rng(seed).uniform(0.0, 2 * np.pi, 4)
                 got = m.generate(t, np.random.default_rng(seed))
-                assert got.tobytes() == reference(m, t, phases).tobytes()
+                # From the carriers sin(w t), cos(w t): the sum of sines to the last bits.
+                np.testing.assert_allclose(got, reference(m, t, phases), rtol=0, atol=1e-16)
                 assert got.flags.writeable
     cached = profiles._LAST_FADE[0][1]
     assert not cached.flags.writeable
+    assert not any(c.flags.writeable for c in profiles._LAST_CARRIERS[0][1])

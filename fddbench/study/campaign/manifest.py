@@ -70,8 +70,10 @@ def _contender_record(c: Contender) -> dict[str, Any]:
 
 #: Bump when the same inputs give other numbers (the rows of an older campaign cannot be
 #: continued): 2 is the polynomial arcsine of every kernel and the filters' substep on tuples,
-#: with which a trial is the same bit for bit alone or in a lockstep batch (1: libm's asin).
-NUMERICS_VERSION = 2
+#: with which a trial is the same bit for bit alone or in a lockstep batch (1: libm's asin);
+#: 3 the multisine command from its carriers (sin(w t) cos(phase) + cos(w t) sin(phase)), the
+#: same manoeuvre to the last bits.
+NUMERICS_VERSION = 3
 
 
 def _identity(manifest: dict[str, Any]) -> dict[str, Any]:
