@@ -11,7 +11,7 @@ import io
 import math
 import os
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -36,7 +36,7 @@ from ...score.results import (
     write_json_atomic,
 )
 from ...sim.scenario import Scenario, load_scenario
-from ...sim.simulate import simulate
+from ...sim.simulate import simulate, simulate_batch
 from .contenders import Contender
 from .execute import ScenarioRef, Task
 from .executors import execute_all
@@ -233,15 +233,23 @@ def _load_scenarios(
 
 
 def _warm_simulation(scenario: Scenario) -> None:
-    """Load numba and the simulation kernels here, once, before the workers are forked.
+    """Load the simulation kernels (numba's, without compiled extensions) here, once, before the
+    workers are forked.
 
     Every worker inherits them instead of spending its first run on it, and this runs while the
-    detector sandbox (started by the CLI) is still starting on the other core.
+    detector sandbox (started by the CLI) is still starting on the other core. Two runs of a
+    few samples load both kernels a campaign uses (one run alone, and its lockstep batches).
     """
     try:
-        simulate(scenario, run=0, seed=0)
+        short = replace(scenario, duration_s=WARM_SAMPLES * scenario.sample_period_s)
+        simulate_batch([(short, 0, 0), (short, 1, 0)])
+        simulate(short, run=0, seed=0)
     except Exception:  # an optimisation only: a broken scenario is reported by its own runs
         pass
+
+
+#: Samples of the runs that load the simulation kernels before the workers are forked.
+WARM_SAMPLES = 8
 
 
 def _plan_tasks(
