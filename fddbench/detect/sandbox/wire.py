@@ -10,7 +10,6 @@ of shared memory (:mod:`fddbench.detect.slots`). A child's reply is a JSON heade
 from __future__ import annotations
 
 import dataclasses
-import functools
 import json
 import math
 import pickle
@@ -311,10 +310,15 @@ BATCH_HEAD = struct.Struct("<I")
 OFFSET = struct.Struct("<Q")
 
 
-@functools.cache
+#: Each dataclass's field names, listed once (``dataclasses.fields`` builds them at each call).
+_FIELD_NAMES: dict[type, tuple[str, ...]] = {}
+
+
 def _field_names(cls: type) -> tuple[str, ...]:
-    """A dataclass's field names (``dataclasses.fields`` builds its list anew at each call)."""
-    return tuple(f.name for f in dataclasses.fields(cls))
+    names = _FIELD_NAMES.get(cls)
+    if names is None:
+        names = _FIELD_NAMES[cls] = tuple(f.name for f in dataclasses.fields(cls))
+    return names
 
 
 def _split(obj: Any, n: int) -> tuple[dict[str, Any], list[str], list[np.ndarray]]:
