@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from .params import AeroParams
@@ -40,9 +42,18 @@ def load_terms(
     """
     if aero.C_H0 is None:
         raise ValueError("C_H0 must be calibrated before computing loads")
-    gain = np.asarray(qbar, dtype=float) * aero.S_a * aero.c_a / r
-    ch_const = aero.C_H0 - aero.C_Halpha * (
-        np.asarray(alpha, dtype=float) - aero.y_m * np.asarray(p, dtype=float) / np.asarray(V)
+    return hinge_terms(qbar, alpha, p, V, aero.S_a, aero.c_a, aero.C_H0, aero.C_Halpha, aero.y_m, r)
+
+
+def hinge_terms(
+    qbar: Any, alpha: Any, p: Any, V: Any, S_a: Any, c_a: Any, C_H0: Any, C_Halpha: Any, y_m: Any, r: Any
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`load_terms` from the coefficients themselves: scalars, or columns that broadcast
+    along the samples of several runs (one row each), with the same operations in the same
+    order, so each run's terms are the same bit for bit either way."""
+    gain = np.asarray(qbar, dtype=float) * S_a * c_a / r
+    ch_const = C_H0 - C_Halpha * (
+        np.asarray(alpha, dtype=float) - y_m * np.asarray(p, dtype=float) / np.asarray(V)
     )
     if ch_const.shape == gain.shape and ch_const.dtype == np.float64:  # a new array already
         return gain, ch_const

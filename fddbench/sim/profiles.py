@@ -32,6 +32,10 @@ class CommandProfile(ABC):
     def generate(self, t: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         """Commanded rod position [m] at the sample times ``t`` [s]."""
 
+    def generate_rows(self, t: np.ndarray, rngs: list[np.random.Generator]) -> np.ndarray:
+        """:meth:`generate` of several runs (each its own generator), one row each."""
+        return np.array([self.generate(t, rng) for rng in rngs], dtype=float).reshape(len(rngs), t.size)
+
     @abstractmethod
     def peak_m(self) -> float:
         """An upper bound of ``|x_cmd|`` [m], used to check the stroke."""

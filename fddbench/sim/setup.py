@@ -12,30 +12,20 @@ each run draws comes from its own generators, as before.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import Any
 
 import numpy as np
 
 from ..aot import kernel
-from ..plant.aero import rod_force
+from ..plant.aero import hinge_terms, rod_force
 from ..plant.realistic_reference import realistic_start
 from .faults import Effects
 from .scenario import RunSpec, Scenario, draw
 from .trial import Observations, Trial, Truth
 
 #: The fields of :class:`~fddbench.sim.faults.Effects`, in the plant kernel's argument order.
-_EFFECTS = (
-    "connection",
-    "mass",
-    "u_offset",
-    "u_override",
-    "y_bias",
-    "jammed",
-    "leak_factor",
-    "supply",
-    "y_hold",
-)
+_EFFECTS = tuple(f.name for f in fields(Effects))
 #: Positions of the closed-loop kernel's arguments that are series, one value per sample.
 PER_SAMPLE_ARGS = frozenset((3, 4, 7, 8, 9, 10, 11, 12, 13, 14, 16, 17, 18))
 
@@ -147,7 +137,7 @@ def prepare(scenario: Scenario, runs: Sequence[tuple[int, int, RunSpec | None]])
     t0 = np.arange(n) * Ts
     t = np.empty((k, n))
     t[:] = t0
-    x_cmd = _commands(scenario, t0, specs)
+    x_cmd = scenario.command.generate_rows(t0, [spec.rng("command") for spec in specs])
     fault_on = np.zeros((k, n), dtype=bool)
     comp = scenario.fcc
     for i, spec in enumerate(specs):
@@ -172,16 +162,14 @@ def prepare(scenario: Scenario, runs: Sequence[tuple[int, int, RunSpec | None]])
     v_true = _filled([f.V for f in flights], n)
     aeros = [spec.plant.aero for spec in specs]
     acts = [spec.plant.actuator for spec in specs]
-    if any(a.C_H0 is None for a in aeros):
-        raise ValueError("C_H0 must be calibrated before computing loads")
-    # fddbench.plant.aero.load_terms, each run's coefficients as a column.
     col = _column
-    gain = qbar_true * col([a.S_a for a in aeros]) * col([a.c_a for a in aeros]) / col([a.r for a in acts])
-    ch_const = col([a.C_H0 for a in aeros if a.C_H0 is not None]) - col([a.C_Halpha for a in aeros]) * (
-        alpha_true - col([a.y_m for a in aeros]) * p_true / v_true
-    )
+    gain, ch_const = hinge_terms(
+        qbar_true, alpha_true, p_true, v_true, col([a.S_a for a in aeros]), col([a.c_a for a in aeros]),
+        col([_calibrated(a) for a in aeros]), col([a.C_Halpha for a in aeros]), col([a.y_m for a in aeros]),
+        col([a.r for a in acts]),
+    )  # fmt: skip
 
-    blocks = _healthy(k, n, acts)
+    blocks = Effects.healthy_rows(n, acts)
     views = [{name: blocks[name][i] for name in _EFFECTS} for i in range(k)]
     for i, spec in enumerate(specs):
         if spec.fault_time_s is not None:
@@ -225,16 +213,6 @@ def prepare(scenario: Scenario, runs: Sequence[tuple[int, int, RunSpec | None]])
     return setups
 
 
-def _commands(scenario: Scenario, t: np.ndarray, specs: list[RunSpec]) -> np.ndarray:
-    """Each run's commanded rod position, one row each."""
-    from .profiles import Multisine
-
-    command = scenario.command
-    if isinstance(command, Multisine):
-        return command.generate_rows(t, [spec.rng("command") for spec in specs])
-    return np.array([command.generate(t, spec.rng("command")) for spec in specs], dtype=float)
-
-
 def _roll_rates(scenario: Scenario, x_cmd: np.ndarray, p0: list[float]) -> np.ndarray:
     """True roll rate of each run [rad/s]: constant, or the first-order roll model driven by the
     commanded deflection ``asin(x_cmd / r)`` (see :class:`~fddbench.sim.scenario.RollSpec`)."""
@@ -245,19 +223,11 @@ def _roll_rates(scenario: Scenario, x_cmd: np.ndarray, p0: list[float]) -> np.nd
     return _column(p0) + _lag_rows(roll.gain_per_s * delta_cmd, scenario.sample_period_s, roll.tau_s)
 
 
-def _healthy(k: int, n: int, acts: list[Any]) -> dict[str, np.ndarray]:
-    """:meth:`Effects.healthy` of each run, one ``(k, n)`` block per field."""
-    return {
-        "connection": np.ones((k, n)),
-        "mass": _filled([a.M for a in acts], n),
-        "u_offset": np.zeros((k, n)),
-        "u_override": np.full((k, n), np.nan),
-        "y_bias": np.zeros((k, n)),
-        "jammed": np.zeros((k, n), dtype=np.bool_),
-        "leak_factor": np.ones((k, n)),
-        "supply": np.ones((k, n)),
-        "y_hold": np.zeros((k, n), dtype=np.bool_),
-    }
+def _calibrated(aero: Any) -> float:
+    """A run's ``C_H0``, which the draw has calibrated."""
+    if aero.C_H0 is None:
+        raise ValueError("C_H0 must be calibrated before computing loads")
+    return float(aero.C_H0)
 
 
 def check_finite(X: np.ndarray, hidden: np.ndarray | None, t: np.ndarray) -> None:

@@ -40,9 +40,7 @@ def simulate(scenario: Scenario | str, run: int = 0, seed: int = 0, *, spec: Run
     """
     if not isinstance(scenario, Scenario):
         scenario = load_scenario(scenario)
-    setup = _prepare(scenario, run, seed, spec)
-    kernel_fn = simulate_realistic if setup.realistic else simulate_closed_loop
-    result = finish([setup], [kernel_fn(*setup.kernel_args)])[0]
+    result = _alone(_prepare(scenario, run, seed, spec))
     if isinstance(result, Exception):
         raise result
     return result
@@ -74,7 +72,7 @@ def simulate_batch(
     """
     out: list[Trial | Exception] = [RuntimeError("not simulated")] * len(items)
     setups: dict[int, Setup] = {}
-    for members in _by_scenario(items):
+    for members in _grouped([id(scenario) for scenario, _, _ in items]):
         scenario = items[members[0]][0]
         ready: list[Setup | None] = []
         try:  # the runs of one scenario set up together (fddbench.sim.setup)
@@ -107,11 +105,11 @@ def simulate_batch(
     return out
 
 
-def _by_scenario(items: Sequence[tuple[Scenario, int, int]]) -> list[list[int]]:
-    """The positions of ``items``, grouped by scenario (the same object), in order."""
-    groups: dict[int, list[int]] = {}
-    for i, (scenario, _, _) in enumerate(items):
-        groups.setdefault(id(scenario), []).append(i)
+def _grouped(keys: Sequence[Any]) -> list[list[int]]:
+    """The positions of ``keys``, grouped by equal key, in order."""
+    groups: dict[Any, list[int]] = {}
+    for i, key in enumerate(keys):
+        groups.setdefault(key, []).append(i)
     return list(groups.values())
 
 
@@ -146,7 +144,7 @@ def _lockstep(setups: list[Setup]) -> list[Trial | Exception]:
     out = (simulate_realistic_lanes if setups[0].realistic else simulate_closed_loop_lanes)(*args)
     outs = [tuple(o[j, : s.kernel_args[3].size] for o in out) for j, s in enumerate(setups)]
     results: list[tuple[int, Trial | Exception]] = []
-    for members in _by_batch(setups):  # finished per set-up batch, whose rows they are
+    for members in _grouped([id(s.batch) for s in setups]):  # per set-up batch, whose rows they are
         try:
             done = finish([setups[j] for j in members], [outs[j] for j in members])
         except Exception:  # each alone, so that only the failing run fails
@@ -160,13 +158,6 @@ def _finished(setup: Setup, out: tuple[np.ndarray, ...]) -> Trial | Exception:
         return finish([setup], [out])[0]
     except Exception as exc:
         return exc
-
-
-def _by_batch(setups: list[Setup]) -> list[list[int]]:
-    groups: dict[int, list[int]] = {}
-    for j, s in enumerate(setups):
-        groups.setdefault(id(s.batch), []).append(j)
-    return list(groups.values())
 
 
 def simulate_realistic(*args: Any) -> tuple[np.ndarray, ...]:

@@ -137,9 +137,7 @@ def pack_replies(replies: list[list[Any]]) -> list[Any]:
     receiver's buffer (:func:`unpack_replies`).
     """
     sizes = [sum(memoryview(p).nbytes for p in parts) for parts in replies]
-    head = json.dumps({"_replies": sizes}).encode()
-    head += b" " * (-(4 + len(head)) % 8)
-    out: list[Any] = [_LENGTH.pack(len(head)), head]
+    out = pack({"_replies": sizes})  # a header of no arrays, 8-byte aligned
     for parts, size in zip(replies, sizes, strict=True):
         out.extend(parts)
         if size % 8:

@@ -57,17 +57,25 @@ class Effects:
     @classmethod
     def healthy(cls, n: int, actuator: ActuatorParams) -> Effects:
         """No fault: connected, full moving mass, nothing added."""
-        return cls(
-            connection=np.ones(n),
-            mass=np.full(n, actuator.M),
-            u_offset=np.zeros(n),
-            u_override=np.full(n, np.nan),
-            y_bias=np.zeros(n),
-            jammed=np.zeros(n, dtype=np.bool_),
-            leak_factor=np.ones(n),
-            supply=np.ones(n),
-            y_hold=np.zeros(n, dtype=np.bool_),
-        )
+        return cls(**{name: block[0] for name, block in cls.healthy_rows(n, [actuator]).items()})
+
+    @staticmethod
+    def healthy_rows(n: int, actuators: list[ActuatorParams]) -> dict[str, np.ndarray]:
+        """:meth:`healthy` of several runs, each field a ``(runs, n)`` block (a row per run)."""
+        k = len(actuators)
+        mass = np.empty((k, n))
+        mass[:] = np.array([a.M for a in actuators], dtype=float)[:, None]
+        return {
+            "connection": np.ones((k, n)),
+            "mass": mass,
+            "u_offset": np.zeros((k, n)),
+            "u_override": np.full((k, n), np.nan),
+            "y_bias": np.zeros((k, n)),
+            "jammed": np.zeros((k, n), dtype=np.bool_),
+            "leak_factor": np.ones((k, n)),
+            "supply": np.ones((k, n)),
+            "y_hold": np.zeros((k, n), dtype=np.bool_),
+        }
 
     def as_dict(self) -> dict[str, np.ndarray]:
         """Mapping used by the readable reference simulation."""
