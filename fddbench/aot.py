@@ -170,6 +170,12 @@ EXTENSIONS: dict[str, tuple[str, tuple[Export, ...]]] = {
                 "f8[::1]",
             ),
             Export(
+                "first_order_rows",
+                "fddbench.sim.kernels:first_order_rows",
+                ("a1", "a1", "a2", "a1", "i"),
+                "f8[:,::1]",
+            ),
+            Export(
                 "spawned_seed_words",
                 "fddbench.sim.kernels:spawned_seed_words",
                 ("l1", "l2"),
@@ -283,7 +289,7 @@ def kernel(name: str) -> Callable[..., Any]:
     name : str
         ``run_filter``, ``run_filter_lanes``, ``run_ukf``, ``simulate_closed_loop``,
         ``simulate_closed_loop_lanes``, ``simulate_realistic``, ``simulate_realistic_lanes``,
-        ``first_order_recursion``,
+        ``first_order_recursion``, ``first_order_rows``,
         ``spawned_seed_words`` or ``score_counts``.
 
     Returns

@@ -87,11 +87,15 @@ def bootstrap_intervals(
     if np.all(v == v[0]):  # a degenerate sample: every resample gives the same statistic
         return [(float(f(v)),) * 2 for f in statistics]
     vectorized = all(f in _AXIS_STATISTICS for f in statistics)
+    ordered = vectorized and any(f in _ON_SORTED for f in statistics)
 
     def joint(x: np.ndarray, axis: int = -1) -> Any:
-        if vectorized:
-            return np.stack([f(x, axis=axis) for f in statistics])
-        return np.array([f(x) for f in statistics])
+        if not vectorized:
+            return np.array([f(x) for f in statistics])
+        # One sort of the resamples gives every order statistic: numpy's sort is vectorised,
+        # its selection is not (four times the time of the sort for a median and a p95).
+        s = np.sort(x, axis=axis) if ordered else x
+        return np.stack([_ON_SORTED[f](s, axis) if f in _ON_SORTED else f(x, axis=axis) for f in statistics])
 
     res = _scipy_stats().bootstrap(
         (v,),
@@ -172,8 +176,49 @@ def p95(values: np.ndarray, axis: int | None = None) -> Any:
     return np.quantile(values, 0.95, axis=axis)
 
 
+def median_of_sorted(s: np.ndarray, axis: int = -1) -> np.ndarray:
+    """``np.median(s, axis)`` of ``s`` sorted along ``axis``, bit for bit (no NaNs).
+
+    numpy's median is the middle value, or the mean of the two middle values, ``(a + b) / 2``.
+    """
+    s = np.moveaxis(s, axis, -1)
+    m = s.shape[-1]
+    k = m // 2
+    if m % 2:
+        return s[..., k].copy()
+    return (s[..., k - 1] + s[..., k]) / 2.0
+
+
+def quantile_of_sorted(s: np.ndarray, q: float, axis: int = -1) -> np.ndarray:
+    """``np.quantile(s, q, axis)`` (method "linear") of ``s`` sorted along ``axis``, bit for
+    bit (no NaNs): numpy's interpolation between the neighbours of the virtual index
+    ``(m - 1) q``, from the nearer side (``b - (b - a)(1 - g)`` when ``g >= 0.5``).
+    """
+    s = np.moveaxis(s, axis, -1)
+    m = s.shape[-1]
+    virtual = (m - 1) * q
+    lo = math.floor(virtual)
+    gamma = virtual - lo
+    if virtual >= m - 1:  # numpy takes the last value for both neighbours
+        lo, hi = m - 1, m - 1
+    else:
+        hi = lo + 1
+    a, b = s[..., lo], s[..., hi]
+    diff = b - a
+    return b - diff * (1.0 - gamma) if gamma >= 0.5 else a + diff * gamma
+
+
+def _p95_of_sorted(s: np.ndarray, axis: int = -1) -> np.ndarray:
+    return quantile_of_sorted(s, 0.95, axis)
+
+
 #: Statistics that accept ``axis`` (evaluated vectorised by :func:`bootstrap_interval`).
 _AXIS_STATISTICS = (np.median, np.mean, p95)
+#: Those of them that are order statistics, and their value on values sorted along ``axis``.
+_ON_SORTED: dict[Callable[..., Any], Callable[[np.ndarray, int], np.ndarray]] = {
+    np.median: median_of_sorted,
+    p95: _p95_of_sorted,
+}
 
 
 def mcnemar_exact(b: int, c: int) -> float:

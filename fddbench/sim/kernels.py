@@ -16,6 +16,20 @@ def first_order_recursion(a, b, x, y0, delay):
     return y
 
 
+@njit(cache=True)
+def first_order_rows(a, b, x, y0, delay):
+    """:func:`first_order_recursion` of each row ``i`` of ``x``, with ``a[i]``, ``b[i]`` and
+    ``y0[i]``: the same operations in the same order, one call for a batch's runs."""
+    rows, n = x.shape
+    y = np.empty((rows, n))
+    for i in range(rows):
+        ai, bi = a[i], b[i]
+        y[i, 0] = y0[i]
+        for k in range(1, n):
+            y[i, k] = ai * y[i, k - 1] + bi * x[i, k - delay]
+    return y
+
+
 # numpy's SeedSequence (NEP 19: its algorithm is kept stable across numpy releases), in 64-bit
 # integer arithmetic masked to the 32-bit words it works in.
 _MASK = 0xFFFFFFFF

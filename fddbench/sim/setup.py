@@ -57,10 +57,31 @@ def _first_order_recursion(a: float, b: float, x: np.ndarray, y0: float, delay: 
 
 
 def _lag_rows(u: np.ndarray, dt: float, tau: float) -> np.ndarray:
-    """:func:`first_order_lag` of each row of ``u``."""
+    """:func:`first_order_lag` of each row of ``u``, bit for bit, in one kernel call."""
     if tau <= 0.0:
         return u.copy()
-    return np.array([first_order_lag(row, dt, tau) for row in u])
+    a = np.exp(-dt / tau)
+    k = u.shape[0]
+    x = np.ascontiguousarray(u, dtype=float)
+    return _rows(np.full(k, a), np.full(k, 1.0 - a), x, x[:, 0].copy(), 1)
+
+
+def _gauss_markov_rows(
+    n: int, dt: float, sigmas: Sequence[float], tau: float, rngs: Sequence[np.random.Generator]
+) -> np.ndarray:
+    """:func:`gauss_markov` of each run (its ``sigma`` and generator), bit for bit, as rows."""
+    w = np.empty((len(rngs), n))
+    for i, rng in enumerate(rngs):
+        rng.standard_normal(out=w[i])  # the numbers of standard_normal(n)
+    sigma = np.array(sigmas, dtype=float)
+    phi = np.exp(-dt / tau)
+    out = _rows(np.full(len(rngs), phi), np.sqrt(1.0 - phi * phi) * sigma, w, sigma * w[:, 0], 0)
+    out[sigma == 0.0] = 0.0
+    return out
+
+
+def _rows(a: np.ndarray, b: np.ndarray, x: np.ndarray, y0: np.ndarray, delay: int) -> np.ndarray:
+    return kernel("first_order_rows")(a, b, x, y0, delay)
 
 
 def _column(values: Sequence[float]) -> np.ndarray:
@@ -147,12 +168,12 @@ def prepare(scenario: Scenario, runs: Sequence[tuple[int, int, RunSpec | None]])
                 late = t0 >= spec.fault_time_s + comp.compensation_delay_s
                 x_cmd[i] = x_cmd[i] + np.where(late, comp.compensation_offset_m, 0.0)
 
-    turb = np.zeros((k, n))
     if scenario.turbulence.kind == "gauss-markov":
-        for i, spec in enumerate(specs):
-            turb[i] = gauss_markov(
-                n, Ts, spec.turbulence_sigma_rad, scenario.turbulence.tau_s, spec.rng("turbulence")
-            )
+        sigmas = [spec.turbulence_sigma_rad for spec in specs]
+        rngs = [spec.rng("turbulence") for spec in specs]
+        turb = _gauss_markov_rows(n, Ts, sigmas, scenario.turbulence.tau_s, rngs)
+    else:
+        turb = np.zeros((k, n))
     flights = [spec.flight for spec in specs]
     # The gust is local to the aileron: it changes the hinge moment, not the air-data alpha.
     alpha_aircraft = _filled([f.alpha for f in flights], n)

@@ -146,6 +146,11 @@ def test_compiled_plant_is_the_jit_bit_for_bit(scenario: str, monkeypatch) -> No
     x = np.random.default_rng(1).standard_normal(500)
     for delay in (0, 1):
         _same((rec_compiled(0.9, 0.1, x, 0.3, delay),), (rec_jit(0.9, 0.1, x, 0.3, delay),))
+    rows_compiled, rows_jit = _pair("first_order_rows")
+    xs = np.random.default_rng(2).standard_normal((3, 500))
+    a, b, y0 = np.array([0.9, 0.5, 0.99]), np.array([0.1, 0.5, 0.01]), np.array([0.3, -1.0, 0.0])
+    for delay in (0, 1):
+        _same((rows_compiled(a, b, xs, y0, delay),), (rows_jit(a, b, xs, y0, delay),))
 
 
 @needs_build

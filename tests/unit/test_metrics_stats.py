@@ -228,3 +228,17 @@ def test_joint_bootstrap_of_too_few_or_equal_values() -> None:
     few = bootstrap_intervals(np.array([1.0, np.nan]), [np.median, np.mean])
     assert len(few) == 2 and np.isnan(few).all()
     assert bootstrap_intervals(np.full(5, 2.5), [np.median, p95]) == [(2.5, 2.5), (2.5, 2.5)]
+
+
+@pytest.mark.parametrize("m", [*range(1, 40), 99, 400, 1001])
+def test_order_statistics_of_sorted_resamples_are_numpys_bit_for_bit(m: int) -> None:
+    from fddbench.score.stats import median_of_sorted, quantile_of_sorted
+
+    rng = np.random.default_rng(m)
+    x = rng.gamma(2.0, 0.5, (7, m))
+    x[:, : m // 3] = np.round(x[:, : m // 3], 1)  # ties, as resamples have
+    s = np.sort(x, axis=-1)
+    assert np.array_equal(median_of_sorted(s), np.median(x, axis=-1))
+    assert np.array_equal(median_of_sorted(s.T, axis=0), np.median(x, axis=-1))
+    for q in (0.0, 0.05, 0.25, 0.5, 0.7, 0.95, 0.999, 1.0):
+        assert np.array_equal(quantile_of_sorted(s, q), np.quantile(x, q, axis=-1)), q
