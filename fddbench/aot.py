@@ -182,6 +182,12 @@ EXTENSIONS: dict[str, tuple[str, tuple[Export, ...]]] = {
                 "i8",
             ),
             Export(
+                "all_within",
+                "fddbench.score.kernels:all_within",
+                ("a1", "f", "f"),
+                "b1",
+            ),
+            Export(
                 "score_counts",
                 "fddbench.score.kernels:score_counts",
                 ("a1", "m1", "a1", "a1", "a1", "f", "f", "f", "f", "f"),
@@ -290,7 +296,7 @@ def kernel(name: str) -> Callable[..., Any]:
         ``run_filter``, ``run_filter_lanes``, ``run_ukf``, ``simulate_closed_loop``,
         ``simulate_closed_loop_lanes``, ``simulate_realistic``, ``simulate_realistic_lanes``,
         ``first_order_recursion``, ``first_order_rows``,
-        ``spawned_seed_words`` or ``score_counts``.
+        ``spawned_seed_words``, ``score_counts`` or ``all_within``.
 
     Returns
     -------
@@ -305,10 +311,26 @@ def compiled(name: str) -> Callable[..., Any] | None:
 
     For callers that have a numpy path cheaper than a JIT compilation (~1-2 s): the scorer.
     """
+    return _compiled(name, _enabled())
+
+
+@cache
+def _compiled(name: str, enabled: bool) -> Callable[..., Any] | None:
     ext, _ = _find(name)
-    if not _enabled() or _extension(ext) is None:
+    if not enabled or _extension(ext) is None:
         return None  # without importing the JIT's module (numba)
     return _kernel(name, True)
+
+
+def compiled_unchecked(name: str) -> Callable[..., Any] | None:
+    """:func:`compiled` without the check of each argument's type on each call.
+
+    For a caller that passes exactly the types the kernel was compiled for (its arrays
+    C-contiguous, aligned and writeable, of its dtypes and dimensions; Python floats and ints):
+    the compiled code reads any other argument as if it were one.
+    """
+    k = compiled(name)
+    return k.compiled if isinstance(k, _Kernel) else k
 
 
 def _enabled() -> bool:

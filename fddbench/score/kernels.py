@@ -106,3 +106,17 @@ def score_counts(t, alarm, estimate, variance, truth, t_f, merge_gap, tol, post_
         out[9] = stop
     out[10] = within_window
     return out
+
+
+@njit(cache=True)
+def all_within(a, lo, hi):
+    """Whether every value of ``a`` is finite and in ``[lo, hi]`` (NaN fails every comparison).
+
+    One pass without a branch per value, which the compiler vectorises: the output checks'
+    usual case (:func:`fddbench.detect.outputs.divergence`), where numpy takes two reductions.
+    """
+    ok = True
+    for i in range(a.shape[0]):
+        v = a[i]
+        ok &= (v >= lo) & (v <= hi) & (abs(v) < np.inf)
+    return ok

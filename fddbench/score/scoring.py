@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from ..aot import compiled
+from ..aot import compiled_unchecked
 from ..detector import DetectorOutput
 from ..sim.trial import Trial
 from . import metrics as m
@@ -44,7 +44,7 @@ def score_run(
     post_window_s : float
         Length [s] of the post-fault window of the consistency metrics.
     """
-    counts = compiled("score_counts")
+    counts = compiled_unchecked("score_counts")  # every argument conforms: _kernel_array, floats
     if counts is None:  # not compiled at install: numba's JIT would cost more than it saves
         return score_run_reference(trial, out, seconds, epsilon, merge_gap_s, post_window_s)
     t = _kernel_array(trial.observations.t, np.float64)

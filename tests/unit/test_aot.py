@@ -146,6 +146,15 @@ def test_compiled_plant_is_the_jit_bit_for_bit(scenario: str, monkeypatch) -> No
     x = np.random.default_rng(1).standard_normal(500)
     for delay in (0, 1):
         _same((rec_compiled(0.9, 0.1, x, 0.3, delay),), (rec_jit(0.9, 0.1, x, 0.3, delay),))
+    within_compiled, within_jit = _pair("all_within")
+    for v in (0.0, 1e10, np.nan, np.inf, -np.inf, -1e-300, 2e10):
+        xs1 = np.r_[np.ones(9), v, np.ones(3)]
+        for lo, hi in ((0.0, 1e10), (-np.inf, np.inf)):
+            assert (
+                within_compiled(xs1, lo, hi)
+                == within_jit(xs1, lo, hi)
+                == bool(np.isfinite(xs1).all() and lo <= xs1.min() and xs1.max() <= hi)
+            )
     rows_compiled, rows_jit = _pair("first_order_rows")
     xs = np.random.default_rng(2).standard_normal((3, 500))
     a, b, y0 = np.array([0.9, 0.5, 0.99]), np.array([0.1, 0.5, 0.01]), np.array([0.3, -1.0, 0.0])
@@ -326,3 +335,13 @@ def test_compiled_is_none_without_an_extension_and_imports_no_numba() -> None:
     subprocess.run([sys.executable, "-c", code], check=True, env=env)
     if BUILT:
         assert isinstance(aot.compiled("score_counts"), aot._Kernel)
+
+
+def test_the_unchecked_lookup_is_the_compiled_function_or_none(monkeypatch) -> None:
+    raw = aot.compiled_unchecked("all_within")
+    if BUILT:
+        assert raw is aot.kernel("all_within").compiled and raw(np.ones(3), 0.0, 1.0)
+    else:
+        assert raw is None
+    monkeypatch.setenv(aot.ENV_SWITCH, "0")  # the JIT only: no compiled copy to hand out
+    assert aot.compiled_unchecked("all_within") is None and aot.compiled("score_counts") is None

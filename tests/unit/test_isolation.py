@@ -169,3 +169,27 @@ def test_summary_gives_the_isolation_delay_with_its_interval() -> None:
     row = summarise_group(frame)
     assert row["isolation_delay_median_s"] == pytest.approx(0.8)
     assert row["isolation_delay_median_s_lo"] <= 0.8 <= row["isolation_delay_median_s_hi"]
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+def test_the_compiled_range_check_and_the_reductions_find_the_same_divergences(compiled, monkeypatch) -> None:
+    from fddbench.detect import outputs
+
+    if not compiled:
+        monkeypatch.setattr(outputs, "compiled_unchecked", lambda name: None)
+    cases = [  # (variance value at sample 2, expected)
+        (VARIANCE_BOUND, None),
+        (-0.0, None),
+        (np.nextafter(VARIANCE_BOUND, np.inf), (2, "variance left [0, 1e10]")),
+        (-1e-300, (2, "variance left [0, 1e10]")),
+        (np.nan, (2, "variance non-finite")),
+        (np.inf, (2, "variance non-finite")),
+    ]
+    for value, expected in cases:
+        var = np.ones(4)
+        var[2] = value
+        plain = dict(alarm=np.zeros(4, bool), indicator=np.zeros(4), estimate=np.ones(4))
+        assert divergence(DetectorOutput(**plain, variance=var), 4) == expected, value
+        frozen = var.copy()
+        frozen.flags.writeable = False  # not the compiled kernel's argument type: the reductions
+        assert divergence(DetectorOutput(**plain, variance=frozen), 4) == expected, value

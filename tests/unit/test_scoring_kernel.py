@@ -30,7 +30,7 @@ def scoring_kernel(monkeypatch: pytest.MonkeyPatch) -> list[str]:
         calls.append(name)
         return aot.kernel(name)
 
-    monkeypatch.setattr(scoring, "compiled", kernel)
+    monkeypatch.setattr(scoring, "compiled_unchecked", kernel)
     return calls
 
 
@@ -128,7 +128,7 @@ def test_campaign_trials_score_alike(base) -> None:
 
 
 def test_without_the_compiled_copy_the_definitions_score(base, monkeypatch) -> None:
-    monkeypatch.setattr(scoring, "compiled", aot.compiled)  # the real lookup, not the fixture's
+    monkeypatch.setattr(scoring, "compiled_unchecked", aot.compiled_unchecked)  # the real lookup
     calls = []
     reference = scoring.score_run_reference
     monkeypatch.setattr(scoring, "score_run_reference", lambda *a: calls.append(a) or reference(*a))
