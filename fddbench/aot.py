@@ -53,6 +53,7 @@ SOURCES = (
     "defaults.py",
     "estimation/unscented.py",
     "estimation/bounds.py",
+    "estimation/signature_kernels.py",
     "score/kernels.py",
     "score/layout.py",
 )
@@ -120,6 +121,12 @@ EXTENSIONS: dict[str, tuple[str, tuple[Export, ...]]] = {
                 "fddbench.estimation.lanes:run_filter_lanes",
                 tuple(_FILTER_LANES_ARGS.split()),
                 "Tuple((f8[:,:,::1], f8[:,:,::1], f8[:,::1], f8[:,::1], f8[:,::1], f8[:,::1], f8[:,::1]))",
+            ),
+            Export(
+                "predict_rod",
+                "fddbench.estimation.signature_kernels:predict_rod",
+                tuple("f f f a1 a1 a1 a1 f f f f i f".split()),
+                "f8[::1]",
             ),
             Export(
                 "run_ukf",
@@ -293,7 +300,7 @@ def kernel(name: str) -> Callable[..., Any]:
     Parameters
     ----------
     name : str
-        ``run_filter``, ``run_filter_lanes``, ``run_ukf``, ``simulate_closed_loop``,
+        ``run_filter``, ``run_filter_lanes``, ``run_ukf``, ``predict_rod``, ``simulate_closed_loop``,
         ``simulate_closed_loop_lanes``, ``simulate_realistic``, ``simulate_realistic_lanes``,
         ``first_order_recursion``, ``first_order_rows``,
         ``spawned_seed_words``, ``score_counts`` or ``all_within``.

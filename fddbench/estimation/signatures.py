@@ -33,9 +33,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 
-from ..plant.kernels import rk4_steps
+from ..aot import kernel
 
 #: The hypotheses of the bank, in the order of :func:`bank_scores`' output.
 HYPOTHESES = (
@@ -52,22 +51,30 @@ HYPOTHESES = (
 )
 
 
-@njit(cache=True, error_model="numpy")
-def predict_rod(x1, x2, x3, u, gain, ch_const, p, mass, x4, leak_factor, supply, n_sub, h):
+def predict_rod(
+    x1: float,
+    x2: float,
+    x3: float,
+    u: np.ndarray,
+    gain: np.ndarray,
+    ch_const: np.ndarray,
+    p: np.ndarray,
+    mass: float,
+    x4: float,
+    leak_factor: float,
+    supply: float,
+    n_sub: int,
+    h: float,
+) -> np.ndarray:
     """Rod position at each sample of the window, open loop from ``(x1, x2, x3)``.
 
     ``u``, ``gain`` and ``ch_const`` are per sample (held over the sample period ``n_sub h``);
     ``mass``, ``x4``, ``leak_factor`` and ``supply`` are the hypothesis's plant. A prediction
     that leaves the finite numbers (a stiff hypothesis integrated too coarsely) gives inf.
+    The compiled kernel :func:`fddbench.estimation.signature_kernels.predict_rod` (its copy
+    compiled at install, so that a sandbox child need not import numba).
     """
-    n = u.shape[0]
-    out = np.empty(n)
-    for k in range(n):
-        out[k] = x1
-        x1, x2, x3 = rk4_steps(
-            x1, x2, x3, x4, n_sub, h, u[k], mass, gain[k], ch_const[k], p, False, leak_factor, supply
-        )
-    return out
+    return kernel("predict_rod")(x1, x2, x3, u, gain, ch_const, p, mass, x4, leak_factor, supply, n_sub, h)
 
 
 @dataclass(frozen=True)

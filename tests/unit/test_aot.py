@@ -104,6 +104,33 @@ def test_compiled_scorer_is_the_jit_bit_for_bit() -> None:
 
 
 @needs_build
+def test_compiled_rod_prediction_is_the_jit_bit_for_bit() -> None:
+    compiled, jit = _pair("predict_rod")
+    sc = load_scenario("addsafe-disconnection-matched")
+    trial = simulate(sc, run=1, seed=3)
+    m = NominalModel.from_scenario(sc, trial.observations)
+    u = trial.observations.u[500:700].copy()
+    gain, ch = m.gain[500:700].copy(), m.ch_const[500:700].copy()
+    hypotheses = ((421.0, 1.0, 1.0, 1.0, 4), (8.4, 0.0, 1.0, 1.0, 32), (421.0, 1.0, 50.0, 0.3, 4))
+    for mass, x4, leak, supply, sub in hypotheses:
+        args = (1e-3, 0.0, 0.1, u, gain, ch, m.vector, mass, x4, leak, supply, sub, sc.sample_period_s / sub)
+        _same((compiled(*args),), (jit(*args),))
+
+
+@needs_build
+def test_a_zygote_warmed_on_the_compiled_kernels_does_not_import_numba() -> None:
+    code = (
+        "import sys\n"
+        "from fddbench.detect.sandbox.zygote import _warm_builtin_kernels\n"
+        "_warm_builtin_kernels()\n"
+        "print(sorted(m for m in ('numba', 'scipy.linalg') if m in sys.modules))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    # What every sandbox child inherits: without numba and scipy a fork and an exit cost less.
+    assert out.strip() == "[]"
+
+
+@needs_build
 def test_compiled_seed_words_are_the_jit_bit_for_bit() -> None:
     compiled, jit = _pair("spawned_seed_words")
     for entropy in ([42, 0, 0, 0, 7], [2**32 - 1, 5, 0, 0, 3, 1], [1, 2, 3, 4, 5, 6, 9]):

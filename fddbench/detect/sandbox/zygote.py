@@ -75,7 +75,8 @@ def _warm_builtin_kernels() -> None:
         for ref in ("ekf", "aekf", "ukf"):
             det = make_detector(ref)
             det.run(obs, model)
-        from ...estimation.signatures import predict_rod  # glr-bank's, only run after an alarm
+        # glr-bank's, only run after an alarm: its compiled copy (numba only without a build)
+        from ...estimation.signatures import predict_rod
 
         predict_rod(0.0, 0.0, 0.0, obs.u, model.gain, model.ch_const, model.vector, 421.0, 1.0, 1.0, 1.0, 4,
                     sc.sample_period_s / 4)  # fmt: skip
