@@ -148,12 +148,12 @@ def count_work_in_campaigns() -> None:
     - detectors: each detector's ``run``;
     - simulation: the simulation around the plant kernels (draws, command, noise, records);
     - scoring: the rows (metrics, the output checks);
-    - summary: reading the CSV back and the summary's intervals;
+    - summary: reading the CSV back, the summary (its intervals), the typed tables the campaign
+      returns and the files it writes at the end (``run._summarise``);
     - csv: writing the rows to ``runs.csv`` and sorting it;
     - children: each sandbox child's CPU time around its detector's ``run`` (receiving and
       reading the trial, checking the inputs, packing the output), as the child reports it.
     """
-    import fddbench.score.summary as summary_module
     import fddbench.study.campaign.execute as campaign_module
     import fddbench.study.campaign.run as run_module
 
@@ -165,7 +165,9 @@ def count_work_in_campaigns() -> None:
     campaign_module._row = _timed(campaign_module._row, "scoring")
     wire_module.output_from_arrays = _timed(wire_module.output_from_arrays, "scoring")
     run_module.read_runs_frame = _timed(run_module.read_runs_frame, "summary")
-    summary_module.summarise = _timed(summary_module.summarise, "summary")
+    # The whole of the campaign's end, not only its intervals: the typing of the tables it returns
+    # would otherwise count as the supervisors' (the sandbox's) time.
+    run_module._summarise = _timed(run_module._summarise, "summary")
     run_module.sort_rows_file = _timed(run_module.sort_rows_file, "csv")
     run_module.RowWriter.write = _timed(run_module.RowWriter.write, "csv")
     collect = sandbox_module.Sandbox.collect

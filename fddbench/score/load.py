@@ -40,7 +40,9 @@ def _typed(frame: pd.DataFrame, int_columns: tuple[str, ...]) -> pd.DataFrame:
     out = {}
     for c in frame.columns:
         s = frame[c]
-        if c in BOOL_COLUMNS:
+        if c in BOOL_COLUMNS and s.dtype == bool:  # read as bools: no cell was empty
+            out[c] = s.astype("boolean")
+        elif c in BOOL_COLUMNS:
             text = s.astype("string").str.lower()
             out[c] = text.map({"true": True, "false": False}).astype("boolean")
         elif c == "status":

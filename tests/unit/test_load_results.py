@@ -50,3 +50,17 @@ def test_export_parquet(folder: Path, tmp_path: Path) -> None:
     back = pd.read_parquet(tmp_path / "pq" / "runs.parquet")
     assert back["detected"].dtype == "boolean" and len(back) == 12
     assert len(pd.read_parquet(tmp_path / "pq" / "summary.parquet")) == 4
+
+
+def test_a_bool_column_read_as_bools_or_as_text_is_typed_alike() -> None:
+    from fddbench.score.load import typed_runs
+
+    as_bools = pd.DataFrame({"detected": [True, False, True], "isolated_correctly": [False, False, True]})
+    as_text = pd.DataFrame(
+        {"detected": ["true", "false", "True"], "isolated_correctly": ["false", "FALSE", "true"]}
+    )
+    got = typed_runs(as_bools)
+    pd.testing.assert_frame_equal(got, typed_runs(as_text))
+    assert all(str(t) == "boolean" for t in got.dtypes)
+    with_empty = typed_runs(pd.DataFrame({"detected": ["true", None, "false"]}))["detected"]
+    assert with_empty.isna().tolist() == [False, True, False] and str(with_empty.dtype) == "boolean"
