@@ -171,12 +171,6 @@ EXTENSIONS: dict[str, tuple[str, tuple[Export, ...]]] = {
         "python",
         (
             Export(
-                "first_order_recursion",
-                "fddbench.sim.kernels:first_order_recursion",
-                ("f", "f", "a1", "f", "i"),
-                "f8[::1]",
-            ),
-            Export(
                 "first_order_rows",
                 "fddbench.sim.kernels:first_order_rows",
                 ("a1", "a1", "a2", "a1", "i"),
@@ -302,7 +296,7 @@ def kernel(name: str) -> Callable[..., Any]:
     name : str
         ``run_filter``, ``run_filter_lanes``, ``run_ukf``, ``predict_rod``, ``simulate_closed_loop``,
         ``simulate_closed_loop_lanes``, ``simulate_realistic``, ``simulate_realistic_lanes``,
-        ``first_order_recursion``, ``first_order_rows``,
+        ``first_order_rows``,
         ``spawned_seed_words``, ``score_counts`` or ``all_within``.
 
     Returns

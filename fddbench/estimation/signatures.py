@@ -66,14 +66,9 @@ def predict_rod(
     n_sub: int,
     h: float,
 ) -> np.ndarray:
-    """Rod position at each sample of the window, open loop from ``(x1, x2, x3)``.
-
-    ``u``, ``gain`` and ``ch_const`` are per sample (held over the sample period ``n_sub h``);
-    ``mass``, ``x4``, ``leak_factor`` and ``supply`` are the hypothesis's plant. A prediction
-    that leaves the finite numbers (a stiff hypothesis integrated too coarsely) gives inf.
-    The compiled kernel :func:`fddbench.estimation.signature_kernels.predict_rod` (its copy
-    compiled at install, so that a sandbox child need not import numba).
-    """
+    """Rod position at each sample of the window, open loop from ``(x1, x2, x3)``: the kernel
+    :func:`fddbench.estimation.signature_kernels.predict_rod` (which documents its arguments),
+    through :mod:`fddbench.aot`, so that a sandbox child uses its compiled copy without numba."""
     return kernel("predict_rod")(x1, x2, x3, u, gain, ch_const, p, mass, x4, leak_factor, supply, n_sub, h)
 
 

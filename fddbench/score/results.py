@@ -145,11 +145,7 @@ class RowWriter:
 
         sign = self.key is not None and self.columns[-1] == DIGEST_COLUMN
         for row in rows:
-            # The float and empty cells, most of a row, without a call each (_cell's first cases).
-            cells = [
-                (repr(v) if v == v else "") if type(v) is float else "" if v is None else _cell(v)
-                for v in map(row.get, self.columns)
-            ]
+            cells = [_cell(v) for v in map(row.get, self.columns)]
             if sign:
                 cells[-1] = row_digest(self.key, cells[:-1])  # type: ignore[arg-type]
             self._writer.writerow(cells)

@@ -169,11 +169,15 @@ def clustered_rate_interval(
     return (lo, hi)
 
 
+#: The quantile of :func:`p95`.
+_P95 = 0.95
+
+
 def p95(values: np.ndarray, axis: int | None = None) -> Any:
     """95th percentile (linear interpolation); along ``axis`` when given."""
     if axis is None:
-        return float(np.quantile(values, 0.95))
-    return np.quantile(values, 0.95, axis=axis)
+        return float(np.quantile(values, _P95))
+    return np.quantile(values, _P95, axis=axis)
 
 
 def median_of_sorted(s: np.ndarray, axis: int = -1) -> np.ndarray:
@@ -209,7 +213,7 @@ def quantile_of_sorted(s: np.ndarray, q: float, axis: int = -1) -> np.ndarray:
 
 
 def _p95_of_sorted(s: np.ndarray, axis: int = -1) -> np.ndarray:
-    return quantile_of_sorted(s, 0.95, axis)
+    return quantile_of_sorted(s, _P95, axis)
 
 
 #: Statistics that accept ``axis`` (evaluated vectorised by :func:`bootstrap_interval`).

@@ -7,19 +7,10 @@ from numba import njit
 
 
 @njit(cache=True)
-def first_order_recursion(a, b, x, y0, delay):
-    """``y_k = a y_(k-1) + b x_(k - delay)`` for k >= 1, from ``y_0 = y0`` (a Python loop: ~1 ms)."""
-    y = np.empty(x.shape[0])
-    y[0] = y0
-    for k in range(1, x.shape[0]):
-        y[k] = a * y[k - 1] + b * x[k - delay]
-    return y
-
-
-@njit(cache=True)
 def first_order_rows(a, b, x, y0, delay):
-    """:func:`first_order_recursion` of each row ``i`` of ``x``, with ``a[i]``, ``b[i]`` and
-    ``y0[i]``: the same operations in the same order, one call for a batch's runs."""
+    """``y_k = a y_(k-1) + b x_(k - delay)`` for k >= 1, from ``y_0 = y0``, for each row ``i`` of
+    ``x`` with ``a[i]``, ``b[i]`` and ``y0[i]`` (a Python loop: ~1 ms a row); a batch's runs in
+    one call, each row the same whatever the batch."""
     rows, n = x.shape
     y = np.empty((rows, n))
     for i in range(rows):

@@ -30,34 +30,9 @@ _EFFECTS = tuple(f.name for f in fields(Effects))
 PER_SAMPLE_ARGS = frozenset((3, 4, 7, 8, 9, 10, 11, 12, 13, 14, 16, 17, 18))
 
 
-def gauss_markov(n: int, dt: float, sigma: float, tau: float, rng: np.random.Generator) -> np.ndarray:
-    """First-order Gauss-Markov sequence with stationary std ``sigma`` and correlation time ``tau``.
-
-    Exact discretisation ``a_k+1 = phi a_k + sqrt(1 - phi^2) sigma w_k``, ``phi = exp(-dt/tau)``,
-    started from the stationary distribution.
-    """
-    w = rng.standard_normal(n)
-    if sigma == 0.0:
-        return np.zeros(n)
-    phi = np.exp(-dt / tau)
-    return _first_order_recursion(phi, np.sqrt(1.0 - phi * phi) * sigma, w, sigma * w[0], 0)
-
-
-def first_order_lag(u: np.ndarray, dt: float, tau: float) -> np.ndarray:
-    """``tau dy/dt = u - y`` under a zero-order hold, exact per sample, starting at ``y_0 = u_0``."""
-    if tau <= 0.0:
-        return u.copy()
-    a = np.exp(-dt / tau)
-    return _first_order_recursion(a, 1.0 - a, np.ascontiguousarray(u, dtype=float), u[0], 1)
-
-
-def _first_order_recursion(a: float, b: float, x: np.ndarray, y0: float, delay: int) -> np.ndarray:
-    # Looked up per call: the compiled copy when installed, else numba's JIT (fddbench.aot).
-    return kernel("first_order_recursion")(a, b, x, y0, delay)
-
-
 def _lag_rows(u: np.ndarray, dt: float, tau: float) -> np.ndarray:
-    """:func:`first_order_lag` of each row of ``u``, bit for bit, in one kernel call."""
+    """``tau dy/dt = u - y`` of each row of ``u`` under a zero-order hold, exact per sample,
+    starting at ``y_0 = u_0``: ``y_k = a y_(k-1) + (1 - a) u_(k-1)``, ``a = exp(-dt/tau)``."""
     if tau <= 0.0:
         return u.copy()
     a = np.exp(-dt / tau)
@@ -69,7 +44,12 @@ def _lag_rows(u: np.ndarray, dt: float, tau: float) -> np.ndarray:
 def _gauss_markov_rows(
     n: int, dt: float, sigmas: Sequence[float], tau: float, rngs: Sequence[np.random.Generator]
 ) -> np.ndarray:
-    """:func:`gauss_markov` of each run (its ``sigma`` and generator), bit for bit, as rows."""
+    """First-order Gauss-Markov sequences, one row per run, with stationary std ``sigmas[i]`` and
+    correlation time ``tau``, from each run's generator.
+
+    Exact discretisation ``a_k+1 = phi a_k + sqrt(1 - phi^2) sigma w_k``, ``phi = exp(-dt/tau)``,
+    started from the stationary distribution (``a_0 = sigma w_0``).
+    """
     w = np.empty((len(rngs), n))
     for i, rng in enumerate(rngs):
         rng.standard_normal(out=w[i])  # the numbers of standard_normal(n)
@@ -81,6 +61,7 @@ def _gauss_markov_rows(
 
 
 def _rows(a: np.ndarray, b: np.ndarray, x: np.ndarray, y0: np.ndarray, delay: int) -> np.ndarray:
+    # Looked up per call: the compiled copy when installed, else numba's JIT (fddbench.aot).
     return kernel("first_order_rows")(a, b, x, y0, delay)
 
 

@@ -155,7 +155,6 @@ def test_compiled_plant_is_the_jit_bit_for_bit(scenario: str, monkeypatch) -> No
     from fddbench.sim import simulate as sim_module
 
     compiled, jit = _pair("simulate_closed_loop")
-    rec_compiled, rec_jit = _pair("first_order_recursion")
     seen: list[tuple] = []
     monkeypatch.setattr(sim_module, "simulate_closed_loop", lambda *a: seen.append(a) or jit(*a))
     sc = load_scenario(scenario)
@@ -170,9 +169,6 @@ def test_compiled_plant_is_the_jit_bit_for_bit(scenario: str, monkeypatch) -> No
     sim_module.simulate_batch([(sc, r, 2) for r in (3, 4, 0, 9, 1)])
     (args,) = batches
     _same(lanes_compiled(*args), lanes_jit(*args))
-    x = np.random.default_rng(1).standard_normal(500)
-    for delay in (0, 1):
-        _same((rec_compiled(0.9, 0.1, x, 0.3, delay),), (rec_jit(0.9, 0.1, x, 0.3, delay),))
     within_compiled, within_jit = _pair("all_within")
     for v in (0.0, 1e10, np.nan, np.inf, -np.inf, -1e-300, 2e10):
         xs1 = np.r_[np.ones(9), v, np.ones(3)]
@@ -236,19 +232,20 @@ def test_a_plant_division_by_zero_is_a_non_finite_state_in_the_compiled_copy() -
 
 def test_arguments_it_was_not_compiled_for_go_to_the_jit(monkeypatch) -> None:
     calls = []
-    export = aot._find("first_order_recursion")[1]
+    export = aot._find("first_order_rows")[1]
     k = aot._Kernel(export, lambda *a: calls.append(a) or "compiled")
-    x = np.linspace(0.0, 1.0, 50)
-    assert k(0.9, 0.1, x, 0.0, 1) == "compiled"
-    want = aot._jit(export)(0.9, 0.1, x, 0.0, 1)
+    jit = aot._jit(export)
+    x = np.linspace(0.0, 1.0, 50).reshape(2, 25)
+    a, b, y0 = np.array([0.9, 0.8]), np.array([0.1, 0.2]), np.zeros(2)
+    assert k(a, b, x, y0, 1) == "compiled"
+    want = jit(a, b, x, y0, 1)
     readonly = x.copy()
     readonly.flags.writeable = False
-    for odd in (x[::2].copy()[::-1], x.astype(np.float32), readonly, np.arange(50)):
-        got = k(0.9, 0.1, odd, 0.0, 1)
+    for odd in (x[:, ::-1], x.astype(np.float32), readonly, np.arange(50).reshape(2, 25)):
+        got = k(a, b, odd, y0, 1)
         assert not isinstance(got, str)
-        ref = aot._jit(export)(0.9, 0.1, odd, 0.0, 1)
-        np.testing.assert_array_equal(got, ref)
-    np.testing.assert_array_equal(k(0.9, 0.1, x, 0.0, True), want)  # a bool is not an int here
+        np.testing.assert_array_equal(got, jit(a, b, odd, y0, 1))
+    np.testing.assert_array_equal(k(a, b, x, y0, True), want)  # a bool is not an int here
     assert len(calls) == 1
 
 

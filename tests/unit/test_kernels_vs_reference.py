@@ -76,7 +76,7 @@ def test_closed_loop_kernel_matches_reference() -> None:
     np.testing.assert_allclose(ua, uar, rtol=1e-12, atol=1e-15)
 
 
-def test_the_batched_lags_and_turbulence_are_each_runs_own_bit_for_bit() -> None:
+def test_the_batched_lags_and_turbulence_are_the_recursions_as_written_bit_for_bit() -> None:
     from fddbench.sim import setup
 
     rng = np.random.default_rng(3)
@@ -84,14 +84,21 @@ def test_the_batched_lags_and_turbulence_are_each_runs_own_bit_for_bit() -> None
     rows = setup._lag_rows(u, 0.01, 0.05)
     a = np.exp(-0.01 / 0.05)
     for i in range(5):
-        assert np.array_equal(rows[i], setup.first_order_lag(u[i], 0.01, 0.05))
         y = [u[i, 0]]  # the recursion as written: y_k = a y_(k-1) + (1 - a) u_(k-1)
         for k in range(1, 300):
             y.append(a * y[-1] + (1.0 - a) * u[i, k - 1])
         assert np.array_equal(rows[i], np.array(y))
+        assert np.array_equal(setup._lag_rows(u[i : i + 1], 0.01, 0.05)[0], rows[i])  # alone
     sigmas = [0.01, 0.0, 0.003]
     gm = setup._gauss_markov_rows(300, 0.01, sigmas, 0.4, [np.random.default_rng(s) for s in range(3)])
+    phi = np.exp(-0.01 / 0.4)
     for i, sigma in enumerate(sigmas):
-        alone = setup.gauss_markov(300, 0.01, sigma, 0.4, np.random.default_rng(i))
-        assert np.array_equal(gm[i], alone)
+        w = np.random.default_rng(i).standard_normal(300)
+        b = np.sqrt(1.0 - phi * phi) * sigma
+        g = [sigma * w[0]]  # a_k = phi a_(k-1) + sqrt(1 - phi^2) sigma w_k, stationary start
+        for k in range(1, 300):
+            g.append(phi * g[-1] + b * w[k])
+        assert np.array_equal(gm[i], np.array(g) if sigma else np.zeros(300))
+        alone = setup._gauss_markov_rows(300, 0.01, [sigma], 0.4, [np.random.default_rng(i)])[0]
+        assert np.array_equal(alone, gm[i])
     assert not gm[1].any() and np.signbit(gm[1]).sum() == 0

@@ -111,8 +111,14 @@ def pack(header: dict[str, Any], arrays: dict[str, np.ndarray] | None = None) ->
 
 def unpack(data: bytes | bytearray | memoryview) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
     """The header and arrays of a message :func:`pack` made (the arrays view ``data``)."""
+    header, pos = _header(data)
+    return _with_arrays(data, header, pos)
+
+
+def _header(data: bytes | bytearray | memoryview) -> tuple[dict[str, Any], int]:
+    """A message's JSON header, and where what follows it starts."""
     (n,) = _LENGTH.unpack_from(data, 0)
-    return _with_arrays(data, json.loads(bytes(data[4 : 4 + n])), 4 + n)
+    return json.loads(bytes(data[4 : 4 + n])), 4 + n
 
 
 def _with_arrays(data: Any, header: dict[str, Any], pos: int) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
@@ -147,14 +153,13 @@ def pack_replies(replies: list[list[Any]]) -> list[Any]:
 
 def unpack_replies(data: bytes | bytearray) -> list[tuple[dict[str, Any], dict[str, np.ndarray]]]:
     """The replies in a message: one (:func:`pack`), or a batch's (:func:`pack_replies`)."""
-    (n,) = _LENGTH.unpack_from(data, 0)
-    header = json.loads(data[4 : 4 + n])
+    header, pos = _header(data)
     sizes = header.pop("_replies", None)
     if sizes is None:
-        return [_with_arrays(data, header, 4 + n)]
+        return [_with_arrays(data, header, pos)]
     if not (isinstance(sizes, list) and all(type(k) is int and k > 0 for k in sizes)):
         raise ValueError("a batch reply's sizes are not positive integers")
-    view, pos, out = memoryview(data), 4 + n, []
+    view, out = memoryview(data), []
     for size in sizes:
         if pos + size > len(data):
             raise ValueError("a batch reply is shorter than its header")
