@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 
 from ..errors import InputError
@@ -46,16 +47,47 @@ def _typed(frame: pd.DataFrame, int_columns: tuple[str, ...]) -> pd.DataFrame:
             text = s.astype("string").str.lower()
             out[c] = text.map({"true": True, "false": False}).astype("boolean")
         elif c == "status":
-            out[c] = s.astype("string").replace("", pd.NA).astype(pd.CategoricalDtype(list(STATUSES)))
+            out[c] = _categorical(s, list(STATUSES))
         elif c in CATEGORY_COLUMNS:
-            out[c] = s.astype("string").replace("", pd.NA).astype("category")
+            out[c] = _categorical(s)
         elif c in TEXT_COLUMNS:
             out[c] = s.astype("string")
+        elif s.dtype.kind in "fi" and (s.dtype.kind == "i" or c not in int_columns):
+            out[c] = _masked(s.to_numpy(), c in int_columns)
         elif c in int_columns:
             out[c] = pd.to_numeric(s, errors="coerce").astype("Int64")
         else:
             out[c] = pd.to_numeric(s, errors="coerce").astype("Float64")
     return pd.DataFrame(out, index=frame.index)
+
+
+def _masked(values: np.ndarray, integer: bool) -> pd.api.extensions.ExtensionArray:
+    """A numeric column as ``Int64`` or ``Float64``, NaN as missing: what ``to_numeric`` and
+    ``astype`` give, built directly (pandas' conversions cost ~0.3 ms a column, ~100 columns a
+    campaign)."""
+    if integer:
+        return pd.arrays.IntegerArray(values.astype(np.int64), np.zeros(values.shape, dtype=bool))
+    v = values.astype(np.float64)  # a copy: the typed table does not share the frame's memory
+    return pd.arrays.FloatingArray(v, np.isnan(v))
+
+
+def _categorical(s: pd.Series, categories: list[str] | None = None) -> pd.Categorical:
+    """``s.astype("string").replace("", pd.NA).astype(dtype)``, built from codes: the category
+    of ``categories``, or of the sorted labels present (as ``astype("category")`` sorts them).
+
+    A label outside ``categories`` and the empty cell are missing.
+    """
+    labels = s.to_numpy(dtype=object)
+    if not all(type(label) is str for label in labels):  # missing cells, or not read as text
+        labels = s.astype("string").to_numpy(dtype=object, na_value="")
+    if categories is None:
+        present = sorted(set(labels) - {""})
+        dtype = pd.CategoricalDtype(pd.Index(present, dtype="string"))
+    else:
+        present, dtype = categories, pd.CategoricalDtype(categories)
+    code = {label: i for i, label in enumerate(present)}
+    codes = np.fromiter((code.get(label, -1) for label in labels), dtype=np.int64, count=len(labels))
+    return pd.Categorical.from_codes(codes, dtype=dtype)
 
 
 _RUN_INTS = ("run", "seed", "false_alarm_episodes", "alarm_onsets_pre_fault")

@@ -22,7 +22,7 @@ from ..plant.aero import hinge_terms, rod_force
 from ..plant.realistic_reference import realistic_start
 from .faults import Effects
 from .scenario import RunSpec, Scenario, draw
-from .trial import Observations, Trial, Truth
+from .trial import Deferred, Observations, Trial, Truth
 
 #: The fields of :class:`~fddbench.sim.faults.Effects`, in the plant kernel's argument order.
 _EFFECTS = tuple(f.name for f in fields(Effects))
@@ -232,6 +232,13 @@ def _calibrated(aero: Any) -> float:
     return float(aero.C_H0)
 
 
+def _truth_force(
+    x4: np.ndarray, position: np.ndarray, gain: np.ndarray, ch_const: np.ndarray, C_Hdelta: float, r: float
+) -> np.ndarray:
+    """The aerodynamic force the rod carries [N], at the deflection of ``position`` [m]."""
+    return x4 * rod_force(position, gain, ch_const, C_Hdelta, r)
+
+
 def check_finite(X: np.ndarray, hidden: np.ndarray | None, t: np.ndarray) -> None:
     """Raise FloatingPointError from the first sample where the truth's state is not finite."""
     # The plant kernels run with numpy's error model (a division by zero gives inf, no test
@@ -277,24 +284,16 @@ def finish(setups: Sequence[Setup], outs: Sequence[tuple[np.ndarray, ...]]) -> l
     )
     p = batch.p_true[rows] + s.p_noise_rad_s * z[:, 2]
     V = batch.v_true[rows] + s.v_noise_mps * z[:, 3]
-    # With a compliant attachment the hinge moment acts at the surface's own deflection.
-    specs = [batch.specs[row] for row in rows]
-    position = np.array(
-        [
-            outs[j][4][:, 2] if setups[j].realistic and spec.truth.attachment.enabled else outs[j][0][:, 0]
-            for j, spec in zip(good, specs, strict=True)
-        ]
-    )
-    x4 = np.array([outs[j][0][:, 3] for j in good])
-    c_hd = _column([spec.plant.aero.C_Hdelta for spec in specs])
-    r = _column([spec.plant.actuator.r for spec in specs])
-    force = x4 * rod_force(position, batch.gain[rows], batch.ch_const[rows], c_hd, r)  # type: ignore[arg-type]
-    for i, (j, row, spec) in enumerate(zip(good, rows, specs, strict=True)):
-        setup, (X, y, u, u_valve) = setups[j], outs[j][:4]
+    for i, (j, row) in enumerate(zip(good, rows, strict=True)):
+        setup, spec, (X, y, u, u_valve) = setups[j], batch.specs[row], outs[j][:4]
         hidden = outs[j][4] if setup.realistic else None
+        # With a compliant attachment the hinge moment acts at the surface's own deflection.
+        position = hidden[:, 2] if hidden is not None and spec.truth.attachment.enabled else X[:, 0]
+        force = Deferred(_truth_force, X[:, 3], position, batch.gain[row], batch.ch_const[row],
+                         spec.plant.aero.C_Hdelta, spec.plant.actuator.r)  # fmt: skip
         obs = Observations(t=batch.t[row], x_cmd=batch.x_cmd[row], u=u, y=y, qbar=qbar[i], alpha=alpha[i],
                            p=p[i], V=V[i])  # fmt: skip
-        truth = Truth(x=X, fault=batch.fault_on[row], alpha=batch.alpha_true[row], aero_force=force[i],
+        truth = Truth(x=X, fault=batch.fault_on[row], alpha=batch.alpha_true[row], aero_force=force,
                       p=batch.p_true[row], u_valve=u_valve, fault_kind=scenario.fault.kind,
                       fault_values=dict(spec.fault.values), hidden=hidden, dynamics=spec.truth)  # fmt: skip
         results[j] = Trial(scenario_id=scenario.id, run=setup.run, seed=setup.seed, observations=obs,

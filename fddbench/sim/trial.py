@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, overload
 
 import numpy as np
 
@@ -17,6 +18,52 @@ def padded(series: np.ndarray, n: int) -> np.ndarray:
     if series.size == n:
         return series
     return np.concatenate([series, np.repeat(series[-1:], n - series.size)])
+
+
+class Deferred:
+    """A series computed when it is first read, ``fn(*args)``: what a campaign never reads
+    (the truth's rod force, for figures) costs nothing there.
+
+    Parameters
+    ----------
+    fn : callable
+        Returns the series.
+    *args
+        Its arguments (arrays are kept by reference, not copied).
+    """
+
+    __slots__ = ("args", "fn")
+
+    def __init__(self, fn: Callable[..., np.ndarray], *args: Any) -> None:
+        self.fn = fn
+        self.args = args
+
+    def __call__(self) -> np.ndarray:
+        """The series."""
+        return self.fn(*self.args)
+
+
+class _OnFirstRead:
+    """A frozen dataclass's field that takes an array or a :class:`Deferred`, and reads as the
+    array (the deferred one computed once, on the first read)."""
+
+    def __set_name__(self, owner: type, name: str) -> None:
+        self.slot = "_" + name
+
+    @overload
+    def __get__(self, obj: None, owner: type | None = None) -> _OnFirstRead: ...
+    @overload
+    def __get__(self, obj: object, owner: type | None = None) -> np.ndarray: ...
+    def __get__(self, obj: object | None, owner: type | None = None) -> Any:
+        if obj is None:  # dataclasses ask the class for a default: there is none
+            raise AttributeError(self.slot[1:])
+        value = obj.__dict__[self.slot]
+        if isinstance(value, Deferred):
+            value = obj.__dict__[self.slot] = value()
+        return value
+
+    def __set__(self, obj: object, value: np.ndarray | Deferred) -> None:
+        obj.__dict__[self.slot] = value
 
 
 @dataclass(frozen=True)
@@ -109,7 +156,8 @@ class Truth:
     alpha : ndarray, shape (n,)
         True local angle of attack at the aileron, gust included [rad].
     aero_force : ndarray, shape (n,)
-        Aerodynamic force carried by the rod [N] (zero once disconnected).
+        Aerodynamic force carried by the rod [N] (zero once disconnected). May be given as a
+        :class:`Deferred`, computed when first read.
     p : ndarray, shape (n,)
         True roll rate [rad/s].
     u_valve : ndarray, shape (n,)
@@ -129,7 +177,7 @@ class Truth:
     x: np.ndarray
     fault: np.ndarray
     alpha: np.ndarray
-    aero_force: np.ndarray
+    aero_force: _OnFirstRead = _OnFirstRead()
     p: np.ndarray | None = None
     u_valve: np.ndarray | None = None
     fault_kind: str = "none"

@@ -46,6 +46,28 @@ def test_pressure_bounded_and_aero_force_in_range() -> None:
         assert np.all(trial.truth.aero_force[trial.truth.fault] == 0.0)
 
 
+def test_the_truth_s_rod_force_is_computed_when_read_from_the_run_s_own_load() -> None:
+    import pickle
+
+    from fddbench.sim.trial import Deferred
+
+    sc = load_scenario("addsafe-disconnection-matched")
+    trial = simulate(sc, run=2, seed=5)
+    truth = trial.truth
+    assert isinstance(vars(truth)["_aero_force"], Deferred)  # a campaign never pays for it
+    o, x, par, r = trial.observations, truth.x, trial.parameters, sc.plant.actuator.r
+    # The run's true load: true alpha and roll rate, the drawn coefficients and flight point.
+    aero = replace(sc.plant.aero, C_H0=par["C_H0"], C_Halpha=par["C_Halpha_per_rad"],
+                   C_Hdelta=par["C_Hdelta_per_rad"])  # fmt: skip
+    n = o.t.size
+    gain, ch = load_terms(np.full(n, par["qbar_pa"]), truth.alpha, truth.p, np.full(n, par["v_mps"]), aero, r)
+    want = x[:, 3] * rod_force(x[:, 0], gain, ch, aero.C_Hdelta, r)
+    np.testing.assert_allclose(truth.aero_force, want, rtol=1e-12, atol=1e-9)
+    assert truth.aero_force is truth.aero_force  # computed once, then kept
+    assert np.array_equal(pickle.loads(pickle.dumps(truth)).aero_force, truth.aero_force)
+    assert np.array_equal(trial.head(100).truth.aero_force, truth.aero_force[:100])
+
+
 def test_aero_force_at_reference_point_is_5_to_40_percent_of_stall() -> None:
     plant = PlantParams.nominal()
     fp = FlightPoint()

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
@@ -41,7 +42,8 @@ def test_different_seeds_differ_and_draws_are_stable() -> None:
 
 def _arrays(trial) -> dict:
     out = {f"obs.{k}": v for k, v in vars(trial.observations).items()}
-    out.update({f"truth.{k}": v for k, v in vars(trial.truth).items()})
+    truth = trial.truth  # its fields as read (a deferred series computed)
+    out.update({f"truth.{f.name}": getattr(truth, f.name) for f in dataclasses.fields(truth)})
     out["fault_time"], out["parameters"] = trial.fault_time, trial.parameters
     return out
 

@@ -64,3 +64,67 @@ def test_a_bool_column_read_as_bools_or_as_text_is_typed_alike() -> None:
     assert all(str(t) == "boolean" for t in got.dtypes)
     with_empty = typed_runs(pd.DataFrame({"detected": ["true", None, "false"]}))["detected"]
     assert with_empty.isna().tolist() == [False, True, False] and str(with_empty.dtype) == "boolean"
+
+
+def _typed_by_pandas(frame: pd.DataFrame, ints: tuple[str, ...]) -> pd.DataFrame:
+    """The column types through pandas' own conversions, one column at a time (the reference
+    of the typing's direct construction)."""
+    from fddbench.score.load import CATEGORY_COLUMNS, STATUSES
+
+    out = {}
+    for c in frame.columns:
+        s = frame[c]
+        if c == "status":
+            out[c] = s.astype("string").replace("", pd.NA).astype(pd.CategoricalDtype(list(STATUSES)))
+        elif c in CATEGORY_COLUMNS:
+            out[c] = s.astype("string").replace("", pd.NA).astype("category")
+        elif c in ints:
+            out[c] = pd.to_numeric(s, errors="coerce").astype("Int64")
+        else:
+            out[c] = pd.to_numeric(s, errors="coerce").astype("Float64")
+    return pd.DataFrame(out, index=frame.index)
+
+
+def test_the_typing_equals_pandas_conversions_missing_cells_included() -> None:
+    import numpy as np
+
+    from fddbench.score.load import _RUN_INTS, typed_runs
+
+    frame = pd.DataFrame(
+        {
+            "scenario": ["b", "", "a", "ä", "b"],  # sorted categories, the empty cell missing
+            "status": ["ok", "", "diverged", "error", "ok"],
+            "fault_kind": [None, "x", np.nan, "y", ""],  # not read as text: missing cells
+            "contender": ["aekf"] * 5,
+            "run": [1, 2, 3, 4, 5],
+            "seed": [1.0, np.nan, 2.0, 3.0, 4.0],  # an int column with an empty cell
+            "duration_s": [1, 2, 3, 4, 5],  # a float column every value of which is whole
+            "rmse_pre_fault": [1.5, np.nan, -0.0, np.inf, 2.0],
+            "fault_time_s": ["1.5", "", "x", "2", "3"],  # read as text: coerced
+        },
+        index=[3, 1, 4, 0, 2],
+    )
+    got, want = typed_runs(frame), _typed_by_pandas(frame, _RUN_INTS)
+    pd.testing.assert_frame_equal(got, want, check_exact=True)
+    assert [str(t) for t in got.dtypes] == [str(t) for t in want.dtypes]
+    assert np.signbit(got["rmse_pre_fault"].to_numpy(dtype=float, na_value=np.nan)[2])
+    odd = typed_runs(pd.DataFrame({"status": ["ok", "bogus"]}))["status"]
+    assert odd.isna().tolist() == [False, True]  # a label outside the statuses is missing
+    # The typed table owns its numbers: writing into it leaves the frame read as it was.
+    got.loc[got.index[0], "rmse_pre_fault"] = 9.0
+    assert frame["rmse_pre_fault"].iloc[0] == 1.5
+
+
+def test_a_campaign_s_tables_are_typed_as_pandas_converts_them(folder: Path) -> None:
+    from fddbench.score.load import _RUN_INTS, _SUMMARY_INTS, TEXT_COLUMNS, typed_runs, typed_summary
+    from fddbench.score.results import read_runs_frame
+
+    frame = read_runs_frame(folder / "runs.csv")
+    summary = pd.read_csv(folder / "summary.csv")  # types inferred, as a computed summary has them
+    for table, typed, ints in ((frame, typed_runs, _RUN_INTS), (summary, typed_summary, _SUMMARY_INTS)):
+        plain = [
+            c for c in table.columns if c not in TEXT_COLUMNS and c not in ("detected", "isolated_correctly")
+        ]
+        pd.testing.assert_frame_equal(
+            typed(table[plain]), _typed_by_pandas(table[plain], ints), check_exact=True
+        )

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -17,7 +19,8 @@ _MATCHED = "[servo_valve.enabled=false,friction.enabled=false,lvdt.enabled=false
 
 def _arrays(trial) -> dict:
     out = {f"obs.{k}": v for k, v in vars(trial.observations).items()}
-    out.update({f"truth.{k}": v for k, v in vars(trial.truth).items()})
+    truth = trial.truth  # its fields as read (a deferred series computed)
+    out.update({f"truth.{f.name}": getattr(truth, f.name) for f in dataclasses.fields(truth)})
     out["fault_time"], out["parameters"] = trial.fault_time, trial.parameters
     return out
 
