@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import math
-import warnings
 from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
+
+from .ratio_bootstrap import ratio_interval
 
 
 def _scipy_stats() -> Any:
@@ -19,14 +20,26 @@ def _scipy_stats() -> Any:
 
 
 def wilson_interval(k: int, n: int, level: float = 0.95) -> tuple[float, float]:
-    """Wilson score interval of a binomial proportion k / n (``scipy.stats.binomtest``).
+    """Wilson score interval of a binomial proportion k / n (Newcombe 1998, method 3).
 
-    Zero successes in n trials gives (0, ~z^2 / (n + z^2)), an upper bound, never a point at 0.
+    Zero successes in n trials gives (0, ~z^2 / (n + z^2)), an upper bound, never a point at 0;
+    n in n gives (~n / (n + z^2), 1). The same operations as ``scipy.stats.binomtest(k, n)
+    .proportion_ci(level, method="wilson")``, bit for bit, without the test's p-value (which
+    costs ~0.8 ms a call, four calls a summary row).
     """
     if n == 0:
         return (math.nan, math.nan)
-    ci = _scipy_stats().binomtest(int(k), int(n)).proportion_ci(confidence_level=level, method="wilson")
-    return (float(ci.low), float(ci.high))
+    from scipy.special import ndtri
+
+    k, n = int(k), int(n)
+    p = k / n
+    z = ndtri(0.5 + 0.5 * level)
+    denom = 2 * (n + z**2)
+    center = (2 * n * p + z**2) / denom
+    half = z / denom * math.sqrt(4 * n * p * (1 - p) + z**2)
+    lo = 0.0 if k == 0 else center - half
+    hi = 1.0 if k == n else center + half
+    return (float(lo), float(hi))
 
 
 def poisson_rate_interval(count: int, exposure: float, level: float = 0.95) -> tuple[float, float]:
@@ -111,10 +124,6 @@ def bootstrap_intervals(
     return [(float(a), float(b)) for a, b in zip(np.ravel(ci.low), np.ravel(ci.high), strict=True)]
 
 
-def _ratio_of_sums(c: np.ndarray, e: np.ndarray, axis: int = -1) -> np.ndarray:
-    return np.sum(c, axis=axis) / np.sum(e, axis=axis)
-
-
 def clustered_rate_interval(
     counts: np.ndarray, exposures: np.ndarray, level: float = 0.95, n_boot: int = 2000, seed: int = 0
 ) -> tuple[float, float]:
@@ -127,8 +136,9 @@ def clustered_rate_interval(
     - quasi-Poisson: the exact Poisson interval of the count deflated by the Pearson dispersion
       ``phi = sum((c_i - mu_i)^2 / mu_i) / (N - 1)`` (floored at 1), i.e. of ``C / phi`` events
       over ``E / phi`` exposure;
-    - a seeded cluster bootstrap (BCa, ``scipy.stats.bootstrap``) resampling whole runs
-      (percentile above :data:`BCA_MAX_RUNS` runs).
+    - a seeded cluster bootstrap (BCa) resampling whole runs (percentile above
+      :data:`BCA_MAX_RUNS` runs): :func:`~fddbench.score.ratio_bootstrap.ratio_interval`,
+      ``scipy.stats.bootstrap`` with ``paired=True`` bit for bit.
 
     Zero events give the exact Poisson upper bound (~3.7 / exposure at 95 %): a bound on
     independent events; clustered episodes can only be bounded through the false-alarm-run rate.
@@ -149,21 +159,9 @@ def clustered_rate_interval(
     lo, hi = lo * phi / total_e, hi * phi / total_e
     if c.size >= 2 and np.count_nonzero(c) >= 2:
         # Every run with the same count and exposure (e.g. all failed) has no spread to
-        # resample: scipy warns and returns NaN, and the Poisson interval stands alone.
-        with np.errstate(all="ignore"), warnings.catch_warnings():
-            warnings.simplefilter("ignore", _scipy_stats().DegenerateDataWarning)
-            res = _scipy_stats().bootstrap(
-                (c, e),
-                _ratio_of_sums,
-                paired=True,
-                vectorized=True,
-                n_resamples=n_boot,
-                confidence_level=level,
-                method="BCa" if c.size <= BCA_MAX_RUNS else "percentile",
-                batch=_batch(c.size),
-                rng=np.random.default_rng(seed),
-            )
-        b_lo, b_hi = float(res.confidence_interval.low), float(res.confidence_interval.high)
+        # resample: the interval is NaN, and the Poisson interval stands alone.
+        with np.errstate(all="ignore"):
+            b_lo, b_hi = ratio_interval(c, e, n_boot, level, _batch(c.size), seed, bca=c.size <= BCA_MAX_RUNS)
         if math.isfinite(b_lo) and math.isfinite(b_hi):
             lo, hi = min(lo, b_lo), max(hi, b_hi)
     return (lo, hi)

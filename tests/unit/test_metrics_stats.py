@@ -173,6 +173,51 @@ def test_clustered_rate_interval_zero_events_is_an_upper_bound() -> None:
     assert lo == 0.0 and np.isclose(hi, 3.688879 / (100 * 20 / 3600), rtol=1e-5)
 
 
+def _scipy_ratio_bootstrap(c, e, n_boot, level, batch, seed, bca) -> tuple[float, float]:
+    import warnings
+
+    from scipy import stats
+
+    from fddbench.score.ratio_bootstrap import ratio_of_sums
+
+    with np.errstate(all="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # scipy's warning of a degenerate (NaN) interval
+        res = stats.bootstrap((c, e), ratio_of_sums, paired=True, vectorized=True, n_resamples=n_boot,
+                              confidence_level=level, method="BCa" if bca else "percentile", batch=batch,
+                              rng=np.random.default_rng(seed))  # fmt: skip
+    return float(res.confidence_interval.low), float(res.confidence_interval.high)
+
+
+def test_the_cluster_bootstrap_is_scipy_s_paired_bootstrap_bit_for_bit() -> None:
+    from fddbench.score.ratio_bootstrap import ratio_interval
+
+    rng = np.random.default_rng(5)
+    for t in range(120):
+        n = int(rng.integers(2, 900))
+        counts = rng.poisson(rng.uniform(0.01, 2.0), n).astype(float)
+        exposures = rng.uniform(1e-3, 1e-2, n) * (rng.integers(1, 4, n) if t % 2 else 1)
+        if t % 10 == 0:
+            counts[:] = 1.0  # every resample equal: no interval (NaN) either way
+            exposures[:] = 0.005
+        n_boot, level = int(rng.choice([2000, 999, 50])), float(rng.choice([0.95, 0.9, 0.99]))
+        batch, bca = int(rng.choice([5_000_000 // n, 7, 1000])), bool(t % 3)
+        with np.errstate(all="ignore"):
+            ours = ratio_interval(counts, exposures, n_boot, level, batch, t, bca)
+        theirs = _scipy_ratio_bootstrap(counts, exposures, n_boot, level, batch, t, bca)
+        assert np.array_equal(ours, theirs, equal_nan=True), (t, n, bca, ours, theirs)
+
+
+def test_wilson_is_scipy_s_bit_for_bit() -> None:
+    from scipy import stats
+
+    for n in [*range(1, 40), 400, 4001, 297_071]:
+        for k in range(n + 1) if n < 40 else (0, 1, 7, n // 3, n - 1, n):
+            for level in (0.95, 0.9):
+                ci = stats.binomtest(k, n).proportion_ci(confidence_level=level, method="wilson")
+                assert wilson_interval(k, n, level) == (float(ci.low), float(ci.high)), (k, n, level)
+    assert all(np.isnan(wilson_interval(0, 0)))
+
+
 def test_zero_in_n_is_an_upper_bound_near_3_over_n() -> None:
     for n in (20, 50, 200):
         lo, hi = wilson_interval(0, n)
