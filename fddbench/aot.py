@@ -177,6 +177,12 @@ EXTENSIONS: dict[str, tuple[str, tuple[Export, ...]]] = {
                 "f8[:,::1]",
             ),
             Export(
+                "multisine_rows",
+                "fddbench.sim.kernels:multisine_rows",
+                ("f", "a1", "a2", "a2", "a2", "a2"),
+                "f8[:,::1]",
+            ),
+            Export(
                 "spawned_seed_words",
                 "fddbench.sim.kernels:spawned_seed_words",
                 ("l1", "l2"),
@@ -296,8 +302,8 @@ def kernel(name: str) -> Callable[..., Any]:
     name : str
         ``run_filter``, ``run_filter_lanes``, ``run_ukf``, ``predict_rod``, ``simulate_closed_loop``,
         ``simulate_closed_loop_lanes``, ``simulate_realistic``, ``simulate_realistic_lanes``,
-        ``first_order_rows``,
-        ``spawned_seed_words``, ``score_counts`` or ``all_within``.
+        ``first_order_rows``, ``multisine_rows``, ``spawned_seed_words``, ``score_counts`` or
+        ``all_within``.
 
     Returns
     -------

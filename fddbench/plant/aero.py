@@ -50,14 +50,23 @@ def hinge_terms(
 ) -> tuple[np.ndarray, np.ndarray]:
     """:func:`load_terms` from the coefficients themselves: scalars, or columns that broadcast
     along the samples of several runs (one row each), with the same operations in the same
-    order, so each run's terms are the same bit for bit either way."""
+    order, so each run's terms are the same bit for bit either way. Both terms are returned in
+    the shape of all the inputs broadcast together (new, writeable arrays)."""
     gain = np.asarray(qbar, dtype=float) * S_a * c_a / r
     ch_const = C_H0 - C_Halpha * (
         np.asarray(alpha, dtype=float) - y_m * np.asarray(p, dtype=float) / np.asarray(V)
     )
-    if ch_const.shape == gain.shape and ch_const.dtype == np.float64:  # a new array already
-        return gain, ch_const
-    return gain, np.broadcast_to(ch_const, gain.shape).astype(float)
+    shape = np.broadcast_shapes(np.shape(gain), np.shape(ch_const))
+    return _full(gain, shape), _full(ch_const, shape)
+
+
+def _full(a: Any, shape: tuple[int, ...]) -> Any:
+    """``a`` (the result of arithmetic: a new array or scalar) in ``shape``, as float64."""
+    if np.shape(a) == shape and np.asarray(a).dtype == np.float64:
+        return a
+    out = np.empty(shape)
+    out[...] = a
+    return out
 
 
 def rod_force(

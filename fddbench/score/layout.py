@@ -19,4 +19,7 @@ FIELDS = (
     "window_stop",  # one past its last index
     "within_window",  # window samples inside 3 sigma
     "increasing",  # 1.0 when t is strictly increasing (the windows are then index ranges)
+    "sq_error_pre",  # sum of (x4_hat - x4)^2 over the n_pre first samples, as numpy sums it
+    "sq_error_post",  # ... over the others
+    "nees_window",  # sum of (x4_hat - x4)^2 / max(P44, 1e-300) over the consistency window
 )

@@ -89,10 +89,10 @@ def score_run(
     row.update(m.isolation(bool(row["detected"]), out.fault_class, trial.truth.fault_kind,
                            trial.observations.t, out.fault_labels, row["detection_time_s"], t_f))  # fmt: skip
     if has_est:
-        err = est - truth
-        # For increasing t the pre-fault samples are the first n_pre, the post-fault the rest.
-        row["rmse_pre_fault"] = math.sqrt(_mean(err[:n_pre] ** 2)) if n_pre else None
-        row["rmse_post_fault"] = math.sqrt(_mean(err[n_pre:] ** 2)) if n_post else None
+        # For increasing t the pre-fault samples are the first n_pre, the post-fault the rest;
+        # the kernel sums their squared errors as numpy sums an array (np.mean = sum / size).
+        row["rmse_pre_fault"] = math.sqrt(float(c[_F["sq_error_pre"]]) / n_pre) if n_pre else None
+        row["rmse_post_fault"] = math.sqrt(float(c[_F["sq_error_post"]]) / n_post) if n_post else None
         conv = c[_F["convergence"]]
         row["convergence_time_s"] = None if math.isnan(conv) else max(0.0, float(conv))
         if has_var:
@@ -103,9 +103,8 @@ def score_run(
             if t_f is not None and not math.isnan(start):
                 a, b = int(start), int(stop)
                 row["within_3sigma_post_fault"] = _share(c[_F["within_window"]], b - a, None)
-                # The denominator is >= 1e-300: no division by zero to silence here.
-                nees = (est[a:b] - truth[a:b]) ** 2 / np.maximum(var[a:b], 1e-300)
-                row["nees_x4_post_fault"] = _mean(nees)
+                # The kernel's sum of (x4_hat - x4)^2 / max(P44, 1e-300) over the window.
+                row["nees_x4_post_fault"] = float(c[_F["nees_window"]]) / (b - a)
     return row
 
 
@@ -151,12 +150,6 @@ _EMPTY = np.zeros(0)
 def _share(count: float, total: int, empty: float | None) -> float | None:
     """``count / total`` as numpy's mean of a boolean array gives it; ``empty`` when none."""
     return float(count) / total if total else empty
-
-
-def _mean(x: np.ndarray) -> float:
-    """``np.mean`` of a non-empty float64 array, bit for bit (its sum over its size), without
-    its Python-level checks (~20 us a call in a campaign worker)."""
-    return float(np.add.reduce(x) / x.size)
 
 
 def _kernel_array(a: Any, dtype: Any) -> np.ndarray:

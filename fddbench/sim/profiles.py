@@ -15,6 +15,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from ..aot import compiled_unchecked
 from .toml_tables import Table
 
 
@@ -124,11 +125,20 @@ class Multisine(CommandProfile):
         draws = [rng.uniform(0.0, 2 * np.pi, m) if self.random_phase else np.zeros(m) for rng in rngs]
         phases = np.array(draws).reshape(len(rngs), m)
         sines, cosines = _carriers(t, self.frequencies_hz)
+        fade = _fade_in(t, self.ramp_s)
+        rows = compiled_unchecked("multisine_rows")
+        if rows is not None and t.dtype == np.float64 and t.ndim == 1:
+            # The same sum in one pass (its arguments are float64 and C-contiguous; it only
+            # reads the cached read-only carriers and fade).
+            amps = np.array(self.amplitudes_m, dtype=float)
+            return rows(
+                float(self.offset_m), fade, amps * np.cos(phases), amps * np.sin(phases), sines, cosines
+            )
         x = np.zeros((len(rngs), t.size))
         for j, a in enumerate(self.amplitudes_m):
             x += (a * np.cos(phases[:, j : j + 1])) * sines[j]
             x += (a * np.sin(phases[:, j : j + 1])) * cosines[j]
-        return self.offset_m + _fade_in(t, self.ramp_s) * x
+        return self.offset_m + fade * x
 
     def peak_m(self) -> float:
         return abs(self.offset_m) + sum(self.amplitudes_m)

@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from ..aot import kernel
+from ..aot import compiled_unchecked, kernel
 from ..plant.aero import hinge_terms, rod_force
 from ..plant.realistic_reference import realistic_start
 from .faults import Effects
@@ -86,6 +86,8 @@ class Batch:
     t: np.ndarray
     x_cmd: np.ndarray
     fault_on: np.ndarray
+    #: The air-data angle of attack, the dynamic pressure and the airspeed of each run, which
+    #: are constant along its samples: ``(runs, 1)`` columns.
     alpha_aircraft: np.ndarray
     alpha_true: np.ndarray
     qbar_true: np.ndarray
@@ -157,11 +159,11 @@ def prepare(scenario: Scenario, runs: Sequence[tuple[int, int, RunSpec | None]])
         turb = np.zeros((k, n))
     flights = [spec.flight for spec in specs]
     # The gust is local to the aileron: it changes the hinge moment, not the air-data alpha.
-    alpha_aircraft = _filled([f.alpha for f in flights], n)
+    alpha_aircraft = _column([f.alpha for f in flights])
     alpha_true = alpha_aircraft + turb
-    qbar_true = _filled([f.qbar for f in flights], n)
+    qbar_true = _column([f.qbar for f in flights])
     p_true = _roll_rates(scenario, x_cmd, [f.p for f in flights])
-    v_true = _filled([f.V for f in flights], n)
+    v_true = _column([f.V for f in flights])
     aeros = [spec.plant.aero for spec in specs]
     acts = [spec.plant.actuator for spec in specs]
     col = _column
@@ -243,7 +245,16 @@ def check_finite(X: np.ndarray, hidden: np.ndarray | None, t: np.ndarray) -> Non
     """Raise FloatingPointError from the first sample where the truth's state is not finite."""
     # The plant kernels run with numpy's error model (a division by zero gives inf, no test
     # and branch per division in the vectorised loop): a non-finite truth fails here instead.
-    if np.isfinite(X).all() and (hidden is None or np.isfinite(hidden).all()):  # the usual case
+    within = compiled_unchecked("all_within")
+    if within is not None and all(
+        a is None or (a.dtype == np.float64 and a.flags.carray) for a in (X, hidden)
+    ):
+        # The usual case in one compiled pass per array (every value finite).
+        if within(X.reshape(-1), -np.inf, np.inf) and (
+            hidden is None or within(hidden.reshape(-1), -np.inf, np.inf)
+        ):
+            return
+    elif np.isfinite(X).all() and (hidden is None or np.isfinite(hidden).all()):
         return
     finite = np.isfinite(X).all(axis=1)
     if hidden is not None:
@@ -278,11 +289,11 @@ def finish(setups: Sequence[Setup], outs: Sequence[tuple[np.ndarray, ...]]) -> l
     z = np.empty((len(good), 4, n))
     for i, row in enumerate(rows):
         batch.specs[row].rng("flight").standard_normal(out=z[i])
+    whole = rows == list(range(len(batch.specs)))  # the usual case: no copy of the rows
     qbar = batch.qbar_true[rows] + s.qbar_noise_pa * z[:, 0]
-    alpha = (
-        _lag_rows(batch.alpha_aircraft[rows], Ts, scenario.air_data.alpha_lag_s) + s.alpha_noise_rad * z[:, 1]
-    )
-    p = batch.p_true[rows] + s.p_noise_rad_s * z[:, 2]
+    alpha_lagged = _lag_rows(_filled(batch.alpha_aircraft[rows, 0], n), Ts, scenario.air_data.alpha_lag_s)
+    alpha = alpha_lagged + s.alpha_noise_rad * z[:, 1]
+    p = (batch.p_true if whole else batch.p_true[rows]) + s.p_noise_rad_s * z[:, 2]
     V = batch.v_true[rows] + s.v_noise_mps * z[:, 3]
     for i, (j, row) in enumerate(zip(good, rows, strict=True)):
         setup, spec, (X, y, u, u_valve) = setups[j], batch.specs[row], outs[j][:4]

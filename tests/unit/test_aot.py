@@ -183,6 +183,12 @@ def test_compiled_plant_is_the_jit_bit_for_bit(scenario: str, monkeypatch) -> No
     a, b, y0 = np.array([0.9, 0.5, 0.99]), np.array([0.1, 0.5, 0.01]), np.array([0.3, -1.0, 0.0])
     for delay in (0, 1):
         _same((rows_compiled(a, b, xs, y0, delay),), (rows_jit(a, b, xs, y0, delay),))
+    sine_compiled, sine_jit = _pair("multisine_rows")
+    rng = np.random.default_rng(3)
+    fade, carriers = rng.random(500), rng.standard_normal((2, 4, 500))  # sines, cosines of 4
+    weights = rng.standard_normal((2, 3, 4))
+    args = (0.001, fade, *weights, *carriers)
+    _same((sine_compiled(*args),), (sine_jit(*args),))
 
 
 @needs_build

@@ -70,3 +70,22 @@ def test_multisine_fade_in_is_computed_once_per_sample_times_and_never_shared_wr
     cached = profiles._LAST_FADE[0][1]
     assert not cached.flags.writeable
     assert not any(c.flags.writeable for c in profiles._LAST_CARRIERS[0][1])
+
+
+def test_the_compiled_multisine_is_numpy_s_sum_bit_for_bit(monkeypatch) -> None:
+    from fddbench import aot
+    from fddbench.sim import profiles
+    from fddbench.sim.profiles import Multisine
+
+    t = np.arange(2000) * 0.01
+    for m in (
+        Multisine(),
+        Multisine(offset_m=0.002, ramp_s=0.0),
+        Multisine((1e-3,), (0.7,), random_phase=False),
+    ):
+        rngs = lambda: [np.random.default_rng(s) for s in range(5)]  # noqa: E731
+        monkeypatch.setattr(profiles, "compiled_unchecked", lambda name: None)  # numpy's rows
+        want = m.generate_rows(t, rngs())
+        monkeypatch.setattr(profiles, "compiled_unchecked", aot.kernel)  # compiled, or the JIT
+        got = m.generate_rows(t, rngs())
+        assert got.tobytes() == want.tobytes() and got.shape == want.shape

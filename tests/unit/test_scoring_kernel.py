@@ -137,3 +137,18 @@ def test_without_the_compiled_copy_the_definitions_score(base, monkeypatch) -> N
     monkeypatch.setenv("FDDBENCH_AOT", "0")  # no JIT compilation of the scorer either
     row = score_run(base, out, 0.0)
     assert len(calls) == 1 and row == reference(base, out, 0.0)
+
+
+def test_the_kernel_sums_as_numpy_sums_an_array() -> None:
+    from fddbench.score.kernels import pairwise_sum
+
+    rng = np.random.default_rng(8)
+    sizes = [*range(0, 300), 511, 512, 513, 1999, 2000, 2001, 4096, 8191, 8192, 8193, 20_000]
+    for n in sizes:
+        # Magnitudes over seven decades: the order of the additions shows in the last bits.
+        x = rng.standard_normal(n) * 10.0 ** rng.integers(-3, 4, n)
+        assert pairwise_sum(x, 0, n) == np.add.reduce(x), n
+        if n > 10:
+            lo = int(rng.integers(1, n // 2))
+            assert pairwise_sum(x, lo, n - lo) == np.add.reduce(x[lo:]), (n, lo)
+    assert pairwise_sum(np.array([-0.0, -0.0]), 0, 2) == np.add.reduce(np.array([-0.0, -0.0]))
