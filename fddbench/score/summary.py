@@ -148,18 +148,25 @@ def summarise_group(g: pd.DataFrame) -> dict[str, Any]:
     detected runs. The estimation metrics are means over the runs that have them.
     """
     first = g.iloc[0]
-    ok = g[g["status"].isin(["ok", "diverged"])]
+    status = g["status"].astype(str)
     flags = failure_counts(g)
-    fault = g[flags["fault"]]
-    scored_fault = ok[flags.loc[ok.index, "fault"]]
-    detected = g[flags["detected"]]
-    delays = _num(detected, "detection_delay_s").dropna().to_numpy()
+    # The groups of rows as masks, each column taken where needed (not copies of the frame).
+    ok = status.isin(["ok", "diverged"]).to_numpy()
+    fault = flags["fault"].to_numpy(dtype=bool)
+    detected = flags["detected"].to_numpy(dtype=bool)
+    scored_fault = ok & fault
+
+    def col(name: str, rows: np.ndarray) -> pd.Series:
+        return _col(g, name)[rows]
+
+    delays = pd.to_numeric(col("detection_delay_s", detected), errors="coerce").dropna().to_numpy()
     episodes = flags["episodes"].to_numpy(dtype=float)
     run_hours = flags["hours"].to_numpy(dtype=float)
     fa_runs = int(flags["fa_run"].sum())
     fa_total = int(episodes.sum())
     hours = float(run_hours.sum())
-    failed = int((g["status"].astype(str) != "ok").sum())
+    failed = int((status != "ok").sum())
+    n_fault, n_detected = int(fault.sum()), int(detected.sum())
     row: dict[str, Any] = {
         "scenario": first["scenario"],
         "contender": first["contender"],
@@ -169,17 +176,19 @@ def summarise_group(g: pd.DataFrame) -> dict[str, Any]:
         "ok_runs": len(g) - failed,
         "failed_runs": failed,
         "failed_rate": failed / len(g),
-        "diverged_runs": int((g["status"].astype(str) == "diverged").sum()),
-        "fault_runs": len(fault),
-        "detected_runs": len(detected),
+        "diverged_runs": int((status == "diverged").sum()),
+        "fault_runs": n_fault,
+        "detected_runs": n_detected,
         "false_alarm_runs": fa_runs,
         "false_alarm_episodes": fa_total,
-        "alarm_onsets_pre_fault": int(_num(ok, "alarm_onsets_pre_fault").fillna(0).sum()),
+        "alarm_onsets_pre_fault": int(
+            pd.to_numeric(col("alarm_onsets_pre_fault", ok), errors="coerce").fillna(0).sum()
+        ),
         "pre_fault_hours": hours,
     }
-    if len(fault):
-        lo, hi = wilson_interval(len(detected), len(fault))
-        row.update(detection_rate=len(detected) / len(fault), detection_rate_lo=lo, detection_rate_hi=hi)
+    if n_fault:
+        lo, hi = wilson_interval(n_detected, n_fault)
+        row.update(detection_rate=n_detected / n_fault, detection_rate_lo=lo, detection_rate_hi=hi)
     lo, hi = wilson_interval(fa_runs, len(g))
     row.update(false_alarm_rate=fa_runs / len(g), false_alarm_rate_lo=lo, false_alarm_rate_hi=hi)
     if hours > 0:
@@ -187,14 +196,14 @@ def summarise_group(g: pd.DataFrame) -> dict[str, Any]:
         row.update(
             false_alarms_per_hour=fa_total / hours, false_alarms_per_hour_lo=lo, false_alarms_per_hour_hi=hi
         )
-    named = detected[_named(detected)]
-    if len(named):
+    named = detected & _named(g).to_numpy(dtype=bool)
+    if named.any():
         # Among the detected runs, named or not: naming a kind rarely must not look precise.
-        right = int((named["isolated_correctly"].astype(str).str.lower() == "true").sum())
-        lo, hi = wilson_interval(right, len(detected))
-        row.update(isolated_runs=len(named), isolation_rate=right / len(detected), isolation_rate_lo=lo,
+        right = int((col("isolated_correctly", named).astype(str).str.lower() == "true").sum())
+        lo, hi = wilson_interval(right, n_detected)
+        row.update(isolated_runs=int(named.sum()), isolation_rate=right / n_detected, isolation_rate_lo=lo,
                    isolation_rate_hi=hi)  # fmt: skip
-        iso = _num(named, "isolation_delay_s").dropna().to_numpy()
+        iso = pd.to_numeric(col("isolation_delay_s", named), errors="coerce").dropna().to_numpy()
         if iso.size:
             ((lo, hi),) = bootstrap_intervals(iso, [np.median])
             row.update(isolation_delay_median_s=float(np.median(iso)), isolation_delay_median_s_lo=lo,
@@ -209,20 +218,20 @@ def summarise_group(g: pd.DataFrame) -> dict[str, Any]:
         for (name, fn), (lo, hi) in zip(stats, intervals, strict=True):
             row[f"delay_{name}_s"] = float(fn(delays))
             row[f"delay_{name}_s_lo"], row[f"delay_{name}_s_hi"] = lo, hi
-    fault = scored_fault
-    conv = _num(fault, "convergence_time_s").dropna() if len(fault) else []
+    scored = scored_fault.any()
+    conv = pd.to_numeric(col("convergence_time_s", scored_fault), errors="coerce").dropna() if scored else []
     row.update(
-        rmse_pre_fault_mean=_mean(_col(ok, "rmse_pre_fault")),
-        rmse_post_fault_mean=_mean(_col(ok, "rmse_post_fault")),
+        rmse_pre_fault_mean=_mean(col("rmse_pre_fault", ok)),
+        rmse_post_fault_mean=_mean(col("rmse_post_fault", ok)),
         convergence_time_median_s=float(np.median(conv)) if len(conv) else math.nan,
-        within_3sigma_pre_fault_mean=_mean(_col(ok, "within_3sigma_pre_fault")),
-        within_3sigma_post_fault_mean=_mean(_col(fault, "within_3sigma_post_fault"))
-        if len(fault)
+        within_3sigma_pre_fault_mean=_mean(col("within_3sigma_pre_fault", ok)),
+        within_3sigma_post_fault_mean=_mean(col("within_3sigma_post_fault", scored_fault))
+        if scored
         else math.nan,
-        nees_x4_post_fault_mean=_mean(_col(fault, "nees_x4_post_fault")) if len(fault) else math.nan,
-        detector_s_per_sample_mean=_mean(_col(ok, "detector_s_per_sample")),
-        step_s_median=_median(_col(ok, "step_s_median")),
-        step_s_p999_max=_max(_col(ok, "step_s_p999")),
+        nees_x4_post_fault_mean=_mean(col("nees_x4_post_fault", scored_fault)) if scored else math.nan,
+        detector_s_per_sample_mean=_mean(col("detector_s_per_sample", ok)),
+        step_s_median=_median(col("step_s_median", ok)),
+        step_s_p999_max=_max(col("step_s_p999", ok)),
     )
     return row
 
