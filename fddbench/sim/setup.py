@@ -65,12 +65,12 @@ def _rows(a: np.ndarray, b: np.ndarray, x: np.ndarray, y0: np.ndarray, delay: in
     return kernel("first_order_rows")(a, b, x, y0, delay)
 
 
-def _column(values: Sequence[float]) -> np.ndarray:
+def _column(values: Sequence[float] | np.ndarray) -> np.ndarray:
     """Per-run scalars as a column, to broadcast along the samples."""
     return np.array(values, dtype=float)[:, None]
 
 
-def _filled(values: Sequence[float], n: int) -> np.ndarray:
+def _filled(values: Sequence[float] | np.ndarray, n: int) -> np.ndarray:
     """``np.full(n, v)`` of each run's ``v``, as the rows of one array."""
     out = np.empty((len(values), n))
     out[:] = _column(values)
