@@ -355,6 +355,7 @@ def main(runs: int = 400, rounds: int = 3) -> None:
                 line += f"; anchor {fig['anchor'][-1]:.1f} runs/s, ratio {fig['ratio'][-1]:.2f}"
             print(line, flush=True)
     med = {k: statistics.median(v) for k, v in fig.items() if v}
+    split: dict[int, tuple[float, float]] = {}  # per --jobs: the goal's list, the sandbox
     print(f"\nmedians over {rounds} rounds of {runs} runs ({SCENARIO}, {' + '.join(DETECTORS)}):")
     print(f"work (plant kernel + both detectors' run): {1e3 * med['work']:.1f} ms CPU per run")
     for jobs in (1, 2):
@@ -379,7 +380,10 @@ def main(runs: int = 400, rounds: int = 3) -> None:
             line += f", the rest {rest:.1%}: the supervisors' sandbox messages and pool"
             line += f" {med[f'supervisors{jobs}']:.1%}, the OS and the children's sends"
             line += f" {med[f'os{jobs}']:.1%}"
-            line += f"\n           the goal's list (simulation bookkeeping, scoring, CSV): {listed:.1%}"
+            split[jobs] = (listed, med[f"h{jobs}"] - listed)
+            line += (
+                f"\n           the goal's list (simulation bookkeeping, scoring, summary, CSV): {listed:.1%}"
+            )
             line += f"; the sandbox (children + the rest): {med[f'h{jobs}'] - listed:.1%}"
             if f"m{jobs}" in med:
                 m_listed = sum(med[f"m{k}{jobs}"] for k in HARNESS_PARTS[:4])
@@ -420,6 +424,26 @@ def main(runs: int = 400, rounds: int = 3) -> None:
     hour = per_core * 3600
     print(f"one core: {hour:,.0f} fault-free runs an hour; with no false alarm among them, the "
           f"false-alarm rate per run is below {1 - 0.05 ** (1 / hour):.1e} (95 %, one-sided)")  # fmt: skip
+    print(_verdicts(med.get("ratio"), split))
+
+
+def _verdicts(ratio: float | None, split: dict[int, tuple[float, float]]) -> str:
+    """The goals at a glance: the ratio to the anchor (>= 1.0), the harness apart from the
+    sandbox (under 10 %) and the sandbox (within its own 10 % budget), at each --jobs."""
+
+    def verdict(ok: bool) -> str:
+        return "met" if ok else "NOT met"
+
+    parts = []
+    if ratio is not None:
+        parts.append(f"ratio >= 1.0 {verdict(ratio >= 1.0)} ({ratio:.2f})")
+    for name, i in (("the goal's list < 10 %", 0), ("the sandbox <= 10 %", 1)):
+        shares = {jobs: pair[i] for jobs, pair in split.items()}
+        if shares:
+            figures = " / ".join(f"{v:.1%}" for v in shares.values())
+            ok = all(v < 0.10 if i == 0 else v <= 0.10 for v in shares.values())
+            parts.append(f"{name} {verdict(ok)} ({figures} at --jobs {' / '.join(map(str, shares))})")
+    return "goals: " + "; ".join(parts)
 
 
 if __name__ == "__main__":
