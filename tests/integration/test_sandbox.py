@@ -501,3 +501,42 @@ def test_plugin_output_goes_to_a_bounded_log_not_the_terminal(where, tmp_path: P
     text = logs[0].read_bytes()
     assert b"chatty says hello" in text and b"output cut at" in text
     assert len(text) <= MAX_LOG_BYTES + 100
+
+
+_ORPHANS = """
+import os, signal, sys, time
+from fddbench.detect.sandbox import confine
+
+confine.become_subreaper()
+kept = os.fork()
+if kept == 0:
+    time.sleep(60)
+    os._exit(0)
+r, w = os.pipe()
+middle = os.fork()
+if middle == 0:  # leaves a sleeping child behind: an orphan, handed to this subreaper
+    orphan = os.fork()
+    if orphan == 0:
+        time.sleep(60)
+        os._exit(0)
+    os.write(w, str(orphan).encode())
+    os._exit(0)
+os.waitpid(middle, 0)
+orphan = int(os.read(r, 32))
+listed = sorted(confine._children())
+task = os.listdir
+os.listdir = lambda path: (_ for _ in ()).throw(OSError()) if path == "/proc/self/task" else task(path)
+scanned = sorted(confine._children())  # without the children files: the scan of /proc
+os.listdir = task
+assert listed == scanned == sorted([kept, orphan]), (listed, scanned, kept, orphan)
+assert confine.kill_orphans({kept}) == 1
+assert confine._children() == [kept]
+os.kill(kept, signal.SIGKILL)
+os.waitpid(kept, 0)
+print("ok")
+"""
+
+
+def test_the_zygote_finds_and_kills_the_orphans_handed_to_it() -> None:
+    done = subprocess.run([sys.executable, "-c", _ORPHANS], capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0 and done.stdout.strip() == "ok", done.stderr

@@ -281,23 +281,46 @@ def become_subreaper() -> None:
 def kill_orphans(keep: set[int]) -> int:
     """SIGKILL every child process of this one not in ``keep`` (a finished child's descendants,
     handed to this subreaper when their parent died); reap them; return how many."""
-    me = str(os.getpid())
     killed = 0
-    try:
-        pids = [int(p) for p in os.listdir("/proc") if p.isdigit()]
-    except OSError:
-        return 0
-    for pid in pids:
+    for pid in _children():
         if pid in keep:
             continue
         try:
-            with open(f"/proc/{pid}/stat") as fh:
-                fields = fh.read().rsplit(")", 1)[1].split()
-            if fields[1] != me:  # the parent's pid is the 4th field, 2nd after the name
-                continue
             os.kill(pid, signal.SIGKILL)
             os.waitpid(pid, 0)
             killed += 1
-        except (OSError, ValueError, IndexError, ChildProcessError):
+        except (OSError, ChildProcessError):
             continue
     return killed
+
+
+def _children() -> list[int]:
+    """This process's children: what its threads' ``children`` files list (Linux 3.5+), else
+    every process whose parent it is, from ``/proc/<pid>/stat``.
+
+    The ``children`` files hold the answer in one read per thread; the scan reads every
+    process's ``stat`` (~2.8 ms with 70 processes on the machine, and a child's end asks).
+    """
+    try:
+        pids: list[int] = []
+        for tid in os.listdir("/proc/self/task"):
+            with open(f"/proc/self/task/{tid}/children") as fh:
+                pids.extend(int(p) for p in fh.read().split())
+        return pids
+    except (OSError, ValueError):
+        pass
+    me = str(os.getpid())
+    try:
+        listed = [int(p) for p in os.listdir("/proc") if p.isdigit()]
+    except OSError:
+        return []
+    pids = []
+    for pid in listed:
+        try:
+            with open(f"/proc/{pid}/stat") as fh:
+                fields = fh.read().rsplit(")", 1)[1].split()
+        except (OSError, IndexError):
+            continue
+        if len(fields) > 1 and fields[1] == me:  # the parent's pid, 2nd after the name
+            pids.append(pid)
+    return pids
