@@ -340,6 +340,22 @@ def compiled_unchecked(name: str) -> Callable[..., Any] | None:
     return k.compiled if isinstance(k, _Kernel) else k
 
 
+def all_within(a: np.ndarray, lo: float, hi: float, kernel: Callable[..., Any] | None) -> bool:
+    """Whether every value of the real array ``a`` is finite and in ``[lo, hi]``.
+
+    ``kernel`` is ``compiled_unchecked("all_within")``, looked up once by the caller for all
+    its arrays (a lookup costs ~1.5 us): one compiled pass when ``a`` is the type it was
+    compiled for (float64, C-contiguous, writeable), else numpy's two reductions, into which
+    NaN and inf propagate.
+    """
+    if a.size == 0:
+        return True
+    if kernel is not None and a.dtype == np.float64 and a.flags.carray:
+        return bool(kernel(a.reshape(-1), lo, hi))
+    low, high = np.minimum.reduce(a, axis=None), np.maximum.reduce(a, axis=None)
+    return bool(np.isfinite(low) and np.isfinite(high) and low >= lo and high <= hi)
+
+
 def _enabled() -> bool:
     """False when ``FDDBENCH_AOT=0`` asks for the JIT only."""
     return os.environ.get(ENV_SWITCH, "1") != "0"

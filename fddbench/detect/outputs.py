@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 
-from ..aot import compiled_unchecked
+from ..aot import all_within, compiled_unchecked
 from ..detector import DetectorOutput
 
 
@@ -124,21 +124,9 @@ def divergence(out: DetectorOutput, n: int) -> tuple[int, str] | None:
         if a.dtype == bool or a.dtype.kind not in "fiu" or a.size == 0:
             continue
         ranged = name in ("variance", "state_variances")
-        flags = a.flags
-        if within is not None and a.dtype == np.float64 and flags.carray:  # the kernel's type
-            # The usual case in one compiled pass: every value finite (and in range).
-            if within(a.reshape(-1), 0.0 if ranged else -math.inf, VARIANCE_BOUND if ranged else math.inf):
-                continue
-        else:
-            # Two reductions and no temporary array (nor warning): NaN and inf propagate into
-            # the minimum or the maximum.
-            low, high = np.minimum.reduce(a, axis=None), np.maximum.reduce(a, axis=None)
-            if (
-                math.isfinite(low)
-                and math.isfinite(high)
-                and (not ranged or (low >= 0 and high <= VARIANCE_BOUND))
-            ):
-                continue
+        # The usual case without a temporary array (nor warning): every value finite (and in range).
+        if all_within(a, 0.0 if ranged else -math.inf, VARIANCE_BOUND if ranged else math.inf, within):
+            continue
         with np.errstate(over="ignore", invalid="ignore"):
             rows = a.reshape(n, -1)
             bad = ~np.isfinite(rows).all(axis=1)

@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from ..aot import compiled_unchecked, kernel
+from ..aot import all_within, compiled_unchecked, kernel
 from ..plant.aero import hinge_terms, rod_force
 from ..plant.realistic_reference import realistic_start
 from .faults import Effects
@@ -245,16 +245,10 @@ def check_finite(X: np.ndarray, hidden: np.ndarray | None, t: np.ndarray) -> Non
     """Raise FloatingPointError from the first sample where the truth's state is not finite."""
     # The plant kernels run with numpy's error model (a division by zero gives inf, no test
     # and branch per division in the vectorised loop): a non-finite truth fails here instead.
-    within = compiled_unchecked("all_within")
-    if within is not None and all(
-        a is None or (a.dtype == np.float64 and a.flags.carray) for a in (X, hidden)
+    within = compiled_unchecked("all_within")  # one compiled pass per float64 array
+    if all_within(X, -np.inf, np.inf, within) and (
+        hidden is None or all_within(hidden, -np.inf, np.inf, within)
     ):
-        # The usual case in one compiled pass per array (every value finite).
-        if within(X.reshape(-1), -np.inf, np.inf) and (
-            hidden is None or within(hidden.reshape(-1), -np.inf, np.inf)
-        ):
-            return
-    elif np.isfinite(X).all() and (hidden is None or np.isfinite(hidden).all()):
         return
     finite = np.isfinite(X).all(axis=1)
     if hidden is not None:
