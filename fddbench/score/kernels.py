@@ -103,8 +103,7 @@ def _squared_error_sums(estimate, truth, variance, n_pre, start, stop, out):
     nees = np.empty(m)
     for k in range(m):
         v = variance[start + k]
-        d = estimate[start + k] - truth[start + k]
-        nees[k] = (d * d) / (v if (v > 1e-300 or v != v) else 1e-300)  # np.maximum(v, 1e-300)
+        nees[k] = sq[start + k] / (v if (v > 1e-300 or v != v) else 1e-300)  # np.maximum(v, 1e-300)
     out[14] = pairwise_sum(nees, 0, m)
 
 

@@ -15,7 +15,7 @@ def first_order_rows(a, b, x, y0, delay):
 
     The rows advance together, sample by sample: each row's recursion is a chain of dependent
     multiply-adds, and the rows' chains overlap in the processor instead of waiting one for
-    another (~6 times faster for 8 rows; the same operations per row).
+    another (the same operations per row).
     """
     rows, n = x.shape
     y = np.empty((rows, n))
